@@ -1,0 +1,142 @@
+"""Track centerlines in the f1tenth_racetracks CSV format.
+
+``# x_m, y_m, w_tr_right_m, w_tr_left_m``: one row per centerline point, with the free
+width to the right and to the left of the line. Pure numpy: the simulator, the planner,
+the metrics and the car all share this one reader.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from sbamp_twin.errors import TrackError
+from sbamp_twin.messages import FloatArray
+
+
+@dataclass(frozen=True)
+class Centerline:
+    """A polyline along the track with its free widths.
+
+    ``closed`` loops wrap: index ``n`` is index ``0`` again and arc length is periodic.
+    """
+
+    points: FloatArray  # (N, 2)
+    w_right: FloatArray  # (N,)
+    w_left: FloatArray  # (N,)
+    closed: bool
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+            raise TrackError(f"a centerline needs at least 2 points of (x, y), got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise TrackError("centerline points must be finite")
+        object.__setattr__(self, "points", pts)
+        seg = self._segments()
+        lengths = np.linalg.norm(seg, axis=1)
+        object.__setattr__(self, "_seg_len", lengths)
+        object.__setattr__(self, "_s", np.concatenate(([0.0], np.cumsum(lengths))))
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def from_csv(cls, path: str | FsPath, closed: bool | None = None) -> Centerline:
+        """Read a f1tenth_racetracks centerline CSV.
+
+        ``closed=None`` infers a loop when the last point lies within twice the median
+        point spacing of the first (the racetracks files do not repeat the first point).
+        """
+        path = FsPath(path)
+        if not path.is_file():
+            raise TrackError(f"centerline file not found: {path}")
+        try:
+            data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+        except ValueError as exc:
+            raise TrackError(
+                f"{path}: not a centerline CSV (x_m, y_m, w_tr_right_m, w_tr_left_m): {exc}"
+            ) from None
+        if data.shape[1] < 2:
+            raise TrackError(f"{path}: expected at least 2 columns (x_m, y_m), got {data.shape[1]}")
+        pts = data[:, :2]
+        n = pts.shape[0]
+        w_r = data[:, 2] if data.shape[1] > 2 else np.full(n, 1.0)
+        w_l = data[:, 3] if data.shape[1] > 3 else w_r.copy()
+        if closed is None:
+            spacing = np.median(np.linalg.norm(np.diff(pts, axis=0), axis=1)) if n > 1 else 0.0
+            closed = bool(n > 2 and np.linalg.norm(pts[-1] - pts[0]) <= 2.0 * spacing)
+        return cls(pts, w_r, w_l, closed)
+
+    def to_csv(self, path: str | FsPath) -> None:
+        rows = np.column_stack((self.points, self.w_right, self.w_left))
+        np.savetxt(path, rows, delimiter=",", fmt="%.4f",
+                   header="x_m, y_m, w_tr_right_m, w_tr_left_m", comments="# ")
+
+    # -- geometry -----------------------------------------------------------------------
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    def _segments(self) -> FloatArray:
+        nxt = np.roll(self.points, -1, axis=0) if self.closed else self.points[1:]
+        return nxt - (self.points if self.closed else self.points[:-1])
+
+    @property
+    def length(self) -> float:
+        """Total arc length (including the closing segment of a loop)."""
+        return float(self._s[-1])  # type: ignore[attr-defined]
+
+    @property
+    def arc_length(self) -> FloatArray:
+        """Arc length at each point, (N,)."""
+        return self._s[: len(self)]  # type: ignore[attr-defined]
+
+    def headings(self) -> FloatArray:
+        """Direction of travel at each point, (N,)."""
+        seg = self._segments()
+        if not self.closed:
+            seg = np.vstack((seg, seg[-1:]))
+        return np.arctan2(seg[:, 1], seg[:, 0])
+
+    def wrap_index(self, index: int) -> int:
+        n = len(self)
+        return index % n if self.closed else int(np.clip(index, 0, n - 1))
+
+    def project(self, xy: FloatArray) -> tuple[float, float, int]:
+        """Project a point onto the polyline.
+
+        Returns ``(s, lateral, segment_index)``: arc length of the foot point, signed
+        lateral offset (left of the direction of travel positive) and the segment index.
+        """
+        p = np.asarray(xy, dtype=np.float64).reshape(2)
+        a = self.points if self.closed else self.points[:-1]
+        seg = self._segments()
+        seg_len2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
+        t = np.clip(np.einsum("ij,ij->i", p - a, seg) / seg_len2, 0.0, 1.0)
+        foot = a + t[:, None] * seg
+        d2 = np.einsum("ij,ij->i", p - foot, p - foot)
+        i = int(np.argmin(d2))
+        s = float(self._s[i] + t[i] * np.sqrt(seg_len2[i]))  # type: ignore[attr-defined]
+        cross = seg[i, 0] * (p[1] - a[i, 1]) - seg[i, 1] * (p[0] - a[i, 0])
+        lateral = float(np.sign(cross) * np.sqrt(d2[i]))
+        return s, lateral, i
+
+    def point_at(self, s: float) -> FloatArray:
+        """The point at arc length ``s`` (wrapped on loops, clamped on open lines)."""
+        total = self.length
+        s = s % total if self.closed else float(np.clip(s, 0.0, total))
+        i = int(np.searchsorted(self._s, s, side="right") - 1)  # type: ignore[attr-defined]
+        i = min(max(i, 0), len(self._seg_len) - 1)  # type: ignore[attr-defined]
+        a = self.points[i]
+        b = self.points[(i + 1) % len(self)]
+        seg_len = self._seg_len[i]  # type: ignore[attr-defined]
+        t = 0.0 if seg_len <= 0 else (s - self._s[i]) / seg_len  # type: ignore[attr-defined]
+        return a + t * (b - a)
+
+    def progress(self, s_from: float, s_to: float) -> float:
+        """Signed arc length travelled from ``s_from`` to ``s_to`` (shortest way on loops)."""
+        d = s_to - s_from
+        if self.closed:
+            total = self.length
+            d = (d + 0.5 * total) % total - 0.5 * total
+        return float(d)

@@ -1,0 +1,145 @@
+"""The interface between the runtime and the recorders.
+
+The runtime calls ``set_time`` and then any ``log_*`` for what happened at that instant;
+messages carry their own stamps. Recorders must be cheap (the whole stack must run far
+faster than real time) and must leave readable files after ``close()``, which the runtime
+calls on a normal end, on an exception and on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from sbamp_twin.messages import (
+    ControllerState,
+    DriveCommand,
+    FloatArray,
+    Obstacle,
+    OccupancyGrid,
+    Odometry,
+    PlanResult,
+    Pose2D,
+    Scan,
+    Waypoint,
+)
+from sbamp_twin.params import CarParams
+
+
+@dataclass(frozen=True)
+class StaticScene:
+    """What does not change during a run: walls, centerline, the car's geometry."""
+
+    track_name: str
+    walls: list[Obstacle]
+    centerline: FloatArray  # (N, 2)
+    centerline_closed: bool
+    car: CarParams
+    bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax
+    metadata: dict[str, str] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Recorder(Protocol):
+    def begin(self, scene: StaticScene) -> None: ...
+    def set_time(self, t: float, step: int) -> None: ...
+    def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None: ...
+    def log_odometry(self, odom: Odometry) -> None: ...
+    def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None: ...
+    def log_grid(self, grid: OccupancyGrid) -> None: ...
+    def log_waypoint(self, waypoint: Waypoint) -> None: ...
+    def log_plan(self, result: PlanResult) -> None: ...
+    def log_command(self, command: DriveCommand, state: ControllerState) -> None: ...
+    def log_obstacles(self, obstacles: list[Obstacle]) -> None: ...
+    def log_event(self, kind: str, text: str) -> None: ...
+    def log_scalars(self, values: dict[str, float]) -> None: ...
+    def close(self) -> None: ...
+
+
+class NullRecorder:
+    """Records nothing (sweeps default to metrics only)."""
+
+    def begin(self, scene: StaticScene) -> None: ...
+    def set_time(self, t: float, step: int) -> None: ...
+    def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None: ...
+    def log_odometry(self, odom: Odometry) -> None: ...
+    def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None: ...
+    def log_grid(self, grid: OccupancyGrid) -> None: ...
+    def log_waypoint(self, waypoint: Waypoint) -> None: ...
+    def log_plan(self, result: PlanResult) -> None: ...
+    def log_command(self, command: DriveCommand, state: ControllerState) -> None: ...
+    def log_obstacles(self, obstacles: list[Obstacle]) -> None: ...
+    def log_event(self, kind: str, text: str) -> None: ...
+    def log_scalars(self, values: dict[str, float]) -> None: ...
+    def close(self) -> None: ...
+
+
+class MultiRecorder:
+    """Fans every call out to several recorders; ``close`` closes all, even if one fails."""
+
+    def __init__(self, recorders: list[Recorder]) -> None:
+        self.recorders = list(recorders)
+
+    def begin(self, scene: StaticScene) -> None:
+        for r in self.recorders:
+            r.begin(scene)
+
+    def set_time(self, t: float, step: int) -> None:
+        for r in self.recorders:
+            r.set_time(t, step)
+
+    def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
+        for r in self.recorders:
+            r.log_truth(pose, speed, steering)
+
+    def log_odometry(self, odom: Odometry) -> None:
+        for r in self.recorders:
+            r.log_odometry(odom)
+
+    def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
+        for r in self.recorders:
+            r.log_scan(scan, laser_pose)
+
+    def log_grid(self, grid: OccupancyGrid) -> None:
+        for r in self.recorders:
+            r.log_grid(grid)
+
+    def log_waypoint(self, waypoint: Waypoint) -> None:
+        for r in self.recorders:
+            r.log_waypoint(waypoint)
+
+    def log_plan(self, result: PlanResult) -> None:
+        for r in self.recorders:
+            r.log_plan(result)
+
+    def log_command(self, command: DriveCommand, state: ControllerState) -> None:
+        for r in self.recorders:
+            r.log_command(command, state)
+
+    def log_obstacles(self, obstacles: list[Obstacle]) -> None:
+        for r in self.recorders:
+            r.log_obstacles(obstacles)
+
+    def log_event(self, kind: str, text: str) -> None:
+        for r in self.recorders:
+            r.log_event(kind, text)
+
+    def log_scalars(self, values: dict[str, float]) -> None:
+        for r in self.recorders:
+            r.log_scalars(values)
+
+    def close(self) -> None:
+        errors: list[BaseException] = []
+        for r in self.recorders:
+            try:
+                r.close()
+            except Exception as exc:  # close the others before re-raising
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+
+
+def empty_points() -> FloatArray:
+    return np.zeros((0, 2))
