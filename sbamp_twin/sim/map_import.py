@@ -1,0 +1,402 @@
+"""Import a ROS map_server map (``.yaml`` + ``.pgm``/``.png``) into a MuJoCo track world.
+
+The conventions are map_server's (nav2_map_server ``map_io``), exactly:
+
+- ``image`` is relative to the yaml's directory; ``resolution`` is metres per pixel;
+  ``origin: [x, y, yaw]`` is the pose of the lower-left pixel's outer corner (the map is
+  rotated by ``yaw`` about it); ``negate``, ``occupied_thresh`` and ``free_thresh`` are
+  required; ``mode`` is ``trinary`` (default), ``scale`` or ``raw``.
+- A pixel's shade is the mean of its colour channels in [0, 1] (in trinary mode the
+  alpha channel, as opacity, joins the mean). p = 1 - shade, or p = shade if negate.
+  Trinary: p > occupied_thresh -> 100, p < free_thresh -> 0, else -1. Scale: likewise,
+  with a translucent pixel -> -1 and p in between -> rint(100 (p - free) / (occ - free)).
+  Raw: round(255 shade) if in 0..100 else -1.
+- Image row 0 is the top of the map (max y); grid row 0 here is the bottom (min y), as
+  in nav_msgs/OccupancyGrid.
+
+Occupied cells become few axis-aligned boxes (``merge_rectangles``), one geom each.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from sbamp_twin.errors import MapImportError
+from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
+
+MODES = ("trinary", "scale", "raw")
+Rect = tuple[int, int, int, int]  # (row0, col0, row1, col1), half-open, grid rows (row 0 = min y)
+
+
+@dataclass(frozen=True)
+class MapServerMap:
+    """A map as map_server would publish it. ``occupancy`` is int8 (height, width) with
+    row 0 = the bottom row (min y): -1 unknown, 0 free, 100 occupied (1..99 in scale and
+    raw modes)."""
+
+    occupancy: NDArray[np.int8]
+    resolution: float
+    origin: Pose2D
+    yaml_path: Path
+    image_path: Path
+    negate: bool
+    occupied_thresh: float
+    free_thresh: float
+    mode: str = "trinary"
+
+    @property
+    def height(self) -> int:
+        return int(self.occupancy.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.occupancy.shape[1])
+
+    def occupied_mask(self) -> NDArray[np.bool_]:
+        """Cells that are walls: 100 in trinary/scale; above ``occupied_thresh`` in raw."""
+        if self.mode == "raw":
+            return self.occupancy > 100.0 * self.occupied_thresh
+        return self.occupancy == 100
+
+    def to_grid(self, stamp: float = 0.0) -> OccupancyGrid:
+        """The map as an OccupancyGrid (origin yaw kept; sbamp-twin maps have yaw 0)."""
+        return OccupancyGrid(stamp, self.resolution, self.origin, self.occupancy.copy())
+
+
+@dataclass(frozen=True)
+class ImportReport:
+    """What ``import_map`` wrote."""
+
+    yaml_path: Path
+    out_xml: Path
+    width: int  # cells
+    height: int  # cells
+    resolution: float
+    occupied_cells: int
+    dropped_cells: int  # occupied cells in specks smaller than min_cells, not written
+    rectangles: int  # box geoms written
+    bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax of the boxes (m)
+
+    def summary(self) -> str:
+        xmin, ymin, xmax, ymax = self.bounds
+        return (
+            f"{self.out_xml}: {self.rectangles} boxes from {self.occupied_cells} occupied "
+            f"cells ({self.width}x{self.height} @ {self.resolution:g} m"
+            + (f", {self.dropped_cells} speck cells dropped" if self.dropped_cells else "")
+            + f"), walls x {xmin:.2f}..{xmax:.2f} m, y {ymin:.2f}..{ymax:.2f} m"
+        )
+
+
+# -- reading ----------------------------------------------------------------------------
+def _field(doc: dict, key: str, yaml_path: Path) -> object:
+    if key not in doc or doc[key] is None:
+        raise MapImportError(f"{yaml_path}: missing field '{key}' (map_server requires it)")
+    return doc[key]
+
+
+def _number(doc: dict, key: str, yaml_path: Path) -> float:
+    value = _field(doc, key, yaml_path)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise MapImportError(f"{yaml_path}: field '{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def read_map(yaml_path: str | Path) -> MapServerMap:
+    """Read a map_server ``.yaml`` and its image into ROS occupancy values."""
+    yaml_path = Path(yaml_path).expanduser()
+    if not yaml_path.is_file():
+        raise MapImportError(f"map yaml not found: {yaml_path}")
+    try:
+        doc = yaml.safe_load(yaml_path.read_text())
+    except yaml.YAMLError as exc:
+        raise MapImportError(f"{yaml_path}: not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise MapImportError(f"{yaml_path}: expected a mapping with image, resolution, origin...")
+
+    image = _field(doc, "image", yaml_path)
+    if not isinstance(image, str) or not image.strip():
+        raise MapImportError(f"{yaml_path}: field 'image' must be a file name, got {image!r}")
+    image_path = Path(image).expanduser()
+    if not image_path.is_absolute():
+        image_path = yaml_path.parent / image_path
+    if not image_path.is_file():
+        raise MapImportError(f"{yaml_path}: field 'image': file not found: {image_path}")
+
+    resolution = _number(doc, "resolution", yaml_path)
+    if resolution <= 0:
+        raise MapImportError(f"{yaml_path}: field 'resolution' must be > 0 m/pixel")
+    origin = _field(doc, "origin", yaml_path)
+    if (not isinstance(origin, list) or len(origin) != 3
+            or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                       and math.isfinite(v) for v in origin)):
+        raise MapImportError(f"{yaml_path}: field 'origin' must be [x, y, yaw], got {origin!r}")
+    occ_th = _number(doc, "occupied_thresh", yaml_path)
+    free_th = _number(doc, "free_thresh", yaml_path)
+    if not 0.0 <= free_th < occ_th <= 1.0:
+        raise MapImportError(
+            f"{yaml_path}: fields 'free_thresh' ({free_th}) and 'occupied_thresh' ({occ_th}) "
+            "must satisfy 0 <= free_thresh < occupied_thresh <= 1"
+        )
+    negate = _field(doc, "negate", yaml_path)
+    if isinstance(negate, bool) or negate in (0, 1):
+        negate = bool(negate)
+    else:
+        raise MapImportError(f"{yaml_path}: field 'negate' must be 0 or 1, got {negate!r}")
+    mode = str(doc.get("mode", "trinary")).strip().lower()
+    if mode not in MODES:
+        raise MapImportError(f"{yaml_path}: field 'mode' must be one of {MODES}, got {mode!r}")
+
+    shade, opacity = read_image(image_path, with_alpha_in_mean=mode == "trinary")
+    occupancy = _occupancy(shade, opacity, negate=negate, occ_th=occ_th, free_th=free_th,
+                           mode=mode)
+    return MapServerMap(
+        occupancy=np.ascontiguousarray(occupancy[::-1]),  # image top row -> grid top row
+        resolution=resolution,
+        origin=Pose2D(float(origin[0]), float(origin[1]), float(origin[2])),
+        yaml_path=yaml_path.resolve(),
+        image_path=image_path.resolve(),
+        negate=negate,
+        occupied_thresh=occ_th,
+        free_thresh=free_th,
+        mode=mode,
+    )
+
+
+def _occupancy(shade: FloatArray, opacity: FloatArray | None, *, negate: bool, occ_th: float,
+               free_th: float, mode: str) -> NDArray[np.int8]:
+    p = shade if negate else 1.0 - shade
+    out = np.full(shade.shape, -1, dtype=np.int8)
+    if mode == "raw":
+        v = np.round(shade * 255.0)
+        ok = (v >= 0) & (v <= 100)
+        out[ok] = v[ok].astype(np.int8)
+        return out
+    out[p < free_th] = 0
+    out[p > occ_th] = 100
+    if mode == "scale":
+        mid = (p >= free_th) & (p <= occ_th)
+        out[mid] = np.rint((p[mid] - free_th) / (occ_th - free_th) * 100.0).astype(np.int8)
+        if opacity is not None:
+            out[opacity < 1.0] = -1
+    return out
+
+
+def _read_netpbm(path: Path) -> FloatArray:
+    """Grey-level PGM, binary (P5, 8 or 16 bit big-endian) or plain (P2), as shade 0..1."""
+    raw = path.read_bytes()
+    tokens: list[bytes] = []
+    pos = 0
+    # Header: magic, width, height, maxval, separated by whitespace, '#' comments allowed.
+    while len(tokens) < 4:
+        m = re.compile(rb"\s*(#[^\n]*\n\s*)*([^\s#]+)").match(raw, pos)
+        if m is None:
+            raise MapImportError(f"{path}: truncated PGM header")
+        tokens.append(m.group(2))
+        pos = m.end()
+    magic = tokens[0]
+    if magic not in (b"P2", b"P5"):
+        raise MapImportError(f"{path}: unsupported netpbm type {magic!r} (expected P5 or P2 PGM)")
+    try:
+        width, height, maxval = (int(t) for t in tokens[1:])
+    except ValueError:
+        raise MapImportError(f"{path}: bad PGM header {tokens!r}") from None
+    if width <= 0 or height <= 0 or not 0 < maxval < 65536:
+        raise MapImportError(f"{path}: bad PGM size {width}x{height} or maxval {maxval}")
+    n = width * height
+    if magic == b"P5":
+        dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
+        data = raw[pos + 1: pos + 1 + n * dtype.itemsize]  # one whitespace byte after maxval
+        if len(data) < n * dtype.itemsize:
+            raise MapImportError(f"{path}: PGM data is shorter than {width}x{height} pixels")
+        values = np.frombuffer(data, dtype=dtype).astype(np.float64)
+    else:
+        try:
+            values = np.array(raw[pos:].split()[:n], dtype=np.float64)
+        except ValueError:
+            raise MapImportError(f"{path}: plain PGM (P2) data is not integers") from None
+        if values.size < n:
+            raise MapImportError(f"{path}: PGM data is shorter than {width}x{height} pixels")
+    return (values / maxval).reshape(height, width)
+
+
+def read_image(path: str | Path, *, with_alpha_in_mean: bool = True
+               ) -> tuple[FloatArray, FloatArray | None]:
+    """A map image as (shade 0..1 per pixel, opacity 0..1 or None), image row 0 on top."""
+    path = Path(path)
+    if path.suffix.lower() in (".pgm", ".pnm") or path.read_bytes()[:2] in (b"P2", b"P5"):
+        return _read_netpbm(path), None
+    try:
+        from PIL import Image, UnidentifiedImageError
+    except ImportError:  # pragma: no cover - Pillow is a dependency
+        raise MapImportError(f"{path}: reading this image needs Pillow (pip install pillow)"
+                             ) from None
+    try:
+        with Image.open(path) as img:
+            img.load()
+            if img.mode == "P":
+                img = img.convert("RGBA" if "transparency" in img.info else "RGB")
+            elif img.mode in ("1", "CMYK", "YCbCr", "HSV", "LAB"):
+                img = img.convert("RGB" if img.mode != "1" else "L")
+            arr = np.asarray(img)
+            mode = img.mode
+    except (UnidentifiedImageError, OSError) as exc:
+        raise MapImportError(f"{path}: unsupported map image ({exc}); use .pgm or .png"
+                             ) from None
+    if mode.startswith("I") or mode == "F":  # 16/32-bit grey
+        scale = 65535.0 if mode.startswith("I;16") or arr.max(initial=0) > 255 else 255.0
+        return np.clip(arr.astype(np.float64) / scale, 0.0, 1.0), None
+    arr = arr.astype(np.float64) / 255.0
+    if arr.ndim == 2:
+        return arr, None
+    has_alpha = mode in ("LA", "RGBA", "La", "RGBa")
+    colour = arr[..., :-1] if has_alpha else arr
+    if colour.shape[-1] == 1:
+        colour = np.repeat(colour, 3, axis=-1)  # grey counts as R = G = B in the mean
+    opacity = arr[..., -1] if has_alpha else None
+    if opacity is not None and with_alpha_in_mean:
+        shade = (colour.sum(axis=-1) + opacity) / (colour.shape[-1] + 1)
+    else:
+        shade = colour.mean(axis=-1)
+    return shade, opacity
+
+
+# -- merging ----------------------------------------------------------------------------
+def _merge_row_runs(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Maximal horizontal runs of each row, stacked with identical runs of the rows
+    above: exact, non-overlapping rectangles, O(cells) and vectorised."""
+    h, w = mask.shape
+    padded = np.zeros((h, w + 2), dtype=np.int8)
+    padded[:, 1:-1] = mask
+    d = np.diff(padded, axis=1)
+    rows, c0 = np.nonzero(d == 1)  # row-major order: runs pair up with their ends
+    _, c1 = np.nonzero(d == -1)
+    if rows.size == 0:
+        return np.zeros((0, 4), dtype=np.int64)
+    order = np.lexsort((rows, c1, c0))
+    rows, c0, c1 = rows[order], c0[order], c1[order]
+    new = np.ones(rows.size, dtype=bool)
+    new[1:] = (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (rows[1:] != rows[:-1] + 1)
+    start = np.flatnonzero(new)
+    end = np.append(start[1:], rows.size) - 1
+    return np.column_stack((rows[start], c0[start], rows[end] + 1, c1[start])).astype(np.int64)
+
+
+def merge_rectangles(mask: NDArray[np.bool_]) -> list[Rect]:
+    """Cover the True cells of a 2-D mask exactly with few non-overlapping rectangles.
+
+    Returns ``(row0, col0, row1, col1)`` half-open. Runs are merged along rows and along
+    columns and the smaller cover is kept (a filled block is one rectangle, a room four).
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise MapImportError(f"merge_rectangles needs a 2-D mask, got shape {mask.shape}")
+    by_rows = _merge_row_runs(mask)
+    by_cols = _merge_row_runs(mask.T)[:, [1, 0, 3, 2]]
+    best = by_rows if len(by_rows) <= len(by_cols) else by_cols
+    return [tuple(int(v) for v in r) for r in best]  # type: ignore[misc]
+
+
+def drop_specks(mask: NDArray[np.bool_], min_cells: int) -> NDArray[np.bool_]:
+    """Remove 8-connected groups of fewer than ``min_cells`` occupied cells (scan noise)."""
+    if min_cells <= 1:
+        return mask
+    from scipy import ndimage
+
+    labels, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    if n == 0:
+        return mask
+    sizes = np.bincount(labels.ravel())
+    keep = sizes >= min_cells
+    keep[0] = False
+    return keep[labels]
+
+
+# -- writing ----------------------------------------------------------------------------
+def _f(v: float) -> str:
+    s = f"{v:.6f}".rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
+
+
+def write_world(m: MapServerMap, out_xml: str | Path, *, wall_height: float = 0.3,
+                min_cells: int = 1) -> ImportReport:
+    """Write the map's occupied cells as a MuJoCo world following the track contract."""
+    if wall_height <= 0:
+        raise MapImportError(f"wall_height must be > 0 m, got {wall_height}")
+    out_xml = Path(out_xml)
+    occupied = m.occupied_mask()
+    kept = drop_specks(occupied, min_cells)
+    rects = merge_rectangles(kept)
+    res, o = m.resolution, m.origin
+    hz = 0.5 * wall_height
+    yaw_attr = f' euler="0 0 {_f(o.theta)}"' if o.theta != 0.0 else ""
+    if rects:
+        r = np.asarray(rects, dtype=np.float64)
+        # Columns are x, rows are y in the map's own (origin) frame.
+        local_c = 0.5 * res * np.column_stack((r[:, 1] + r[:, 3], r[:, 0] + r[:, 2]))
+        centres = o.transform_points(local_c)
+        half = 0.5 * res * np.column_stack((r[:, 3] - r[:, 1], r[:, 2] - r[:, 0]))
+        corners = np.vstack([o.transform_points(local_c + sx * half * [1, sy])
+                             for sx in (-1, 1) for sy in (-1, 1)])
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+    else:
+        centres = half = np.zeros((0, 2))
+        lo = hi = o.xy
+    map_c = o.transform_points(np.array([[0.5 * m.width * res, 0.5 * m.height * res]]))[0]
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", out_xml.stem) or "imported_map"
+    lines = [
+        f'<mujoco model="{name}">',
+        f"  <!-- Imported from the ROS map {m.yaml_path.name} by sbamp_twin.sim.map_import:",
+        f"       {m.width}x{m.height} cells at {res:g} m,"
+        f" origin {_f(o.x)} {_f(o.y)} {_f(o.theta)},",
+        f"       {int(occupied.sum())} occupied cells as {len(rects)} boxes (group 0). -->",
+        '  <compiler angle="radian"/>',
+        "  <asset>",
+        '    <material name="wall_mat" rgba="0.82 0.80 0.74 1"/>',
+        "  </asset>",
+        "  <worldbody>",
+        '    <light name="sun" directional="true" pos="0 0 10" dir="0 0 -1"/>',
+        f'    <geom name="floor" type="plane" pos="{_f(map_c[0])} {_f(map_c[1])} 0"'
+        f' size="{_f(0.5 * m.width * res + 1.0)} {_f(0.5 * m.height * res + 1.0)} 0.05"'
+        f'{yaw_attr} group="1" contype="1" conaffinity="3" friction="1 0.005 0.0001"'
+        ' rgba="0.5 0.5 0.5 1"/>',
+    ]
+    for i, ((cx, cy), (hx, hy)) in enumerate(zip(centres, half, strict=True)):
+        lines.append(
+            f'    <geom name="wall_{i:05d}" type="box" pos="{_f(cx)} {_f(cy)} {_f(hz)}"'
+            f' size="{_f(hx)} {_f(hy)} {_f(hz)}"{yaw_attr} group="0" contype="1"'
+            ' conaffinity="3" material="wall_mat"/>'
+        )
+    lines += ["  </worldbody>", "</mujoco>", ""]
+    out_xml.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        out_xml.write_text("\n".join(lines))
+    except OSError as exc:
+        raise MapImportError(f"cannot write {out_xml}: {exc}") from None
+    return ImportReport(
+        yaml_path=m.yaml_path,
+        out_xml=out_xml,
+        width=m.width,
+        height=m.height,
+        resolution=res,
+        occupied_cells=int(occupied.sum()),
+        dropped_cells=int(occupied.sum() - kept.sum()),
+        rectangles=len(rects),
+        bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+    )
+
+
+def import_map(yaml_path: str | Path, out_xml: str | Path, *, wall_height: float = 0.3,
+               min_cells: int = 1) -> ImportReport:
+    """Read a map_server map and write it as a MuJoCo track world (``sbamp-twin import-map``).
+
+    ``min_cells`` > 1 drops isolated specks of fewer occupied cells (fewer boxes, faster
+    ray casting on noisy scans).
+    """
+    return write_world(read_map(yaml_path), out_xml, wall_height=wall_height, min_cells=min_cells)
