@@ -276,6 +276,16 @@ class Obstacle:
     pose: Pose2D
     half_extents: tuple[float, float]
 
+    def outline(self, segments: int = 24) -> FloatArray:
+        """(K, 2) corners of the footprint in the parent frame (a polygon for cylinders)."""
+        if self.shape == "cylinder":
+            a = np.linspace(0.0, 2.0 * math.pi, segments, endpoint=False)
+            r = self.half_extents[0]
+            return np.column_stack((r * np.cos(a), r * np.sin(a))) + self.pose.xy
+        hx, hy = self.half_extents
+        local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+        return self.pose.transform_points(local)
+
 
 class FreeSpace(Protocol):
     """Read-only collision queries on the inflated occupancy grid (a snapshot).

@@ -1,0 +1,189 @@
+"""The ``sbamp-twin`` command line.
+
+Each command is a thin shell over a library function; user mistakes (a missing file, an
+unknown track, a malformed scenario) print one line naming the problem and exit with
+code 2, never a traceback. Ctrl-C stops cleanly (recordings are closed) with code 130.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from sbamp_twin.errors import UserInputError
+
+# Nothing needs a window; make MuJoCo/GLFW headless before anything imports them.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+app = typer.Typer(
+    name="sbamp-twin",
+    help="A MuJoCo digital twin of an F1/10 car running SBAMP (RRT* + online SEDS).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console(stderr=True)
+
+ScenarioArg = Annotated[Path, typer.Argument(help="A scenario YAML file (see scenarios/).")]
+
+
+@app.command()
+def run(
+    scenario: ScenarioArg,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("runs/run"),
+    arm: Annotated[str | None, typer.Option(help="sbamp | rrt_pure_pursuit")] = None,
+    seed: Annotated[int | None, typer.Option(help="Override the scenario's seed.")] = None,
+    duration: Annotated[float | None, typer.Option(help="Override duration_s.")] = None,
+    record: Annotated[bool, typer.Option(help="Write recording.rrd / run.mcap.")] = True,
+    hardware: Annotated[bool, typer.Option(help="Run on the car over ROS 2.")] = False,
+) -> None:
+    """Run one scenario offscreen; writes OUT/metrics.json, recording.rrd and run.mcap."""
+    from sbamp_twin.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    changes: dict[str, object] = {}
+    if arm is not None:
+        changes["arm"] = arm
+    if seed is not None:
+        changes["seed"] = seed
+    if duration is not None:
+        changes["duration_s"] = duration
+    if changes:
+        sc = sc.with_overrides(**changes)
+    if hardware or sc.backend == "hardware":
+        from sbamp_twin.hardware import run_hardware
+
+        raise typer.Exit(run_hardware(scenario))
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from sbamp_twin.runtime.sim_runner import run_scenario
+
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                  TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
+                  TimeRemainingColumn(), console=console, transient=True) as bar:
+        task = bar.add_task(f"{sc.name} [{sc.arm}]", total=sc.duration_s)
+        result = run_scenario(sc, out, record=record,
+                              progress=lambda t: bar.update(task, completed=t))
+    m = result.metrics
+    console.print(
+        f"[green]done[/] {sc.name} [{sc.arm}] seed {sc.seed}: {m['duration_s']:.1f} s sim in "
+        f"{m['wall_time_s']:.1f} s ({m['real_time_factor']}x real time), "
+        f"collisions {m['collisions']}, progress {m['progress_m']:.1f} m -> {out}",
+        highlight=False)
+
+
+@app.command()
+def sweep(
+    scenario: ScenarioArg,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")],
+    trials: Annotated[int | None, typer.Option(help="Seeds per condition and arm.")] = None,
+    workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = max(
+        1, (os.cpu_count() or 2)),
+    executor: Annotated[str, typer.Option(help="local | ray")] = "local",
+    arm: Annotated[list[str] | None, typer.Option(help="Restrict to these arms.")] = None,
+    record: Annotated[bool, typer.Option(help="Record every trial (large).")] = False,
+) -> None:
+    """Run a scenario's sweep (conditions x arms x seeds); writes OUT/summary.json."""
+    from sbamp_twin.scenario import load_scenario
+    from sbamp_twin.sweep import run_sweep
+
+    sc = load_scenario(scenario)
+    summary = run_sweep(sc, out, trials=trials, workers=workers, executor=executor,
+                        arms=tuple(arm) if arm else None, record=record, console=console)
+    console.print(f"[green]done[/] {summary['completed']}/{summary['planned']} trials -> "
+                  f"{out / 'summary.json'}", highlight=False)
+
+
+@app.command()
+def report(
+    sweep_dir: Annotated[Path, typer.Argument(help="A directory written by `sweep`.")],
+) -> None:
+    """Write SWEEP_DIR/report.md with tables (mean, 95% CI) and PNG plots."""
+    from sbamp_twin.report import write_report
+
+    path = write_report(sweep_dir)
+    console.print(f"[green]wrote[/] {path}", highlight=False)
+
+
+@app.command()
+def view(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory with recording.rrd.")],
+) -> None:
+    """Open a run's recording in the Rerun viewer."""
+    from sbamp_twin.recording.rerun import open_viewer
+
+    raise typer.Exit(open_viewer(run_dir))
+
+
+@app.command("import-map")
+def import_map(
+    map_yaml: Annotated[Path, typer.Argument(help="A ROS map_server map .yaml.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="MJCF world to write.")],
+    wall_height: Annotated[float, typer.Option(help="Wall height (m).")] = 0.3,
+) -> None:
+    """Import a ROS map_server map (yaml + pgm/png) into a MuJoCo world."""
+    from sbamp_twin.sim.map_import import import_map as do_import
+
+    rep = do_import(map_yaml, out, wall_height=wall_height)
+    console.print(f"[green]wrote[/] {out}: {rep.summary()}", highlight=False)
+
+
+@app.command()
+def replay(
+    log: Annotated[Path, typer.Argument(help="A ROS 2 MCAP log with /scan and odometry.")],
+    scenario: Annotated[Path, typer.Option(help="The scenario whose stack to replay.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")],
+) -> None:
+    """Feed a recorded /scan + odometry log through the stack; writes commands.csv."""
+    from sbamp_twin.runtime.replay import replay_log
+    from sbamp_twin.scenario import load_scenario
+
+    res = replay_log(log, load_scenario(scenario), out)
+    console.print(f"[green]replayed[/] {res['commands']} commands -> {out / 'commands.csv'}",
+                  highlight=False)
+
+
+@app.command()
+def tracks() -> None:
+    """List the built-in tracks."""
+    from sbamp_twin.sim.tracks import list_tracks
+
+    for name in list_tracks():
+        typer.echo(name)
+
+
+def main() -> None:
+    try:
+        app(standalone_mode=False)
+    except UserInputError as exc:
+        _print_error(str(exc))
+        sys.exit(2)
+    except KeyboardInterrupt:
+        console.print("interrupted: recordings were closed; finished work is kept")
+        sys.exit(130)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except Exception as exc:  # click usage errors
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            sys.exit(2)
+        if isinstance(exc, click.exceptions.Abort):
+            sys.exit(130)
+        raise
+
+
+def _print_error(message: str) -> None:
+    console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+
+
+if __name__ == "__main__":
+    main()

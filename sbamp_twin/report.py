@@ -1,0 +1,208 @@
+"""Reports for sweeps: Markdown tables (mean and 95% confidence interval per condition and
+arm) and matplotlib PNGs (rates against the swept parameter, trajectory overlays)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sbamp_twin.errors import UserInputError
+
+TABLE_METRICS: tuple[tuple[str, str], ...] = (
+    ("post_disturbance_planner_solution_rate_hz", "planner solution rate after disturbance (Hz)"),
+    ("post_disturbance_valid_command_rate_hz", "valid-command rate after disturbance (Hz)"),
+    ("planner_solution_rate_hz", "planner solution rate (Hz)"),
+    ("valid_command_rate_hz", "valid-command rate (Hz)"),
+    ("collisions", "collisions"),
+    ("recovery_rate", "recovery rate"),
+    ("time_to_recover_s", "time to recover (s)"),
+    ("min_clearance_m", "min clearance (m)"),
+    ("planner_latency_p95_s", "planner latency p95 (s)"),
+    ("tracking_error_rms_m", "tracking error RMS (m)"),
+    ("max_command_jump.speed", "max speed jump at handoff (m/s)"),
+    ("max_command_jump.steering", "max steering jump at handoff (rad)"),
+    ("progress_m", "progress (m)"),
+)
+
+
+def metric_value(metrics: dict[str, Any], key: str) -> float | None:
+    if key == "time_to_recover_s":
+        times = [d["time_to_recover_s"] for d in metrics.get("disturbances", [])
+                 if d.get("recovered")]
+        return float(np.mean(times)) if times else None
+    node: Any = metrics
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return None if node is None else float(node)
+
+
+def mean_ci(values: list[float]) -> tuple[float, float, int]:
+    """Mean and half-width of the 95% confidence interval (Student t)."""
+    n = len(values)
+    if n == 0:
+        return math.nan, math.nan, 0
+    mean = float(np.mean(values))
+    if n == 1:
+        return mean, math.nan, 1
+    from scipy.stats import t as student_t
+
+    half = float(student_t.ppf(0.975, n - 1) * np.std(values, ddof=1) / math.sqrt(n))
+    return mean, half, n
+
+
+def _fmt(mean: float, half: float, n: int) -> str:
+    if n == 0 or math.isnan(mean):
+        return "n/a"
+    if math.isnan(half):
+        return f"{mean:.3g} (n={n})"
+    return f"{mean:.3g} ± {half:.2g} (n={n})"
+
+
+def load_summary(sweep_dir: Path) -> dict[str, Any]:
+    path = sweep_dir / "summary.json"
+    if not path.is_file():
+        raise UserInputError(f"{sweep_dir}: no summary.json (run `sbamp-twin sweep` first)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise UserInputError(f"{path}: not valid JSON ({exc.msg})") from None
+
+
+def group(summary: dict[str, Any]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for tr in summary["trials"]:
+        groups[(tr["condition"], tr["arm"])].append(tr)
+    return groups
+
+
+def write_report(sweep_dir: Path) -> Path:
+    summary = load_summary(sweep_dir)
+    groups = group(summary)
+    conditions = sorted({c for c, _ in groups}, key=lambda c: _cond_sort_key(summary, c))
+    arms = sorted({a for _, a in groups})
+    lines = [f"# Sweep report: {summary['scenario']}", "",
+             f"Source: `{summary.get('source', '')}`; {summary['completed']} of "
+             f"{summary['planned']} trials finished"
+             + (" (interrupted)" if summary.get("interrupted") else "") + ".", "",
+             "Each cell: mean ± half-width of the 95% confidence interval (Student t), "
+             "with the number of trials.", ""]
+    for key, title in TABLE_METRICS:
+        rows = []
+        for c in conditions:
+            cells = []
+            for a in arms:
+                vals = [v for tr in groups.get((c, a), [])
+                        if (v := metric_value(tr["metrics"], key)) is not None]
+                cells.append(_fmt(*mean_ci(vals)))
+            rows.append(f"| {c} | " + " | ".join(cells) + " |")
+        lines += [f"### {title}", "", "| condition | " + " | ".join(arms) + " |",
+                  "|---" * (len(arms) + 1) + "|", *rows, ""]
+    pngs = _plots(sweep_dir, summary, groups, conditions, arms)
+    if pngs:
+        lines += ["## Plots", ""] + [f"![{p.stem}]({p.name})" for p in pngs] + [""]
+    path = sweep_dir / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _cond_sort_key(summary: dict[str, Any], cond: str) -> tuple[float, str]:
+    for tr in summary["trials"]:
+        if tr["condition"] == cond and tr.get("value") is not None:
+            return float(tr["value"]), cond
+    return math.inf, cond
+
+
+def _plots(sweep_dir: Path, summary: dict[str, Any],
+           groups: dict[tuple[str, str], list[dict[str, Any]]], conditions: list[str],
+           arms: list[str]) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out: list[Path] = []
+    if summary.get("parameter"):
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for ax, key, title in (
+                (axes[0], "post_disturbance_planner_solution_rate_hz", "planner solution rate"),
+                (axes[1], "post_disturbance_valid_command_rate_hz", "valid-command rate")):
+            for a in arms:
+                xs, ms, hs = [], [], []
+                for c in conditions:
+                    trials = groups.get((c, a), [])
+                    vals = [v for tr in trials
+                            if (v := metric_value(tr["metrics"], key)) is not None]
+                    if not vals:
+                        continue
+                    m, h, _ = mean_ci(vals)
+                    xs.append(trials[0]["value"])
+                    ms.append(m)
+                    hs.append(0.0 if math.isnan(h) else h)
+                ax.errorbar(xs, ms, yerr=hs, marker="o", capsize=3, label=a)
+            ax.set_title(f"{title} in the window after the disturbance")
+            if key.endswith("planner_solution_rate_hz"):
+                ax.axhline(2.0, color="grey", ls="--", lw=1, label="2 Hz threshold")
+            ax.set_xlabel(summary.get("label") or summary["parameter"])
+            ax.set_ylabel("Hz")
+            ax.grid(alpha=0.3)
+            ax.legend()
+        fig.tight_layout()
+        path = sweep_dir / "rates.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        out.append(path)
+    out += _trajectory_plots(sweep_dir, groups, conditions, arms, plt)
+    return out
+
+
+def _trajectory_plots(sweep_dir: Path, groups: dict[tuple[str, str], list[dict[str, Any]]],
+                      conditions: list[str], arms: list[str], plt: Any) -> list[Path]:
+    out = []
+    for c in conditions:
+        fig, axes = plt.subplots(1, len(arms), figsize=(6 * len(arms), 4), squeeze=False)
+        drew = False
+        for ax, a in zip(axes[0], arms, strict=True):
+            for tr in groups.get((c, a), [])[:20]:
+                traj = Path(tr["out_dir"]) / "trajectory.csv"
+                if not traj.is_file():
+                    continue
+                data = np.loadtxt(traj, delimiter=",", skiprows=1, ndmin=2)
+                if data.size:
+                    ax.plot(data[:, 1], data[:, 2], lw=1, alpha=0.7)
+                    drew = True
+            _draw_track(ax, groups.get((c, a), []))
+            ax.set_title(f"{c}: {a}")
+            ax.set_aspect("equal")
+            ax.grid(alpha=0.3)
+        if drew:
+            fig.tight_layout()
+            path = sweep_dir / f"trajectories_{_slug(c)}.png"
+            fig.savefig(path, dpi=110)
+            out.append(path)
+        plt.close(fig)
+    return out
+
+
+def _draw_track(ax: Any, trials: list[dict[str, Any]]) -> None:
+    if not trials:
+        return
+    scene = Path(trials[0]["out_dir"]) / "scene.json"
+    if not scene.is_file():
+        return
+    data = json.loads(scene.read_text())
+    for outline in data["walls"] + data.get("obstacles", []):
+        corners = np.array(outline)
+        ax.fill(corners[:, 0], corners[:, 1], color="0.3")
+    cl = np.array(data["centerline"])
+    ax.plot(cl[:, 0], cl[:, 1], "k--", lw=0.8)
+
+
+def _slug(text: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)

@@ -1,0 +1,70 @@
+"""The stack's configuration: every module's config dataclass, in one place.
+
+``stack_config_from_scenario`` merges a scenario's per-module sections into the module
+defaults (checked names and types, errors that name the field). The sim runner, the
+hardware node and log replay all build their stack from this one function.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from sbamp_twin.controllers.ackermann import AckermannConfig
+from sbamp_twin.controllers.pure_pursuit import PurePursuitConfig
+from sbamp_twin.controllers.safety import SafetyConfig
+from sbamp_twin.controllers.sbamp import SbampConfig
+from sbamp_twin.params import F1TENTH, CarParams
+from sbamp_twin.planning.next_waypoint import WaypointConfig
+from sbamp_twin.planning.occupancy_grid import GridConfig
+from sbamp_twin.planning.rrt_star import RRTStarConfig
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    arm: str = "sbamp"
+    nominal_speed: float = 1.0
+    control_hz: float = 60.0
+    planner_period_s: float = 0.25
+    car: CarParams = F1TENTH
+    grid: GridConfig = field(default_factory=GridConfig)
+    waypoint: WaypointConfig = field(default_factory=WaypointConfig)
+    planner: RRTStarConfig = field(default_factory=RRTStarConfig)
+    controller: SbampConfig = field(default_factory=SbampConfig)
+    pure_pursuit: PurePursuitConfig = field(default_factory=PurePursuitConfig)
+    ackermann: AckermannConfig = field(default_factory=AckermannConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+
+def _with_speed(cfg: object, speed: float) -> object:
+    """Set ``nominal_speed`` on a module config that has one (unless overridden)."""
+    names = {f.name for f in dataclasses.fields(cfg)}  # type: ignore[arg-type]
+    return dataclasses.replace(cfg, nominal_speed=speed) if "nominal_speed" in names else cfg  # type: ignore[type-var]
+
+
+def stack_config_from_scenario(scenario: object) -> StackConfig:
+    from sbamp_twin.scenario import Scenario, apply_overrides
+
+    assert isinstance(scenario, Scenario)
+    src = scenario.source or "<scenario>"
+    speed = scenario.nominal_speed
+    sections = {
+        "grid": GridConfig(),
+        "waypoint": WaypointConfig(),
+        "planner": RRTStarConfig(),
+        "controller": _with_speed(SbampConfig(), speed),
+        "pure_pursuit": _with_speed(PurePursuitConfig(), speed),
+        "ackermann": _with_speed(AckermannConfig(), speed),
+        "safety": SafetyConfig(),
+    }
+    built = {
+        name: apply_overrides(default, getattr(scenario, name), name, src)
+        for name, default in sections.items()
+    }
+    return StackConfig(
+        arm=scenario.arm,
+        nominal_speed=speed,
+        control_hz=scenario.rates.control_hz,
+        planner_period_s=scenario.rates.planner_period_s,
+        **built,
+    )

@@ -1,0 +1,96 @@
+"""Disturbances of a scenario, resolved into a time-ordered schedule.
+
+Timed disturbances come from the scenario file; a random campaign is drawn up front from
+the scenario's seed (so a seed always gives the same campaign), and each draw is turned
+into a concrete teleport only when it happens, from where the car is then: a lateral
+offset is clipped to the track's free width so the car is never placed inside a wall.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbamp_twin.centerline import Centerline
+from sbamp_twin.messages import Pose2D
+from sbamp_twin.scenario import Campaign, Disturbance, Teleport
+
+
+@dataclass(frozen=True)
+class Scheduled:
+    """A disturbance due at ``at`` (s); ``trigger`` may defer it to the next planning cycle."""
+
+    at: float
+    trigger: str
+    spec: Disturbance | CampaignDraw
+
+
+@dataclass(frozen=True)
+class CampaignDraw:
+    """One random disturbance of a campaign: a lateral offset or a heading offset."""
+
+    kind: str  # "translation" | "rotation"
+    magnitude: float
+    sign: float
+
+
+def schedule(disturbances: tuple[Disturbance, ...], campaign: Campaign | None,
+             rng: np.random.Generator) -> list[Scheduled]:
+    items = [Scheduled(d.at, d.trigger, d) for d in disturbances]
+    if campaign is not None:
+        t = campaign.start_s
+        for i in range(campaign.count):
+            kind = campaign.kinds[i % len(campaign.kinds)]
+            lo, hi = campaign.translation_m if kind == "translation" else campaign.rotation_rad
+            draw = CampaignDraw(kind, float(rng.uniform(lo, hi)), float(rng.choice([-1.0, 1.0])))
+            items.append(Scheduled(t, "time", draw))
+            t += float(rng.uniform(campaign.min_spacing_s, campaign.max_spacing_s))
+    return sorted(items, key=lambda s: s.at)
+
+
+def resolve_teleport(spec: Teleport | CampaignDraw, pose: Pose2D, centerline: Centerline,
+                     half_width: float, margin: float = 0.15) -> tuple[float, float, float]:
+    """The (dx, dy, dtheta) in the map frame for a teleport spec at the car's pose."""
+    if isinstance(spec, CampaignDraw):
+        if spec.kind == "rotation":
+            return 0.0, 0.0, spec.sign * spec.magnitude
+        return _lateral_shift(pose, centerline, spec.sign * spec.magnitude, half_width, margin)
+    if spec.frame == "map":
+        return spec.dx, spec.dy, spec.dtheta
+    # Track frame: dx along the centerline at the car, dy to its left.
+    _, _, i = centerline.project(pose.xy)
+    heading = float(centerline.headings()[i])
+    c, s = math.cos(heading), math.sin(heading)
+    return c * spec.dx - s * spec.dy, s * spec.dx + c * spec.dy, spec.dtheta
+
+
+def _lateral_shift(pose: Pose2D, centerline: Centerline, offset: float, half_width: float,
+                   margin: float) -> tuple[float, float, float]:
+    _, lateral, i = centerline.project(pose.xy)
+    room_left = float(centerline.w_left[i]) - half_width - margin
+    room_right = float(centerline.w_right[i]) - half_width - margin
+    target = float(np.clip(lateral + offset, -max(room_right, 0.0), max(room_left, 0.0)))
+    # If clipping ate the shift, go the other way: a disturbance must disturb.
+    if abs(target - lateral) < 0.5 * abs(offset):
+        target = float(np.clip(lateral - offset, -max(room_right, 0.0), max(room_left, 0.0)))
+    heading = float(centerline.headings()[i])
+    shift = target - lateral
+    return -math.sin(heading) * shift, math.cos(heading) * shift, 0.0
+
+
+def magnitude_and_kind(spec: Disturbance | CampaignDraw,
+                       delta: tuple[float, float, float] | None) -> tuple[str, float]:
+    """How the metrics name and size a disturbance."""
+    if delta is not None:
+        dx, dy, dth = delta
+        if abs(dth) > 1e-9 and math.hypot(dx, dy) < 1e-9:
+            return "rotation", abs(dth)
+        if abs(dth) < 1e-9:
+            return "translation", math.hypot(dx, dy)
+        return "translation_rotation", math.hypot(dx, dy)
+    kind = getattr(spec, "kind", "unknown")
+    if kind == "push":
+        return "push", float(np.hypot(*spec.impulse))  # type: ignore[union-attr]
+    return kind, 0.0

@@ -1,0 +1,309 @@
+"""Run one scenario in the MuJoCo simulator: world + sensors + Stack + recorders + metrics."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sbamp_twin.messages import Pose2D
+from sbamp_twin.metrics import RunMetrics, write_metrics
+from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
+from sbamp_twin.runtime.config import StackConfig, stack_config_from_scenario
+from sbamp_twin.runtime.disturbances import (
+    CampaignDraw,
+    Scheduled,
+    magnitude_and_kind,
+    resolve_teleport,
+    schedule,
+)
+from sbamp_twin.runtime.scheduler import Periodic, latency_ticks
+from sbamp_twin.runtime.stack import Stack
+from sbamp_twin.scenario import Scenario, Teleport, apply_overrides
+
+ProgressFn = Callable[[float], None]
+
+
+@dataclass
+class RunResult:
+    metrics: dict[str, Any]
+    out_dir: Path | None
+
+
+def _seeds(seed: int) -> dict[str, int]:
+    """Independent, named random streams from the scenario seed."""
+    names = ("stack", "lidar", "odometry", "campaign")
+    children = np.random.SeedSequence(seed).spawn(len(names))
+    return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
+
+
+def start_pose(scenario: Scenario, track: Any) -> Pose2D:
+    if scenario.start is not None:
+        return Pose2D(scenario.start.x, scenario.start.y, scenario.start.theta)
+    if scenario.start_s is not None:
+        cl = track.centerline
+        xy = cl.point_at(scenario.start_s)
+        _, _, i = cl.project(xy)
+        return Pose2D(float(xy[0]), float(xy[1]), float(cl.headings()[i]))
+    return track.default_start
+
+
+class SimRun:
+    """One run. Build it, then call ``run()``; recorders are closed whatever happens."""
+
+    def __init__(self, scenario: Scenario, recorder: Recorder | None = None,
+                 progress: ProgressFn | None = None) -> None:
+        from sbamp_twin.sensors.lidar import Lidar, LidarConfig
+        from sbamp_twin.sensors.odometry import OdometryConfig, OdometrySensor
+        from sbamp_twin.sim.tracks import load_track
+        from sbamp_twin.sim.world import World, WorldConfig
+
+        self.scenario = scenario
+        src = scenario.source or "<scenario>"
+        self.config: StackConfig = stack_config_from_scenario(scenario)
+        self.track = load_track(scenario.track, centerline=scenario.centerline)
+        seeds = _seeds(scenario.seed)
+        rates = scenario.rates
+        world_cfg = apply_overrides(WorldConfig(physics_dt=rates.physics_dt), scenario.world,
+                                    "world", src)
+        lidar_cfg = apply_overrides(LidarConfig(), scenario.lidar, "lidar", src)
+        odom_cfg = apply_overrides(OdometryConfig(rate_hz=rates.odometry_hz), scenario.odometry,
+                                   "odometry", src)
+        self.world = World(self.track.xml_path, car=self.config.car, config=world_cfg)
+        self.world.reset(start_pose(scenario, self.track))
+        self.lidar = Lidar(self.world, lidar_cfg, rng=np.random.default_rng(seeds["lidar"]))
+        self.odometry = OdometrySensor(self.world, odom_cfg,
+                                       rng=np.random.default_rng(seeds["odometry"]))
+        self.stack = Stack(self.config, self.track.centerline, bounds=self.track.bounds,
+                           seed=seeds["stack"])
+        self.schedule: list[Scheduled] = schedule(scenario.disturbances, scenario.campaign,
+                                                  np.random.default_rng(seeds["campaign"]))
+        self.metrics = RunMetrics(self.track.centerline,
+                                  recovery_distance_m=scenario.recovery.distance_m,
+                                  recovery_progress_m=scenario.recovery.progress_m,
+                                  recovery_timeout_s=scenario.recovery.timeout_s,
+                                  window_s=scenario.recovery.window_s)
+        self.recorder: Recorder = recorder or NullRecorder()
+        self.progress = progress
+        self.dt = rates.physics_dt
+        # (t, x, y, theta, speed) of the true pose at odometry rate, for reports.
+        self.trajectory: list[tuple[float, float, float, float, float]] = []
+
+    # -- the loop -------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        sc, dt = self.scenario, self.dt
+        rates = sc.rates
+        odom_clock = Periodic(1.0 / self.odometry.config.rate_hz, dt)
+        scan_clock = Periodic(1.0 / self.lidar.config.rate_hz, dt)
+        control_clock = Periodic(1.0 / rates.control_hz, dt)
+        plan_clock = Periodic(rates.planner_period_s, dt)
+        clearance_clock = Periodic(1.0 / rates.clearance_hz, dt)
+        end_tick = round(sc.duration_s / dt)
+        pending_plan: tuple[int, Any, float] | None = None  # (delivery tick, result, latency)
+        queue = list(self.schedule)
+        in_collision = False
+        wall0 = time.perf_counter()
+        tick = 0
+        self.recorder.begin(self._scene())
+        try:
+            while tick < end_tick:
+                t = tick * dt
+                self.recorder.set_time(t, tick)
+                planning_now = plan_clock.due(tick) and pending_plan is None
+                teleported = self._apply_disturbances(queue, t, planning_now)
+                if odom_clock.due(tick) or teleported:
+                    self._sense_odometry(t)
+                    odom_clock.advance(tick)
+                if scan_clock.due(tick):
+                    scan = self.lidar.scan(t)
+                    self.stack.on_scan(scan)
+                    self.recorder.log_scan(scan, self.world.laser_pose())
+                    scan_clock.advance(tick)
+                if pending_plan is not None and tick >= pending_plan[0]:
+                    _, result, latency = pending_plan
+                    self.stack.on_plan(result)
+                    self.metrics.on_plan(t, result, latency)
+                    self.recorder.log_plan(result)
+                    pending_plan = None
+                if plan_clock.due(tick) and pending_plan is None:
+                    pending_plan = self._start_plan(t, tick)
+                    plan_clock.advance(tick)
+                if control_clock.due(tick):
+                    self._control(t)
+                    control_clock.advance(tick)
+                if clearance_clock.due(tick):
+                    clearance = self.world.clearance()
+                    self.metrics.on_clearance(clearance)
+                    self.recorder.log_scalars({"clearance_m": clearance})
+                    clearance_clock.advance(tick)
+                if self._reached_end():
+                    break
+                # Advance physics to the next event.
+                nxt = [odom_clock.next_tick, scan_clock.next_tick, control_clock.next_tick,
+                       clearance_clock.next_tick, end_tick]
+                if pending_plan is not None:
+                    nxt.append(pending_plan[0])
+                else:
+                    nxt.append(plan_clock.next_tick)
+                if queue:
+                    nxt.append(max(tick + 1, round(queue[0].at / dt)))
+                n = max(1, min(nxt) - tick)
+                self.world.step(n)
+                tick += n
+                hit = self.world.in_collision()
+                if hit and not in_collision:
+                    self.metrics.on_collision(tick * dt)
+                    self.recorder.set_time(tick * dt, tick)
+                    self.recorder.log_event("collision", f"collision at t={tick * dt:.3f} s")
+                in_collision = hit
+                if self.progress is not None:
+                    self.progress(tick * dt)
+        finally:
+            self.recorder.close()
+        return self._summary(tick * dt, time.perf_counter() - wall0, tick)
+
+    # -- pieces ---------------------------------------------------------------------------
+    def _sense_odometry(self, t: float) -> None:
+        odom = self.odometry.measure(t)
+        self.stack.on_odometry(odom)
+        pose = self.world.pose()
+        self.metrics.on_pose(t, pose)
+        self.trajectory.append((t, pose.x, pose.y, pose.theta, self.world.speed))
+        self.recorder.log_odometry(odom)
+        self.recorder.log_truth(pose, self.world.speed, self.world.steering_angle)
+
+    def _start_plan(self, t: float, tick: int) -> tuple[int, Any, float] | None:
+        request = self.stack.plan_request(t)
+        if request is None:
+            return None
+        self.recorder.log_waypoint(request.waypoint)
+        self.recorder.log_grid(self.stack.grid_message(t))
+        result = self.stack.run_planner(request)
+        lat = self.scenario.latency
+        if lat.mode == "model":
+            latency = lat.fixed_s + result.iterations * lat.per_iteration_s
+        else:
+            latency = result.compute_time_s
+        return tick + latency_ticks(latency, self.dt), result, latency
+
+    def _control(self, t: float) -> None:
+        command, state = self.stack.control(t)
+        self.world.apply(command)
+        self.metrics.on_command(self.world.pose(), command, state)
+        self.recorder.log_command(command, state)
+
+    def _apply_disturbances(self, queue: list[Scheduled], t: float, planning_now: bool) -> bool:
+        """Apply what is due; returns True if the car was teleported (odometry must update)."""
+        teleported = False
+        while queue and queue[0].at <= t + 1e-12:
+            item = queue[0]
+            if item.trigger == "before_planning_cycle" and not planning_now:
+                break  # wait for the tick at which the next planning cycle starts
+            queue.pop(0)
+            teleported |= self._apply(item, t)
+        return teleported
+
+    def _apply(self, item: Scheduled, t: float) -> bool:
+        spec = item.spec
+        kind = getattr(spec, "kind", "")
+        delta = None
+        if isinstance(spec, Teleport | CampaignDraw):
+            delta = resolve_teleport(spec, self.world.pose(), self.track.centerline,
+                                     self.config.car.half_width)
+            self.world.teleport(*delta)
+            self.metrics.on_teleported(self.world.pose())
+        elif kind == "push":
+            self.world.push(np.asarray(spec.impulse), spec.angular_impulse)  # type: ignore[union-attr]
+        elif kind == "spawn_obstacle":
+            p = spec.pose  # type: ignore[union-attr]
+            self.world.spawn_obstacle(spec.name, spec.shape, Pose2D(p.x, p.y, p.theta),  # type: ignore[union-attr]
+                                      tuple(spec.size))  # type: ignore[union-attr]
+        elif kind == "move_obstacle":
+            p = spec.pose  # type: ignore[union-attr]
+            self.world.move_obstacle(spec.name, Pose2D(p.x, p.y, p.theta))  # type: ignore[union-attr]
+        elif kind == "remove_obstacle":
+            self.world.remove_obstacle(spec.name)  # type: ignore[union-attr]
+        name, magnitude = magnitude_and_kind(spec, delta)
+        self.metrics.on_disturbance(t, name, magnitude)
+        self.recorder.log_event("disturbance", f"{name} {magnitude:.3f} at t={t:.3f} s")
+        if kind in ("spawn_obstacle", "move_obstacle", "remove_obstacle"):
+            self.recorder.log_obstacles(self.world.obstacles())
+        return delta is not None
+
+    def _reached_end(self) -> bool:
+        cl = self.track.centerline
+        if cl.closed or not self.scenario.stop_at_end:
+            return False
+        s, _, _ = cl.project(self.world.pose().xy)
+        return s >= cl.length - 0.25
+
+    def _scene(self) -> StaticScene:
+        tr = self.track
+        return StaticScene(
+            track_name=tr.name,
+            walls=list(tr.walls),
+            centerline=tr.centerline.points,
+            centerline_closed=tr.centerline.closed,
+            car=self.config.car,
+            bounds=tr.bounds,
+            metadata={"scenario": self.scenario.name, "arm": self.scenario.arm,
+                      "seed": str(self.scenario.seed)},
+        )
+
+    def _summary(self, duration: float, wall: float, steps: int) -> dict[str, Any]:
+        out = self.metrics.summary(duration)
+        out.update(
+            scenario=self.scenario.name,
+            track=self.track.name,
+            arm=self.scenario.arm,
+            seed=self.scenario.seed,
+            sim_steps=steps,
+            wall_time_s=round(wall, 4),
+            real_time_factor=round(duration / wall, 3) if wall > 0 else None,
+            safety_interventions=dict(sorted(self.stack.safety.interventions.items())),
+        )
+        return out
+
+
+def run_scenario(scenario: Scenario, out_dir: Path | None, *, record: bool | None = None,
+                 progress: ProgressFn | None = None) -> RunResult:
+    """Run a scenario; with ``out_dir`` write metrics.json and the recordings there."""
+    recorder: Recorder | None = None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        rec = scenario.record
+        if record is None or record:
+            from sbamp_twin.recording.factory import open_recorders
+
+            recorder = open_recorders(out_dir, rerun=rec.rerun, mcap=rec.mcap,
+                                      every_n=rec.every_n)
+    sim = SimRun(scenario, recorder, progress)
+    metrics = sim.run()
+    if out_dir is not None:
+        write_outputs(sim, out_dir, metrics)
+    return RunResult(metrics, out_dir)
+
+
+def write_outputs(sim: SimRun, out_dir: Path, metrics: dict[str, Any]) -> None:
+    """metrics.json, trajectory.csv (true pose, thinned to 20 Hz) and scene.json (walls,
+    obstacles and centerline as outlines, for plots that need no MuJoCo)."""
+    traj = np.asarray(sim.trajectory).reshape(-1, 5)
+    if len(traj):
+        keep = np.concatenate(([True], np.diff(np.floor(traj[:, 0] * 20.0)) > 0))
+        traj = traj[keep]
+    np.savetxt(out_dir / "trajectory.csv", traj, delimiter=",", fmt="%.4f",
+               header="t,x,y,theta,speed", comments="")
+    scene = {
+        "track": sim.track.name,
+        "walls": [w.outline().round(4).tolist() for w in sim.track.walls],
+        "obstacles": [o.outline().round(4).tolist() for o in sim.world.obstacles()],
+        "centerline": sim.track.centerline.points.round(4).tolist(),
+    }
+    (out_dir / "scene.json").write_text(json.dumps(scene) + "\n")
+    write_metrics(out_dir / "metrics.json", metrics)
+

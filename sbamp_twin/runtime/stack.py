@@ -1,0 +1,144 @@
+"""The Stack: the paper's five nodes as one backend-agnostic object.
+
+The simulator's scheduler, the ROS 2 node and log replay all drive this same object with
+typed messages. Planning is split in three calls so each backend can place the compute
+where it belongs: ``plan_request`` takes a snapshot (pose, goal, collision map),
+``run_planner`` does the pure compute (in sim: at once, delivered after a modelled
+latency; on the car: in its own thread), ``on_plan`` delivers the result.
+
+Thread safety: the node's planner thread calls ``run_planner`` while the control timer
+calls ``control``. ``run_planner`` only touches the planner's own tree and the immutable
+snapshot, so it runs without the lock; everything else takes ``self._lock`` briefly.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbamp_twin.centerline import Centerline
+from sbamp_twin.controllers.base import Controller
+from sbamp_twin.controllers.pure_pursuit import PurePursuitController
+from sbamp_twin.controllers.safety import SafetyLayer
+from sbamp_twin.controllers.sbamp import SbampController
+from sbamp_twin.messages import (
+    ControllerState,
+    DriveCommand,
+    OccupancyGrid,
+    Odometry,
+    PlanResult,
+    Pose2D,
+    Scan,
+    Waypoint,
+)
+from sbamp_twin.planning.next_waypoint import NextWaypointSelector
+from sbamp_twin.planning.occupancy_grid import CollisionMap, OccupancyGridMapper
+from sbamp_twin.planning.rrt_star import RRTStar
+from sbamp_twin.runtime.config import StackConfig
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """Everything a planning cycle needs, frozen at the time it starts."""
+
+    stamp: float
+    start: Pose2D
+    waypoint: Waypoint
+    free: CollisionMap
+
+
+def make_controller(config: StackConfig, seed: int) -> Controller:
+    if config.arm == "sbamp":
+        return SbampController(config.controller, config.car, ackermann=config.ackermann,
+                               seed=seed)
+    if config.arm == "rrt_pure_pursuit":
+        return PurePursuitController(config.pure_pursuit, config.car)
+    raise ValueError(f"unknown arm {config.arm!r} (allowed: sbamp, rrt_pure_pursuit)")
+
+
+class Stack:
+    def __init__(
+        self,
+        config: StackConfig,
+        centerline: Centerline,
+        *,
+        bounds: tuple[float, float, float, float] | None = None,
+        prior: OccupancyGrid | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.config = config
+        self.centerline = centerline
+        self.mapper = OccupancyGridMapper(config.grid, bounds=bounds, prior=prior)
+        self.selector = NextWaypointSelector(centerline, config.waypoint)
+        # Independent streams for planner and controller: changing one never reseeds the other.
+        planner_seed, controller_seed = np.random.SeedSequence(seed).spawn(2)
+        self.planner = RRTStar(config.planner, rng=np.random.default_rng(planner_seed))
+        self.controller = make_controller(config, int(controller_seed.generate_state(1)[0]))
+        self.safety = SafetyLayer(config.safety, config.car)
+        self._lidar_mount = Pose2D(config.car.lidar_x, 0.0, 0.0)
+        self._lock = threading.Lock()
+        self._odom: Odometry | None = None
+        self._free: CollisionMap | None = None
+        self.last_waypoint: Waypoint | None = None
+        self.last_plan: PlanResult | None = None
+
+    # -- inputs ---------------------------------------------------------------------------
+    def on_odometry(self, odom: Odometry) -> None:
+        with self._lock:
+            self._odom = odom
+            self.safety.on_odometry(odom)
+
+    def on_scan(self, scan: Scan) -> None:
+        """Fuse a scan at the latest odometry pose (dropped until odometry arrived)."""
+        with self._lock:
+            self.safety.on_scan(scan)
+            odom = self._odom
+            if odom is None or not odom.pose.is_finite():
+                return
+            self.mapper.update(scan, odom.pose.compose(self._lidar_mount))
+
+    @property
+    def odometry(self) -> Odometry | None:
+        return self._odom
+
+    # -- planning -------------------------------------------------------------------------
+    def plan_request(self, t: float) -> PlanRequest | None:
+        with self._lock:
+            odom = self._odom
+            if odom is None or not odom.pose.is_finite():
+                return None
+            free = self.mapper.collision_map()
+            self._free = free
+            waypoint = self.selector.select(odom, free)
+            self.last_waypoint = waypoint
+        return PlanRequest(stamp=t, start=odom.pose, waypoint=waypoint, free=free)
+
+    def run_planner(self, request: PlanRequest) -> PlanResult:
+        return self.planner.plan(request.start, request.waypoint.xy, request.free, request.stamp)
+
+    def on_plan(self, result: PlanResult) -> None:
+        with self._lock:
+            self.last_plan = result
+            self.controller.on_plan(result, self._free)
+
+    def grid_message(self, stamp: float) -> OccupancyGrid:
+        with self._lock:
+            return self.mapper.message(stamp)
+
+    @property
+    def free(self) -> CollisionMap | None:
+        return self._free
+
+    # -- control --------------------------------------------------------------------------
+    def control(self, t: float) -> tuple[DriveCommand, ControllerState]:
+        """One control step: the arm's command, then the safety layer."""
+        with self._lock:
+            odom = self._odom
+            if odom is None:
+                state = ControllerState(stamp=t, arm=self.config.arm, valid_reference=False)
+                return self.safety.filter(DriveCommand(t, 0.0, 0.0), t), state
+            command, state = self.controller.compute(odom, self._free, t)
+            return self.safety.filter(command, t), state
+
