@@ -45,7 +45,7 @@ class Centerline:
     def from_csv(cls, path: str | FsPath, closed: bool | None = None) -> Centerline:
         """Read a f1tenth_racetracks centerline CSV.
 
-        ``closed=None`` infers a loop when the last point lies within twice the median
+        ``closed=None`` infers a loop when the last point lies within 1.5x the median
         point spacing of the first (the racetracks files do not repeat the first point).
         """
         path = FsPath(path)
@@ -65,7 +65,7 @@ class Centerline:
         w_l = data[:, 3] if data.shape[1] > 3 else w_r.copy()
         if closed is None:
             spacing = np.median(np.linalg.norm(np.diff(pts, axis=0), axis=1)) if n > 1 else 0.0
-            closed = bool(n > 2 and np.linalg.norm(pts[-1] - pts[0]) <= 2.0 * spacing)
+            closed = bool(n > 2 and np.linalg.norm(pts[-1] - pts[0]) <= 1.5 * spacing)
         return cls(pts, w_r, w_l, closed)
 
     def to_csv(self, path: str | FsPath) -> None:
