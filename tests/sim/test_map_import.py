@@ -302,3 +302,96 @@ def test_load_track_imports_a_yaml_map_into_the_cache(tmp_path, monkeypatch):
     assert len(track.walls) == import_map(yaml_path, tmp_path / "again.xml").rectangles
     again = load_track(yaml_path, centerline=csv)  # cached: same file, not rewritten
     assert again.xml_path == track.xml_path
+
+
+# -- lidar against the map ------------------------------------------------------------
+def grid_ray_distance(mask: np.ndarray, origin: tuple[float, float], res: float,
+                      p: np.ndarray, direction: np.ndarray, max_range: float) -> float:
+    """Distance from p along a unit direction to the first occupied cell of ``mask``
+    (row 0 = min y), by exact grid traversal (Amanatides-Woo); inf if none within range."""
+    g = (p - np.asarray(origin)) / res
+    cell = np.floor(g).astype(int)
+    step = np.where(direction > 0, 1, -1)
+    with np.errstate(divide="ignore"):
+        t_delta = np.where(direction != 0, res / np.abs(direction), np.inf)
+        next_edge = cell + (step > 0)
+        t_max = np.where(direction != 0, (next_edge - g) * res / direction, np.inf)
+    t = 0.0
+    h, w = mask.shape
+    while t <= max_range:
+        col, row = cell
+        if 0 <= row < h and 0 <= col < w and mask[row, col]:
+            return t
+        axis = int(np.argmin(t_max))
+        t = float(t_max[axis])
+        cell[axis] += step[axis]
+        t_max[axis] += t_delta[axis]
+    return math.inf
+
+
+def lidar_test_map(tmp_path: Path) -> Path:
+    """A room with a pillar, a staircase-diagonal wall and specks, at 0.05 m."""
+    img = room_image(90, 120)
+    for i in range(25):
+        img[60 - i: 62 - i, 70 + i: 72 + i] = BLACK  # 45 deg staircase
+    img[70, 30] = img[15, 100] = BLACK  # single-cell specks
+    return make_map(tmp_path, img, resolution=0.05, origin=(-0.8, -1.3, 0.0))
+
+
+def assert_scan_matches_grid(ranges, angles, laser_xy, laser_yaw, m, max_range) -> None:
+    mask = m.occupied_mask()
+    origin = (m.origin.x, m.origin.y)
+    res = m.resolution
+    occupied_xy = m.to_grid().cell_to_world(np.argwhere(mask))
+    hits = 0
+    for r, a in zip(ranges, angles, strict=True):
+        d = np.array([math.cos(laser_yaw + a), math.sin(laser_yaw + a)])
+        expected = grid_ray_distance(mask, origin, res, np.asarray(laser_xy), d, max_range)
+        if math.isinf(expected):
+            assert math.isinf(r) and r > 0
+            continue
+        hits += 1
+        assert abs(r - expected) <= res, (a, r, expected)  # within one cell
+        end = np.asarray(laser_xy) + r * d
+        assert np.min(np.linalg.norm(occupied_xy - end, axis=1)) <= res * 1.5
+    assert hits > 0.9 * len(ranges)
+
+
+def test_rays_in_an_imported_world_match_the_map_cells(tmp_path):
+    yaml_path = lidar_test_map(tmp_path)
+    m = read_map(yaml_path)
+    report = import_map(yaml_path, tmp_path / "room.xml")
+    model = mujoco.MjModel.from_xml_path(str(report.out_xml))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    n = 812
+    angles = np.linspace(-0.75 * math.pi, 0.75 * math.pi, n)
+    for x, y, yaw in [(1.2, 1.1, 0.3), (3.4, 0.4, 2.0)]:
+        vec = np.column_stack((np.cos(yaw + angles), np.sin(yaw + angles), np.zeros(n))).ravel()
+        geomid = np.zeros(n, dtype=np.int32)
+        dist = np.zeros(n)
+        mujoco.mj_multiRay(model, data, np.array([x, y, 0.12]), vec,
+                           np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8), 1, -1, geomid, dist,
+                           None, n, 25.0)
+        ranges = np.where(dist >= 0, dist, np.inf)
+        assert_scan_matches_grid(ranges, angles, (x, y), yaw, m, 25.0)
+
+
+@pytest.mark.slow
+def test_map_server_map_imports_into_a_world_whose_lidar_matches_the_map(tmp_path):
+    world_mod = pytest.importorskip("sbamp_twin.sim.world")
+    lidar_mod = pytest.importorskip("sbamp_twin.sensors.lidar")
+    from sbamp_twin.messages import Pose2D
+
+    yaml_path = lidar_test_map(tmp_path)
+    m = read_map(yaml_path)
+    report = import_map(yaml_path, tmp_path / "room.xml")
+    world = world_mod.World(report.out_xml, start=Pose2D(0.9, 1.0, 0.4))
+    lidar = lidar_mod.Lidar(world, lidar_mod.LidarConfig(noise_std=0.0),
+                            np.random.default_rng(0))
+    world.step(20)  # let the car settle on its tyres
+    scan = lidar.scan(world.time)
+    laser = world.laser_pose()
+    assert scan.num_beams == 812
+    assert_scan_matches_grid(scan.ranges.astype(np.float64), scan.angles(), laser.xy,
+                             laser.theta, m, scan.range_max)
