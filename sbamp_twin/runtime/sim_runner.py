@@ -22,7 +22,8 @@ from sbamp_twin.runtime.disturbances import (
     resolve_teleport,
     schedule,
 )
-from sbamp_twin.runtime.scheduler import Periodic, latency_ticks
+from sbamp_twin.runtime.driver import StackDriver
+from sbamp_twin.runtime.scheduler import Periodic
 from sbamp_twin.runtime.stack import Stack
 from sbamp_twin.scenario import Scenario, Teleport, apply_overrides
 
@@ -35,7 +36,7 @@ class RunResult:
     out_dir: Path | None
 
 
-def _seeds(seed: int) -> dict[str, int]:
+def named_seeds(seed: int) -> dict[str, int]:
     """Independent, named random streams from the scenario seed."""
     names = ("stack", "lidar", "odometry", "campaign")
     children = np.random.SeedSequence(seed).spawn(len(names))
@@ -67,7 +68,7 @@ class SimRun:
         src = scenario.source or "<scenario>"
         self.config: StackConfig = stack_config_from_scenario(scenario)
         self.track = load_track(scenario.track, centerline=scenario.centerline)
-        seeds = _seeds(scenario.seed)
+        seeds = named_seeds(scenario.seed)
         rates = scenario.rates
         world_cfg = apply_overrides(WorldConfig(physics_dt=rates.physics_dt), scenario.world,
                                     "world", src)
@@ -97,14 +98,12 @@ class SimRun:
     # -- the loop -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         sc, dt = self.scenario, self.dt
-        rates = sc.rates
         odom_clock = Periodic(1.0 / self.odometry.config.rate_hz, dt)
         scan_clock = Periodic(1.0 / self.lidar.config.rate_hz, dt)
-        control_clock = Periodic(1.0 / rates.control_hz, dt)
-        plan_clock = Periodic(rates.planner_period_s, dt)
-        clearance_clock = Periodic(1.0 / rates.clearance_hz, dt)
+        clearance_clock = Periodic(1.0 / sc.rates.clearance_hz, dt)
+        driver = StackDriver(self.stack, sc.rates, sc.latency, self.recorder,
+                             on_plan=self.metrics.on_plan)
         end_tick = round(sc.duration_s / dt)
-        pending_plan: tuple[int, Any, float] | None = None  # (delivery tick, result, latency)
         queue = list(self.schedule)
         in_collision = False
         wall0 = time.perf_counter()
@@ -114,8 +113,7 @@ class SimRun:
             while tick < end_tick:
                 t = tick * dt
                 self.recorder.set_time(t, tick)
-                planning_now = plan_clock.due(tick) and pending_plan is None
-                teleported = self._apply_disturbances(queue, t, planning_now)
+                teleported = self._apply_disturbances(queue, t, driver.plan_starts_at(tick))
                 if odom_clock.due(tick) or teleported:
                     self._sense_odometry(t)
                     odom_clock.advance(tick)
@@ -124,18 +122,10 @@ class SimRun:
                     self.stack.on_scan(scan)
                     self.recorder.log_scan(scan, self.world.laser_pose())
                     scan_clock.advance(tick)
-                if pending_plan is not None and tick >= pending_plan[0]:
-                    _, result, latency = pending_plan
-                    self.stack.on_plan(result)
-                    self.metrics.on_plan(t, result, latency)
-                    self.recorder.log_plan(result)
-                    pending_plan = None
-                if plan_clock.due(tick) and pending_plan is None:
-                    pending_plan = self._start_plan(t, tick)
-                    plan_clock.advance(tick)
-                if control_clock.due(tick):
-                    self._control(t)
-                    control_clock.advance(tick)
+                out = driver.tick(tick)
+                if out is not None:
+                    self.world.apply(out[0])
+                    self.metrics.on_command(self.world.pose(), *out)
                 if clearance_clock.due(tick):
                     clearance = self.world.clearance()
                     self.metrics.on_clearance(clearance)
@@ -144,14 +134,10 @@ class SimRun:
                 if self._reached_end():
                     break
                 # Advance physics to the next event.
-                nxt = [odom_clock.next_tick, scan_clock.next_tick, control_clock.next_tick,
-                       clearance_clock.next_tick, end_tick]
-                if pending_plan is not None:
-                    nxt.append(pending_plan[0])
-                else:
-                    nxt.append(plan_clock.next_tick)
-                if queue:
-                    nxt.append(max(tick + 1, round(queue[0].at / dt)))
+                nxt = [odom_clock.next_tick, scan_clock.next_tick, clearance_clock.next_tick,
+                       driver.next_tick(), end_tick]
+                if queue and round(queue[0].at / dt) > tick:  # else it waits for a plan tick
+                    nxt.append(round(queue[0].at / dt))
                 n = max(1, min(nxt) - tick)
                 self.world.step(n)
                 tick += n
@@ -176,26 +162,6 @@ class SimRun:
         self.trajectory.append((t, pose.x, pose.y, pose.theta, self.world.speed))
         self.recorder.log_odometry(odom)
         self.recorder.log_truth(pose, self.world.speed, self.world.steering_angle)
-
-    def _start_plan(self, t: float, tick: int) -> tuple[int, Any, float] | None:
-        request = self.stack.plan_request(t)
-        if request is None:
-            return None
-        self.recorder.log_waypoint(request.waypoint)
-        self.recorder.log_grid(self.stack.grid_message(t))
-        result = self.stack.run_planner(request)
-        lat = self.scenario.latency
-        if lat.mode == "model":
-            latency = lat.fixed_s + result.iterations * lat.per_iteration_s
-        else:
-            latency = result.compute_time_s
-        return tick + latency_ticks(latency, self.dt), result, latency
-
-    def _control(self, t: float) -> None:
-        command, state = self.stack.control(t)
-        self.world.apply(command)
-        self.metrics.on_command(self.world.pose(), command, state)
-        self.recorder.log_command(command, state)
 
     def _apply_disturbances(self, queue: list[Scheduled], t: float, planning_now: bool) -> bool:
         """Apply what is due; returns True if the car was teleported (odometry must update)."""

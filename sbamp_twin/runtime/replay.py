@@ -1,0 +1,122 @@
+"""Log replay: feed a ROS 2 MCAP's /scan and odometry through the stack, offline.
+
+Messages are replayed in recorded time order on the same tick grid and through the same
+``StackDriver`` as the simulator, so an MCAP that sbamp-twin recorded (with
+``record.every_n: 1``) reproduces that run's drive commands; a car log shows what the
+stack would have commanded. Writes ``commands.csv`` (t, speed, steering_angle, valid) and
+``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.hardware.convert import odometry_from_ros, scan_from_ros, stamp_to_time
+from sbamp_twin.recording.base import NullRecorder
+from sbamp_twin.runtime.config import stack_config_from_scenario
+from sbamp_twin.runtime.driver import StackDriver
+from sbamp_twin.runtime.sim_runner import named_seeds
+from sbamp_twin.runtime.stack import Stack
+from sbamp_twin.scenario import Scenario
+
+SCAN_TOPIC = "/scan"
+ODOM_TOPICS = ("/odom", "/pf/pose/odom", "/ego_racecar/odom")
+
+
+def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
+                    odom_topic: str | None = None) -> list[tuple[float, int, Any]]:
+    """(stamp, order, message) for every scan (order 1) and odometry (order 0) message,
+    sorted by header stamp, odometry first within a stamp (as the simulator feeds them)."""
+    from rosbags.highlevel import AnyReader
+
+    from sbamp_twin.hardware.convert import ros2_typestore
+
+    if not log.is_file():
+        raise UserInputError(f"log not found: {log}")
+    events: list[tuple[float, int, Any]] = []
+    try:
+        with AnyReader([log], default_typestore=ros2_typestore()) as reader:
+            topics = {c.topic for c in reader.connections}
+            odom = odom_topic or next((t for t in ODOM_TOPICS if t in topics), None)
+            if scan_topic not in topics or odom is None:
+                raise UserInputError(
+                    f"{log}: needs {scan_topic} and an odometry topic "
+                    f"({', '.join(ODOM_TOPICS)}); it has {', '.join(sorted(topics)) or 'none'}")
+            conns = [c for c in reader.connections if c.topic in (scan_topic, odom)]
+            for conn, _, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == scan_topic:
+                    events.append((_stamp(msg), 1, scan_from_ros(msg)))
+                else:
+                    events.append((_stamp(msg), 0, odometry_from_ros(msg)))
+    except UserInputError:
+        raise
+    except Exception as exc:  # rosbags raises several types for unreadable files
+        raise UserInputError(f"{log}: cannot read as a ROS 2 MCAP log ({exc})") from None
+    events.sort(key=lambda e: (e[0], e[1]))
+    return events
+
+
+def _stamp(msg: Any) -> float:
+    return stamp_to_time(msg.header.stamp.sec, msg.header.stamp.nanosec)
+
+
+def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
+               odom_topic: str | None = None) -> dict[str, Any]:
+    from sbamp_twin.sim.tracks import load_track
+
+    events = read_sensor_log(log, odom_topic=odom_topic)
+    if not events:
+        raise UserInputError(f"{log}: no /scan or odometry messages")
+    track = load_track(scenario.track, centerline=scenario.centerline)
+    stack = Stack(stack_config_from_scenario(scenario), track.centerline,
+                  bounds=track.bounds, seed=named_seeds(scenario.seed)["stack"])
+    dt = scenario.rates.physics_dt
+    driver = StackDriver(stack, scenario.rates, scenario.latency, NullRecorder())
+    t0_tick = round(events[0][0] / dt)
+    # The driver's clocks start at the log's first tick, as the sim's start at 0.
+    driver.control_clock.offset_ticks = t0_tick
+    driver.plan_clock.offset_ticks = t0_tick
+    rows: list[tuple[float, float, float, int]] = []
+    i, n = 0, len(events)
+    tick = t0_tick
+    end_tick = round(events[-1][0] / dt)
+    while tick <= end_tick:
+        # Every message stamped in this tick, re-stamped on the tick grid.
+        while i < n and round(events[i][0] / dt) <= tick:
+            _, order, msg = events[i]
+            msg = dataclasses.replace(msg, stamp=tick * dt)
+            (stack.on_odometry if order == 0 else stack.on_scan)(msg)
+            i += 1
+        out = driver.tick(tick)
+        if out is not None:
+            cmd, state = out
+            rows.append((tick * dt, cmd.speed, cmd.steering_angle, int(state.valid_reference)))
+        nxt = driver.next_tick()
+        if i < n:
+            nxt = min(nxt, round(events[i][0] / dt))
+        tick = max(tick + 1, nxt)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
+    np.savetxt(out_dir / "commands.csv", table, delimiter=",", fmt=["%.6f", "%.9g", "%.9g", "%d"],
+               header="t,speed,steering_angle,valid_reference", comments="")
+    duration = (end_tick - t0_tick) * dt
+    metrics = {
+        "log": str(log),
+        "scenario": scenario.name,
+        "arm": scenario.arm,
+        "messages": n,
+        "commands": len(rows),
+        "duration_s": round(duration, 6),
+        "valid_command_rate_hz": round(float(table[:, 3].sum()) / max(duration, 1e-9), 6),
+        "safety_interventions": dict(sorted(stack.safety.interventions.items())),
+    }
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    return metrics
+
