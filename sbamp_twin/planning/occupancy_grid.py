@@ -1,0 +1,217 @@
+"""Log-odds occupancy grid fused from lidar scans (the paper's ``occupancy_grid_node``).
+
+Each scan is traced from the laser pose: the cells along every beam become more likely free,
+the end cell of a beam with a return more likely occupied. Log-odds are clamped so that a
+removed obstacle clears after a few scans (4 with the defaults) and a new one appears after
+one. The inflated view used for collision checks is kept up to date incrementally: whenever a
+cell flips between occupied and free, a disk of the inflation radius is added to or removed
+from a per-cell count, so ``collision_map()`` is a copy, not a distance transform.
+
+The grid covers fixed ``bounds`` (the track's extent), the extent of a ``prior`` map, or, when
+neither is known, a square rolling window re-centred on the car when it nears an edge.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
+from sbamp_twin.planning.collision_map import CollisionMap, inflate
+from sbamp_twin.planning.raycast import disk_offsets, fuse_scan
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """Parameters of the occupancy grid and of its inflated view."""
+
+    resolution: float = 0.05  # m per cell
+    car_half_width: float = 0.155  # m, F1TENTH.half_width
+    inflation_margin: float = 0.10  # m of extra safety added to the half width
+    rolling_window_m: float = 20.0  # m, side of the square window when no extent is known
+    l_hit: float = 1.5  # log-odds added to a beam's end cell (one hit marks it occupied)
+    l_miss: float = -0.45  # log-odds added to each cell a beam passes through
+    l_min: float = -1.0  # clamp: a free cell becomes occupied again after one hit
+    l_max: float = 2.0  # clamp: an occupied cell clears after 4 scans of misses
+    l_occupied: float = 0.4  # log-odds above which a cell counts as occupied
+    prior_occupied_logodds: float = 2.0  # log-odds of a prior map's occupied cells
+    prior_free_logodds: float = -0.45  # log-odds of a prior map's free cells
+    max_carve_range_m: float = 10.0  # beams with no return clear free space this far at most
+    carve_no_return: bool = True  # let +inf beams (no return within range_max) clear cells
+    unknown_is_free: bool = True  # the planner is optimistic about cells never seen
+    occupied_percent: int = 65  # an OccupancyGrid cell >= this is occupied (map_server 0.65)
+
+    @property
+    def inflation_radius(self) -> float:
+        """Radius (m) by which occupied cells are grown for point collision checks."""
+        return self.car_half_width + self.inflation_margin
+
+
+class OccupancyGridMapper:
+    """Fuses scans into a map-frame grid and hands out inflated collision snapshots."""
+
+    def __init__(
+        self, config: GridConfig = GridConfig(), *,
+        bounds: tuple[float, float, float, float] | None = None,
+        prior: OccupancyGrid | None = None,
+    ) -> None:
+        if not config.resolution > 0:
+            raise UserInputError(f"GridConfig.resolution must be positive, got {config.resolution}")
+        self.config = config
+        self._disk = disk_offsets(config.inflation_radius, config.resolution)
+        self._rolling = bounds is None and prior is None
+        self._origin = (0.0, 0.0)
+        self._alloc(0, 0)
+        self._snapshot: CollisionMap | None = None
+        if bounds is not None:
+            xmin, ymin, xmax, ymax = (float(v) for v in bounds)
+            if not (all(math.isfinite(v) for v in bounds) and xmax > xmin and ymax > ymin):
+                raise UserInputError(f"grid bounds must be finite (xmin, ymin, xmax, ymax) with "
+                                     f"max > min, got {bounds}")
+            w = math.ceil((xmax - xmin) / config.resolution)
+            h = math.ceil((ymax - ymin) / config.resolution)
+            self._origin = (xmin, ymin)
+            self._alloc(h, w)
+        elif prior is not None:
+            self._origin = (prior.origin.x, prior.origin.y)
+            self._alloc(prior.height, prior.width)
+        if prior is not None:
+            self._load_prior(prior)
+
+    # -- state ----------------------------------------------------------------------------
+    def _alloc(self, h: int, w: int) -> None:
+        self._logodds = np.zeros((h, w), dtype=np.float32)
+        self._known = np.zeros((h, w), dtype=np.bool_)
+        self._occ = np.zeros((h, w), dtype=np.uint8)
+        self._infl = np.zeros((h, w), dtype=np.int32)
+        self._mark = np.zeros((h, w), dtype=np.uint8)
+
+    def _recount_inflation(self) -> None:
+        dr, dc = self._disk
+        k = int(max(np.abs(dr).max(), np.abs(dc).max()))
+        kernel = np.zeros((2 * k + 1, 2 * k + 1), dtype=np.int32)
+        kernel[dr + k, dc + k] = 1
+        from scipy.ndimage import convolve
+
+        self._infl = convolve(self._occ.astype(np.int32), kernel, mode="constant", cval=0)
+
+    def _load_prior(self, prior: OccupancyGrid) -> None:
+        cfg = self.config
+        if abs(prior.resolution - cfg.resolution) > 1e-9:
+            raise UserInputError(f"prior map resolution {prior.resolution} m differs from "
+                                 f"GridConfig.resolution {cfg.resolution} m; resample the map or "
+                                 f"set GridConfig(resolution={prior.resolution})")
+        h, w = self._logodds.shape
+        # Offset of the prior's cell (0, 0) in this grid, in whole cells.
+        dc = round((prior.origin.x - self._origin[0]) / cfg.resolution)
+        dr = round((prior.origin.y - self._origin[1]) / cfg.resolution)
+        r0, r1 = max(dr, 0), min(dr + prior.height, h)
+        c0, c1 = max(dc, 0), min(dc + prior.width, w)
+        if r0 >= r1 or c0 >= c1:
+            return
+        src = np.asarray(prior.data)[r0 - dr : r1 - dr, c0 - dc : c1 - dc]
+        occ = src >= cfg.occupied_percent
+        free = (src >= 0) & ~occ
+        lo = self._logodds[r0:r1, c0:c1]
+        lo[occ] = cfg.prior_occupied_logodds
+        lo[free] = cfg.prior_free_logodds
+        self._known[r0:r1, c0:c1] |= src >= 0
+        self._occ[:] = (self._logodds > cfg.l_occupied).astype(np.uint8)
+        self._recount_inflation()
+
+    def _ensure_window(self, lx: float, ly: float) -> None:
+        """Rolling mode: (re)place the window so the laser sits away from its edges."""
+        cfg = self.config
+        n = max(round(cfg.rolling_window_m / cfg.resolution), 8)
+        h, w = self._logodds.shape
+        if h:
+            ox, oy = self._origin
+            margin = 0.25 * n * cfg.resolution
+            inside = (ox + margin <= lx < ox + w * cfg.resolution - margin
+                      and oy + margin <= ly < oy + h * cfg.resolution - margin)
+            if inside:
+                return
+        new_ox = math.floor(lx / cfg.resolution - n / 2) * cfg.resolution
+        new_oy = math.floor(ly / cfg.resolution - n / 2) * cfg.resolution
+        old = (self._logodds, self._known, self._origin)
+        self._alloc(n, n)
+        if h:
+            dc = round((old[2][0] - new_ox) / cfg.resolution)
+            dr = round((old[2][1] - new_oy) / cfg.resolution)
+            r0, r1 = max(dr, 0), min(dr + h, n)
+            c0, c1 = max(dc, 0), min(dc + w, n)
+            if r0 < r1 and c0 < c1:
+                self._logodds[r0:r1, c0:c1] = old[0][r0 - dr : r1 - dr, c0 - dc : c1 - dc]
+                self._known[r0:r1, c0:c1] = old[1][r0 - dr : r1 - dr, c0 - dc : c1 - dc]
+        self._origin = (new_ox, new_oy)
+        self._occ[:] = (self._logodds > cfg.l_occupied).astype(np.uint8)
+        self._recount_inflation()
+
+    # -- public API ---------------------------------------------------------------------
+    @property
+    def origin(self) -> Pose2D:
+        return Pose2D(self._origin[0], self._origin[1], 0.0)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self._logodds.shape  # type: ignore[return-value]
+
+    def update(self, scan: Scan, laser_pose: Pose2D) -> int:
+        """Fuse one scan taken at ``laser_pose`` (the laser frame in ``map``).
+
+        Returns the number of cells updated. An empty scan, a non-finite pose or beams that
+        miss the map entirely leave the grid unchanged; NaN and -inf ranges are ignored.
+        """
+        if not laser_pose.is_finite() or scan.num_beams == 0:
+            return 0
+        cfg = self.config
+        if self._rolling:
+            self._ensure_window(laser_pose.x, laser_pose.y)
+        r = np.asarray(scan.ranges, dtype=np.float64)
+        hit = scan.valid_mask()
+        use = hit.copy()
+        if cfg.carve_no_return:
+            use |= np.isposinf(r)
+        if not use.any():
+            return 0
+        carve = min(scan.range_max, cfg.max_carve_range_m)
+        # Hits farther than the carve range are still fused: they are real walls.
+        dist = np.where(hit, r, carve)[use]
+        ang = scan.angles()[use] + laser_pose.theta
+        ex = laser_pose.x + dist * np.cos(ang)
+        ey = laser_pose.y + dist * np.sin(ang)
+        n = fuse_scan(self._logodds, self._known, self._occ, self._infl, self._mark,
+                      self._origin[0], self._origin[1], cfg.resolution,
+                      laser_pose.x, laser_pose.y, ex, ey, hit[use],
+                      cfg.l_hit, cfg.l_miss, cfg.l_min, cfg.l_max, cfg.l_occupied,
+                      self._disk[0], self._disk[1])
+        if n:
+            self._snapshot = None
+        return int(n)
+
+    def message(self, stamp: float) -> OccupancyGrid:
+        """The grid as a ROS-style message: -1 unknown, else occupancy probability 0..100."""
+        p = 1.0 - 1.0 / (1.0 + np.exp(self._logodds.astype(np.float64)))
+        data = np.rint(100.0 * p).astype(np.int8)
+        data[~self._known] = -1
+        return OccupancyGrid(stamp, self.config.resolution, self.origin, data)
+
+    def occupied(self) -> np.ndarray:
+        """(H, W) bool copy of the cells currently considered occupied (not inflated)."""
+        return self._occ.astype(bool)
+
+    def collision_map(self) -> CollisionMap:
+        """An immutable snapshot of the inflated view (cached until the next change)."""
+        if self._snapshot is None:
+            blocked = self._infl > 0
+            if not self.config.unknown_is_free:
+                blocked |= ~self._known
+            self._snapshot = CollisionMap(blocked, self._occ.astype(bool),
+                                          self.config.resolution, self.origin)
+        return self._snapshot
+
+
+__all__ = ["CollisionMap", "GridConfig", "OccupancyGridMapper", "inflate"]

@@ -1,0 +1,494 @@
+"""Anytime RRT* on the inflated occupancy grid (the paper's ``rrt_node``).
+
+RRT* after Karaman and Frazzoli (2011): uniform samples over the free cells (goal-biased, and
+drawn from the informed ellipse once a solution exists), a steering step, exact whole-edge
+collision checks on the grid, choose-best-parent and rewiring within
+r(n) = min(gamma sqrt(log n / n), eta), with every cost change propagated to the subtree.
+
+The tree survives between cycles: it is re-rooted at the car (edges are undirected, so the
+parent pointers from the node nearest the car up to the old root are reversed), edges that the
+new grid blocks are pruned with their subtrees, and the returned path is shortcut *inside* the
+tree (the shortcut is a rewire), so for a fixed grid, start and goal the best cost never rises.
+
+The hot loop is compiled with numba; the uniforms it consumes are drawn beforehand from the
+caller's ``np.random.Generator`` in blocks, so a run with an iteration budget is reproducible
+bit for bit, and splitting a budget over several cycles draws the same stream.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import FloatArray, Path, PlanResult, Pose2D
+from sbamp_twin.planning.collision_map import CollisionMap
+from sbamp_twin.planning.raycast import segment_clear
+
+
+@dataclass(frozen=True)
+class RRTStarConfig:
+    """Parameters of the anytime RRT*."""
+
+    step_size: float = 0.5  # m, longest edge grown towards a sample
+    goal_bias: float = 0.1  # probability of sampling the goal itself
+    gamma: float | None = None  # rewiring constant; None: 1.1 x the RRT* bound for the free area
+    eta: float = 1.5  # m, largest rewiring radius
+    max_iterations: int | None = 300  # samples per plan() call; None: time budget only
+    time_budget_s: float | None = None  # wall-clock budget per call; None: iterations only
+    goal_tolerance: float = 0.15  # m, a node this close to the goal (and seeing it) reaches it
+    reuse_tree: bool = True  # keep, re-root and prune the tree between calls
+    shortcut: bool = True  # greedy shortcutting of the best path, applied as tree rewires
+    informed: bool = True  # after a solution, sample the ellipse that can still improve it
+    max_nodes: int = 4000  # tree capacity; when full, nodes that cannot improve are pruned
+    escape_radius: float = 0.5  # m, search radius for a free cell when the start is blocked
+    chunk_iterations: int = 64  # iterations between time-budget checks (and RNG draws)
+    report_tree_edges: bool = True  # fill PlanResult.tree_edges (visualisation only)
+
+
+# -- compiled tree kernels ------------------------------------------------------------------
+@nb.njit(cache=True)
+def _unlink(child, sib, parent, j):
+    p = parent[j]
+    if p < 0:
+        return
+    if child[p] == j:
+        child[p] = sib[j]
+    else:
+        k = child[p]
+        while sib[k] != j:
+            k = sib[k]
+        sib[k] = sib[j]
+    sib[j] = -1
+
+
+@nb.njit(cache=True)
+def _link(child, sib, parent, j, p):
+    parent[j] = p
+    sib[j] = child[p]
+    child[p] = j
+
+
+@nb.njit(cache=True)
+def _shift_subtree(child, sib, cost, j, delta, stack):
+    """Add ``delta`` to the cost of node j and all of its descendants."""
+    top = 0
+    stack[0] = j
+    top = 1
+    while top > 0:
+        top -= 1
+        k = stack[top]
+        cost[k] += delta
+        c = child[k]
+        while c >= 0:
+            stack[top] = c
+            top += 1
+            c = sib[c]
+
+
+@nb.njit(cache=True)
+def _reparent(child, sib, parent, cost, xy, j, p, stack):
+    new_cost = cost[p] + math.hypot(xy[j, 0] - xy[p, 0], xy[j, 1] - xy[p, 1])
+    _unlink(child, sib, parent, j)
+    _link(child, sib, parent, j, p)
+    _shift_subtree(child, sib, cost, j, new_cost - cost[j], stack)
+
+
+@nb.njit(cache=True)
+def _rebuild(parent, n, root, child, sib, cost, xy, stack):
+    """Rebuild child lists from ``parent`` and recompute every cost from the root."""
+    for i in range(n):
+        child[i] = -1
+        sib[i] = -1
+    for i in range(n):
+        if parent[i] >= 0:
+            _link(child, sib, parent, i, parent[i])
+    cost[root] = 0.0
+    top = 1
+    stack[0] = root
+    while top > 0:
+        top -= 1
+        k = stack[top]
+        c = child[k]
+        while c >= 0:
+            cost[c] = cost[k] + math.hypot(xy[c, 0] - xy[k, 0], xy[c, 1] - xy[k, 1])
+            stack[top] = c
+            top += 1
+            c = sib[c]
+
+
+@nb.njit(cache=True)
+def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, res, free_cells,
+          goal, goal_tol, step, gamma, eta, goal_bias, informed, best, best_cost, stack, near,
+          near_d):
+    """Run RRT* iterations on the uniforms ``U`` (K, 4). Returns (n, iterations, best, cost)."""
+    cap = xy.shape[0]
+    h, w = blocked.shape
+    nf = free_cells.shape[0]
+    gx, gy = goal[0], goal[1]
+    it = 0
+    for it in range(U.shape[0]):
+        if n >= cap:
+            return n, it, best, best_cost
+        u0, u1, u2, u3 = U[it, 0], U[it, 1], U[it, 2], U[it, 3]
+        if u0 < goal_bias:
+            sx, sy = gx, gy
+        elif informed and best >= 0:
+            rx, ry = xy[root, 0], xy[root, 1]
+            c_min = math.hypot(gx - rx, gy - ry)
+            a = 0.5 * (best_cost + goal_tol)
+            b = math.sqrt(max(a * a - 0.25 * c_min * c_min, 0.0))
+            rho = math.sqrt(u1)
+            phi = 2.0 * math.pi * u2
+            ex, ey = a * rho * math.cos(phi), b * rho * math.sin(phi)
+            ct = (gx - rx) / c_min if c_min > 0 else 1.0
+            st = (gy - ry) / c_min if c_min > 0 else 0.0
+            sx = 0.5 * (rx + gx) + ct * ex - st * ey
+            sy = 0.5 * (ry + gy) + st * ex + ct * ey
+        else:
+            if nf == 0:
+                continue
+            idx = free_cells[min(int(u1 * nf), nf - 1)]
+            sx = ox + (idx % w + u2) * res
+            sy = oy + (idx // w + u3) * res
+        # Nearest node (brute force: a few thousand nodes cost microseconds compiled).
+        i_near = 0
+        d_best = math.inf
+        for i in range(n):
+            d = (xy[i, 0] - sx) ** 2 + (xy[i, 1] - sy) ** 2
+            if d < d_best:
+                d_best = d
+                i_near = i
+        d_best = math.sqrt(d_best)
+        if d_best < 1e-9:
+            continue
+        t = min(1.0, step / d_best)
+        px = xy[i_near, 0] + t * (sx - xy[i_near, 0])
+        py = xy[i_near, 1] + t * (sy - xy[i_near, 1])
+        c, r = math.floor((px - ox) / res), math.floor((py - oy) / res)
+        if c < 0 or r < 0 or c >= w or r >= h or blocked[r, c] != 0:
+            continue
+        radius = min(gamma * math.sqrt(math.log(n + 1.0) / (n + 1.0)), eta)
+        m = 0
+        for i in range(n):
+            d = math.hypot(xy[i, 0] - px, xy[i, 1] - py)
+            if d <= radius or i == i_near:
+                near[m] = i
+                near_d[m] = d
+                m += 1
+        # Choose the best parent: try candidates in order of cost through them.
+        through = np.empty(m)
+        for k in range(m):
+            through[k] = cost[near[k]] + near_d[k]
+        order = np.argsort(through)
+        p_best = -1
+        for k in order:
+            j = near[k]
+            if segment_clear(blocked, ox, oy, res, xy[j, 0], xy[j, 1], px, py):
+                p_best = k
+                break
+        if p_best < 0:
+            continue
+        new = n
+        n += 1
+        xy[new, 0] = px
+        xy[new, 1] = py
+        child[new] = -1
+        sib[new] = -1
+        _link(child, sib, parent, new, near[p_best])
+        cost[new] = through[p_best]
+        is_goal[new] = False
+        # Rewire: route neighbours through the new node where that is shorter.
+        for k in range(m):
+            j = near[k]
+            if k == p_best or j == root:
+                continue
+            c_via = cost[new] + near_d[k]
+            if c_via < cost[j] - 1e-12 and segment_clear(
+                blocked, ox, oy, res, px, py, xy[j, 0], xy[j, 1]
+            ):
+                _unlink(child, sib, parent, j)
+                _link(child, sib, parent, j, new)
+                _shift_subtree(child, sib, cost, j, c_via - cost[j], stack)
+        d_goal = math.hypot(px - gx, py - gy)
+        if d_goal <= goal_tol and segment_clear(blocked, ox, oy, res, px, py, gx, gy):
+            is_goal[new] = True
+        # Rewiring may have lowered any goal node's cost (costs never rise while growing).
+        for i in range(n):
+            if is_goal[i]:
+                cg = cost[i] + math.hypot(xy[i, 0] - gx, xy[i, 1] - gy)
+                if cg < best_cost:
+                    best_cost = cg
+                    best = i
+    return n, U.shape[0], best, best_cost
+
+
+@nb.njit(cache=True)
+def _reachable(child, sib, root, keep, out, stack):
+    """Mark in ``out`` the nodes reachable from the root through kept nodes only."""
+    out[:] = False
+    if not keep[root]:
+        return
+    stack[0] = root
+    top = 1
+    while top > 0:
+        top -= 1
+        k = stack[top]
+        out[k] = True
+        c = child[k]
+        while c >= 0:
+            if keep[c]:
+                stack[top] = c
+                top += 1
+            c = sib[c]
+
+
+# -- the planner ------------------------------------------------------------------------------
+class RRTStar:
+    """Anytime RRT* with tree reuse. One instance per car; call ``plan`` once per cycle.
+
+    Status of the returned ``PlanResult``: "solved"; "no_path" (nothing reached the goal
+    within the budget, or it is walled in); "goal_off_map"; "start_off_map";
+    "goal_in_collision" (no free cell within ``goal_tolerance`` of the goal); and
+    "start_in_collision": the car is inside the inflated obstacles, so the tree is grown
+    from the nearest free cell within ``escape_radius`` and, if a path is found, it is
+    returned with that escape point as its second waypoint (path is None if no free cell is
+    that close). The path always starts at the car's position.
+    """
+
+    def __init__(self, config: RRTStarConfig = RRTStarConfig(), *,
+                 rng: np.random.Generator) -> None:
+        c = config
+        if c.max_iterations is None and c.time_budget_s is None:
+            raise UserInputError("RRTStarConfig needs max_iterations or time_budget_s (or both)")
+        if not (c.step_size > 0 and c.eta > 0 and 0 <= c.goal_bias < 1 and c.max_nodes >= 2
+                and c.goal_tolerance >= 0 and c.chunk_iterations >= 1):
+            raise UserInputError(f"RRTStarConfig out of range: {c}; need step_size > 0, eta > 0, "
+                                 "0 <= goal_bias < 1, max_nodes >= 2, goal_tolerance >= 0")
+        if not isinstance(rng, np.random.Generator):
+            raise UserInputError("RRTStar needs an explicit np.random.Generator as rng")
+        self.config = config
+        self._rng = rng
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the tree (the next ``plan`` starts from scratch)."""
+        cap = self.config.max_nodes
+        self._xy = np.zeros((cap, 2))
+        self._parent = np.full(cap, -1, dtype=np.int64)
+        self._cost = np.zeros(cap)
+        self._child = np.full(cap, -1, dtype=np.int64)
+        self._sib = np.full(cap, -1, dtype=np.int64)
+        self._is_goal = np.zeros(cap, dtype=np.bool_)
+        self._stack = np.empty(cap + 1, dtype=np.int64)
+        self._near = np.empty(cap, dtype=np.int64)
+        self._near_d = np.empty(cap)
+        self._n = 0
+        self._root = -1
+        self._map: CollisionMap | None = None
+        self._goal = np.full(2, np.nan)
+        self._best = -1
+        self._best_cost = math.inf
+
+    @property
+    def tree_size(self) -> int:
+        return self._n
+
+    # -- tree maintenance -------------------------------------------------------------------
+    def _init_tree(self, root_xy: FloatArray) -> None:
+        self.reset()
+        self._xy[0] = root_xy
+        self._n, self._root = 1, 0
+
+    def _keep_only(self, keep: np.ndarray) -> None:
+        """Drop every node not kept, with its subtree, and compact the arrays."""
+        reach = np.zeros(self.config.max_nodes, dtype=np.bool_)
+        full_keep = np.zeros(self.config.max_nodes, dtype=np.bool_)
+        full_keep[: self._n] = keep
+        _reachable(self._child, self._sib, self._root, full_keep, reach, self._stack)
+        idx = np.flatnonzero(reach[: self._n])
+        if idx.size == self._n:
+            return
+        remap = np.full(self._n + 1, -1, dtype=np.int64)  # remap[-1] stays -1 for the root
+        remap[idx] = np.arange(idx.size)
+        m = idx.size
+        self._xy[:m] = self._xy[idx]
+        self._parent[:m] = remap[self._parent[idx]]
+        self._is_goal[:m] = self._is_goal[idx]
+        self._root = int(remap[self._root])
+        self._best = int(remap[self._best]) if self._best >= 0 else -1
+        self._n = m
+        _rebuild(self._parent, m, self._root, self._child, self._sib, self._cost, self._xy,
+                 self._stack)
+
+    def _reroot(self, root_xy: FloatArray, free: CollisionMap) -> bool:
+        """Make ``root_xy`` the root; False if it cannot be connected to the tree."""
+        n = self._n
+        if np.linalg.norm(self._xy[self._root] - root_xy) < 1e-9:
+            return True
+        if n >= self.config.max_nodes:
+            return False
+        i = int(np.argmin(np.linalg.norm(self._xy[:n] - root_xy, axis=1)))
+        if not free.segment_free(root_xy, self._xy[i]):
+            return False
+        self._xy[n] = root_xy
+        prev, cur = n, i
+        while cur >= 0:  # reverse the parent pointers from i up to the old root
+            nxt = int(self._parent[cur])
+            self._parent[cur] = prev
+            prev, cur = cur, nxt
+        self._parent[n] = -1
+        self._root, self._n = n, n + 1
+        _rebuild(self._parent, self._n, n, self._child, self._sib, self._cost, self._xy,
+                 self._stack)
+        # Rewire the neighbourhood of the new root: the old tree was shortest from elsewhere.
+        d = np.linalg.norm(self._xy[: self._n] - root_xy, axis=1)
+        cand = np.flatnonzero((d <= self.config.eta) & (d > 0))
+        if cand.size:
+            ok = free.segments_free(np.repeat(root_xy[None], cand.size, 0), self._xy[cand])
+            for j in cand[ok]:
+                if d[j] < self._cost[j] - 1e-12:
+                    _reparent(self._child, self._sib, self._parent, self._cost, self._xy,
+                              int(j), self._root, self._stack)
+        return True
+
+    def _refresh_goal(self, goal: FloatArray, free: CollisionMap) -> None:
+        n = self._n
+        d = np.linalg.norm(self._xy[:n] - goal, axis=1)
+        near = d <= self.config.goal_tolerance
+        if near.any():
+            idx = np.flatnonzero(near)
+            near[idx] = free.segments_free(self._xy[idx], np.repeat(goal[None], idx.size, 0))
+        self._is_goal[:n] = near
+        total = np.where(near, self._cost[:n] + d, np.inf)
+        self._best = int(np.argmin(total)) if near.any() else -1
+        self._best_cost = float(total[self._best]) if near.any() else math.inf
+        self._goal = goal.copy()
+
+    def _prepare(self, root_xy: FloatArray, goal: FloatArray, free: CollisionMap) -> None:
+        if not self.config.reuse_tree or self._n == 0:
+            self._init_tree(root_xy)
+        else:
+            if free is not self._map:
+                n = self._n
+                kids = np.flatnonzero(self._parent[:n] >= 0)
+                keep = np.ones(n, dtype=np.bool_)
+                keep[kids] = free.segments_free(self._xy[self._parent[kids]], self._xy[kids])
+                keep &= free.points_free(self._xy[:n])
+                self._keep_only(keep)
+            if self._n == 0 or not self._reroot(root_xy, free):
+                self._init_tree(root_xy)
+        self._map = free
+        self._refresh_goal(goal, free)
+
+    def _bound_tree(self) -> bool:
+        """When full, drop nodes that cannot lead to a better path. False if none could go."""
+        if self._best < 0:
+            return False
+        n = self._n
+        f = self._cost[:n] + np.linalg.norm(self._xy[:n] - self._goal, axis=1)
+        keep = f <= self._best_cost + 1e-9
+        if keep.all():
+            return False
+        self._keep_only(keep)
+        self._refresh_goal(self._goal, self._map)  # type: ignore[arg-type]
+        return True
+
+    def _shortcut(self, free: CollisionMap) -> None:
+        """Greedy shortcut of the best path, applied as rewires so the tree keeps it."""
+        chain = self._chain()
+        i = 0
+        while i < len(chain) - 2:
+            rest = np.asarray(chain[i + 2 :])
+            ok = free.segments_free(np.repeat(self._xy[chain[i]][None], rest.size, 0),
+                                    self._xy[rest])
+            if not ok.any():
+                i += 1
+                continue
+            j = i + 2 + int(np.flatnonzero(ok)[-1])
+            _reparent(self._child, self._sib, self._parent, self._cost, self._xy,
+                      chain[j], chain[i], self._stack)
+            i = j
+        g = self._best
+        self._best_cost = float(self._cost[g] + np.linalg.norm(self._xy[g] - self._goal))
+
+    def _chain(self) -> list[int]:
+        out = [self._best]
+        while self._parent[out[-1]] >= 0:
+            out.append(int(self._parent[out[-1]]))
+        return out[::-1]
+
+    # -- one planning cycle -------------------------------------------------------------------
+    def _run(self, free: CollisionMap, t0: float) -> int:
+        cfg = self.config
+        area = free.free_cells().size * free.resolution**2
+        gamma = cfg.gamma if cfg.gamma is not None else 1.1 * 2.0 * math.sqrt(1.5 * area / math.pi)
+        done = 0
+        while True:
+            k = cfg.chunk_iterations
+            if cfg.max_iterations is not None:
+                k = min(k, cfg.max_iterations - done)
+            if k <= 0:
+                break
+            if cfg.time_budget_s is not None and time.perf_counter() - t0 >= cfg.time_budget_s:
+                break
+            u = self._rng.random((k, 4))
+            self._n, it, self._best, self._best_cost = _grow(
+                self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal,
+                self._n, self._root, u, free.blocked, free.origin.x, free.origin.y,
+                free.resolution, free.free_cells(), self._goal, cfg.goal_tolerance,
+                cfg.step_size, gamma, cfg.eta, cfg.goal_bias, cfg.informed, self._best,
+                self._best_cost, self._stack, self._near, self._near_d)
+            done += it
+            if it < k and not self._bound_tree():
+                break  # the tree is full and nothing can be pruned
+        return done
+
+    def plan(self, start: Pose2D, goal: FloatArray, free: CollisionMap,
+             stamp: float) -> PlanResult:
+        """Grow the tree for one cycle's budget and return the best path from ``start``."""
+        t0 = time.perf_counter()
+        g = np.asarray(goal, dtype=np.float64).reshape(-1)
+        goal_out = g[:2].copy() if g.size >= 2 else np.full(2, np.nan)
+
+        def result(status: str, path: Path | None = None, iterations: int = 0) -> PlanResult:
+            edges = np.zeros((0, 2, 2))
+            if self.config.report_tree_edges and self._n > 1 and status != "start_off_map":
+                kids = np.flatnonzero(self._parent[: self._n] >= 0)
+                edges = np.stack((self._xy[self._parent[kids]], self._xy[kids]), axis=1)
+            return PlanResult(stamp, status, path, goal_out, iterations, self._n,
+                              time.perf_counter() - t0,
+                              path.length() if path is not None else math.inf, edges)
+
+        if g.size != 2 or not free.contains(g)[0]:
+            return result("goal_off_map")
+        if not start.is_finite() or not free.contains(start.xy)[0]:
+            return result("start_off_map")
+        status, root_xy = "solved", start.xy
+        if not free.points_free(root_xy)[0]:
+            status = "start_in_collision"
+            esc = free.nearest_free(root_xy, self.config.escape_radius)
+            if esc is None:
+                return result(status)
+            root_xy = esc
+        if not free.points_free(g)[0]:
+            moved = free.nearest_free(g, self.config.goal_tolerance)
+            if moved is None:
+                return result("goal_in_collision")
+            g = moved
+        self._prepare(root_xy, g, free)
+        iterations = self._run(free, t0)
+        if self._best < 0:
+            return result("no_path" if status == "solved" else status, None, iterations)
+        if self.config.shortcut:
+            self._shortcut(free)
+        pts = self._xy[self._chain()]
+        if np.linalg.norm(pts[-1] - g) > 1e-9:
+            pts = np.vstack((pts, g))
+        if status == "start_in_collision":
+            pts = np.vstack((start.xy, pts))
+        return result(status, Path(stamp, pts), iterations)

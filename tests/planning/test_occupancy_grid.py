@@ -1,0 +1,119 @@
+from __future__ import annotations
+
+import numpy as np
+
+from sbamp_twin.messages import Pose2D, Scan
+from sbamp_twin.planning.collision_map import CollisionMap
+from sbamp_twin.planning.occupancy_grid import GridConfig, OccupancyGridMapper
+from tests.planning.conftest import box_grid, corridor_scan
+
+BOUNDS = (-2.0, -3.0, 12.0, 3.0)
+
+
+def _cell_centres_y(mapper: OccupancyGridMapper, col: int) -> np.ndarray:
+    rows = np.nonzero(mapper.occupied()[:, col])[0]
+    return mapper.origin.y + (rows + 0.5) * mapper.config.resolution
+
+
+def test_known_walls_are_marked_within_one_cell():
+    m = OccupancyGridMapper(bounds=BOUNDS)
+    for x in (0.0, 0.5, 1.0):
+        m.update(corridor_scan(Pose2D(x, 0.0, 0.0)), Pose2D(x, 0.0, 0.0))
+    res = m.config.resolution
+    for x in (0.5, 1.0, 2.0, 3.0):  # hits farther apart than a cell beyond ~3 m
+        col = int((x - BOUNDS[0]) / res)
+        ys = _cell_centres_y(m, col)
+        assert ys.size >= 2, f"no wall cells at x={x}"
+        assert np.all(np.min(np.abs(np.abs(ys)[:, None] - 1.0), axis=1) <= res), ys
+        assert np.any(np.abs(ys - 1.0) <= res) and np.any(np.abs(ys + 1.0) <= res)
+    # Nothing between the walls is occupied.
+    inner = m.occupied()[int((-0.9 - BOUNDS[1]) / res) : int((0.9 - BOUNDS[1]) / res)]
+    assert not inner.any()
+
+
+def test_removed_obstacle_clears_within_five_scans():
+    m = OccupancyGridMapper(bounds=BOUNDS)
+    pose = Pose2D(0.0, 0.0, 0.0)
+    box = (3.0, -0.3, 3.4, 0.3)
+    for _ in range(5):
+        m.update(corridor_scan(pose, box=box), pose)
+    cm = m.collision_map()
+    assert not cm.points_free(np.array([[3.0, 0.0]]))[0]
+    cleared_after = None
+    for k in range(1, 6):
+        m.update(corridor_scan(pose), pose)
+        occ = m.occupied()
+        res = m.config.resolution
+        r0, r1 = int((-0.3 - BOUNDS[1]) / res), int((0.3 - BOUNDS[1]) / res)
+        c0, c1 = int((2.9 - BOUNDS[0]) / res), int((3.5 - BOUNDS[0]) / res)
+        if not occ[r0:r1, c0:c1].any():
+            cleared_after = k
+            break
+    assert cleared_after is not None and cleared_after <= 5
+    assert m.collision_map().points_free(np.array([[3.0, 0.0]]))[0]
+
+
+def test_bad_scans_and_poses_leave_the_grid_defined():
+    m = OccupancyGridMapper(bounds=BOUNDS)
+    empty = Scan(0.0, 0.0, 0.01, 0.05, 25.0, np.zeros(0, dtype=np.float32))
+    assert m.update(empty, Pose2D(0, 0, 0)) == 0
+    bad = np.array([np.nan, -np.inf, np.nan, 0.01], dtype=np.float32)
+    assert m.update(Scan(0.0, -0.1, 0.05, 0.05, 25.0, bad), Pose2D(0, 0, 0)) == 0
+    assert m.update(corridor_scan(Pose2D(0, 0, 0)), Pose2D(np.nan, 0, 0)) == 0
+    assert (m.message(0.0).data == -1).all()
+    # A laser far off the map: beams that cross the map are still fused, none crash.
+    m.update(corridor_scan(Pose2D(-30.0, 0.0, 0.0)), Pose2D(-30.0, 0.0, 0.0))
+    m.update(corridor_scan(Pose2D(100.0, 50.0, 1.0)), Pose2D(100.0, 50.0, 1.0))
+    msg = m.message(1.0)
+    assert msg.data.dtype == np.int8 and msg.data.min() >= -1 and msg.data.max() <= 100
+
+
+def test_message_has_ros_semantics_and_unknown_is_minus_one():
+    m = OccupancyGridMapper(bounds=BOUNDS)
+    m.update(corridor_scan(Pose2D(0, 0, 0)), Pose2D(0, 0, 0))
+    msg = m.message(3.0)
+    assert msg.stamp == 3.0 and msg.resolution == 0.05
+    assert msg.world_to_cell(np.array([[0.5, 0.0]]))[0].tolist() == [60, 50]
+    assert msg.data[60, 50] < 50 and msg.data[60, 50] >= 0
+    assert msg.data[0, 0] == -1  # behind the laser, never seen
+    wall = msg.world_to_cell(np.array([[2.0, 1.0]]))[0]
+    assert msg.data[wall[0], wall[1]] > 50 or msg.data[wall[0] - 1, wall[1]] > 50
+
+
+def test_rolling_window_recentres_and_keeps_walls():
+    m = OccupancyGridMapper(GridConfig(rolling_window_m=8.0))
+    for x in np.arange(0.0, 12.0, 0.5):
+        m.update(corridor_scan(Pose2D(x, 0.0, 0.0)), Pose2D(x, 0.0, 0.0))
+    cm = m.collision_map()
+    xmin, _, xmax, _ = cm.bounds
+    assert xmin < 11.5 < xmax and xmax - xmin == 8.0
+    assert not cm.points_free(np.array([[11.0, 1.0]]))[0]
+    assert cm.points_free(np.array([[11.0, 0.0]]))[0]
+
+
+def test_prior_map_is_used_and_updated_by_scans():
+    prior = box_grid(10.0, 4.0, boxes=[(4.0, 1.8, 4.4, 2.2)], border=False)
+    m = OccupancyGridMapper(prior=prior)
+    assert m.shape == prior.data.shape
+    assert not m.collision_map().points_free(np.array([[4.2, 2.0]]))[0]
+    pose = Pose2D(1.0, 2.0, 0.0)
+    for _ in range(5):
+        m.update(corridor_scan(pose, y_walls=(0.5, 3.5)), pose)
+    assert m.collision_map().points_free(np.array([[4.2, 2.0]]))[0]
+
+
+def test_collision_map_queries_match_the_inflated_grid():
+    grid = box_grid(6.0, 4.0, boxes=[(2.0, 0.0, 2.5, 3.0)])
+    cm = CollisionMap.from_grid(grid)
+    r = GridConfig().inflation_radius
+    assert cm.points_free(np.array([[2.0 - r - 0.06, 1.0]]))[0]  # just outside the band
+    assert not cm.points_free(np.array([[1.9, 1.0]]))[0]  # inside the inflation band
+    assert cm.points_free(np.array([[1.5, 1.0]]))[0]
+    assert not cm.segment_free(np.array([1.0, 1.0]), np.array([4.0, 1.0]))
+    assert cm.segment_free(np.array([1.0, 3.8]), np.array([4.0, 3.8])) is False  # border
+    assert cm.segment_free(np.array([1.0, 3.4]), np.array([4.0, 3.4]))
+    out = cm.segments_free(np.array([[1.0, 1.0], [1.0, 3.4]]), np.array([[4.0, 1.0], [4.0, 3.4]]))
+    assert out.tolist() == [False, True]
+    assert cm.points_free(np.array([[-1.0, 1.0], [np.nan, 1.0]])).tolist() == [False, False]
+    c = cm.clearance(np.array([[1.8, 2.0], [np.nan, 0.0]]))
+    assert abs(c[0] - (2.025 - 1.8)) < 1e-9 and np.isnan(c[1])
