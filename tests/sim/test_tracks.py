@@ -325,3 +325,21 @@ def test_rasterize_rejects_a_non_positive_resolution():
 
 def test_track_files_live_next_to_the_package():
     assert tracks_dir() == Path(__file__).resolve().parents[2] / "models" / "tracks"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(TRACKS))
+def test_every_registered_track_hosts_the_car_at_its_default_start(name):
+    world_mod = pytest.importorskip("sbamp_twin.sim.world")
+    lidar_mod = pytest.importorskip("sbamp_twin.sensors.lidar")
+    track = load_track(name)
+    world = world_mod.World(track.xml_path, start=track.default_start)
+    world.step(200)
+    assert not world.in_collision() and world.collision_count == 0
+    assert world.pose().xy == pytest.approx(track.default_start.xy, abs=0.02)
+    scan = lidar_mod.Lidar(world, lidar_mod.LidarConfig(noise_std=0.0)).scan(world.time)
+    hits = scan.ranges[scan.valid_mask()]
+    assert hits.size > 0.5 * scan.num_beams
+    # Nothing nearer than the wall clearance of the laser's own position.
+    laser = world.laser_pose()
+    assert hits.min() >= distance_to_walls(laser.xy[None], track.walls)[0] - 0.01
