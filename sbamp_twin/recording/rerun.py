@@ -1,0 +1,453 @@
+"""``recording.rrd``: a run for the Rerun viewer, with its layout (blueprint) in the file.
+
+The map is a top-down ``Spatial3DView`` of z = 0 primitives rather than a ``Spatial2DView``:
+Rerun's 2-D views are image-like (y down) and ignore ViewCoordinates (rerun issue #1387),
+which would mirror every track; the 3-D view keeps REP 103's x right / y up, and
+``rr.GridMap`` places the occupancy grid in map coordinates (lower-left corner = origin,
+row 0 at the bottom, ROS colour map).
+
+Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) are buffered
+as columns and sent with ``send_columns`` in batches (one Arrow conversion per batch, not
+per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
+grids and DS fields; an unchanged grid is not logged again.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import (
+    ControllerState,
+    DriveCommand,
+    Obstacle,
+    OccupancyGrid,
+    Odometry,
+    PlanResult,
+    Pose2D,
+    Scan,
+    Waypoint,
+)
+from sbamp_twin.recording.base import StaticScene
+from sbamp_twin.recording.factory import RRD_NAME, interrupt_deferred
+
+_Z_GRID, _Z_LINES, _Z_TOP = -0.02, 0.01, 0.03  # keep overlays above the grid texture
+
+_COLOR = {
+    "wall": (120, 120, 130),
+    "centerline": (90, 160, 255),
+    "car": (230, 60, 60),
+    "scan": (255, 200, 40),
+    "tree": (150, 150, 150),
+    "path": (40, 220, 90),
+    "segment": (255, 120, 0),
+    "attractor": (255, 0, 200),
+    "waypoint": (0, 200, 255),
+    "field": (180, 90, 255),
+    "odom": (255, 255, 255),
+    "obstacle": (200, 80, 40),
+    "event": (255, 40, 40),
+}
+
+
+def _xyz(xy: np.ndarray, z: float) -> np.ndarray:
+    xy = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
+    return np.column_stack((xy, np.full(len(xy), z, dtype=np.float32)))
+
+
+def _quat_z(theta: float) -> list[float]:
+    return [0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)]
+
+
+def _obstacle_archetypes(
+    obstacles: list[Obstacle], color: tuple[int, int, int], height: float
+) -> tuple[rr.Boxes3D, rr.Cylinders3D]:
+    boxes = [o for o in obstacles if o.shape != "cylinder"]
+    cyls = [o for o in obstacles if o.shape == "cylinder"]
+    return (
+        rr.Boxes3D(
+            centers=[[o.pose.x, o.pose.y, 0.5 * height] for o in boxes],
+            half_sizes=[[o.half_extents[0], o.half_extents[1], 0.5 * height] for o in boxes],
+            quaternions=[_quat_z(o.pose.theta) for o in boxes],
+            colors=color,
+            fill_mode="solid",
+        ),
+        rr.Cylinders3D(
+            centers=[[o.pose.x, o.pose.y, 0.5 * height] for o in cyls],
+            radii=[o.half_extents[0] for o in cyls],
+            lengths=[height] * len(cyls),
+            colors=color,
+            fill_mode="solid",
+        ),
+    )
+
+
+def default_blueprint(scene: StaticScene | None = None) -> rrb.Blueprint:
+    """The layout stored in every .rrd: the map on the left, time series on the right."""
+    eye = None
+    if scene is not None:
+        xmin, ymin, xmax, ymax = scene.bounds
+        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+        span = max(xmax - xmin, ymax - ymin, 1.0)
+        eye = rrb.EyeControls3D(
+            position=[cx, cy - 1e-3 * span, 1.1 * span],  # straight down, y up on screen
+            look_target=[cx, cy, 0.0],
+            eye_up=[0.0, 1.0, 0.0],
+        )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="Map", origin="/map", eye_controls=eye),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="Speed (m/s)", origin="/series/speed"),
+                rrb.TimeSeriesView(name="Steering (rad)", origin="/series/steering"),
+                rrb.TimeSeriesView(name="Lyapunov V(xi)", origin="/series/lyapunov"),
+                rrb.TimeSeriesView(name="Planner & safety", origin="/series/scalars"),
+                rrb.TextLogView(name="Events", origin="/events"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+class RerunRecorder:
+    """Writes ``recording.rrd`` headless (``path`` may be the file or its directory)."""
+
+    FLUSH_ROWS = 4096  # buffered rows (all entities) per batch
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        every_n: int = 1,
+        application_id: str = "sbamp-twin",
+        recording_name: str | None = None,
+    ) -> None:
+        path = Path(path)
+        if path.is_dir():
+            path = path / RRD_NAME
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.every_n = max(1, int(every_n))
+        self.rec = rr.RecordingStream(application_id)
+        self.rec.save(path, default_blueprint=default_blueprint())
+        if recording_name:
+            self.rec.send_recording_name(recording_name)
+        self._t = 0.0
+        self._step = 0
+        # Row buffers, one tuple per sample, turned into columns at flush time.
+        self._truth: list[tuple[float, ...]] = []  # t, step, x, y, theta, speed, steering
+        self._odom: list[tuple[float, ...]] = []  # t, step, x, y, vx
+        self._cmd: list[tuple[float, ...]] = []  # t, step, speed, steer, V, seg(4), attr(2)
+        self._scans: list[tuple[float, int, np.ndarray]] = []
+        self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []
+        self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
+        self._rows = 0
+        self._car_xy = np.zeros(2)
+        self._n_scans = self._n_grids = self._n_fields = 0
+        self._last_grid: OccupancyGrid | None = None
+        self.closed = False
+
+    # ------------------------------------------------------------------ plumbing
+
+    def _count(self) -> None:
+        self._rows += 1
+        if self._rows >= self.FLUSH_ROWS:
+            self.flush()
+
+    def _log(self, entity: str, *archetypes: object, static: bool = False) -> None:
+        if self.closed:
+            return
+        with interrupt_deferred():
+            self.rec.set_time("sim_time", duration=self._t)
+            self.rec.set_time("step", sequence=self._step)
+            self.rec.log(entity, *archetypes, static=static)
+
+    def flush(self) -> None:
+        """Send every buffered sample to the recording stream, as columns."""
+        if self.closed or not self._rows:
+            return
+        with interrupt_deferred():
+            truth, odom, cmd = self._truth, self._odom, self._cmd
+            scans, fields, scalars = self._scans, self._fields, self._scalars
+            self._truth, self._odom, self._cmd, self._scans, self._fields = [], [], [], [], []
+            self._scalars, self._rows = defaultdict(list), 0
+            if truth:
+                a = np.asarray(truth, dtype=np.float64)
+                n = len(a)
+                half = 0.5 * a[:, 4]
+                quat = np.column_stack((np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)))
+                xyz = np.column_stack((a[:, 2], a[:, 3], np.zeros(n)))
+                self._send_rows(
+                    "map/car", a, rr.Transform3D.columns(translation=xyz, quaternion=quat)
+                )
+                self._send_scalars("series/speed/actual", a, a[:, 5])
+                self._send_scalars("series/steering/actual", a, a[:, 6])
+            if odom:
+                a = np.asarray(odom, dtype=np.float64)
+                xyz = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), _Z_TOP)))
+                self._send_rows("map/odom", a, rr.Points3D.columns(positions=xyz))
+                self._send_scalars("series/speed/odom", a, a[:, 4])
+            if cmd:
+                a = np.asarray(cmd, dtype=np.float64)
+                self._send_scalars("series/speed/cmd", a, a[:, 2])
+                self._send_scalars("series/steering/cmd", a, a[:, 3])
+                self._send_scalars("series/lyapunov/V", a, a[:, 4])
+                seg = a[:, 5:9]
+                ok = np.isfinite(seg).all(axis=1)
+                if ok.any():
+                    z = np.full((int(ok.sum()), 2, 1), 3 * _Z_LINES)
+                    strips = np.concatenate((seg[ok].reshape(-1, 2, 2), z), axis=2)
+                    cols = rr.LineStrips3D.columns(strips=list(strips))
+                    self._send_rows("map/ds/segment", a[ok], cols)
+                att = a[:, 9:11]
+                ok = np.isfinite(att).all(axis=1)
+                if ok.any():
+                    xyz = np.column_stack((att[ok], np.full(int(ok.sum()), _Z_TOP)))
+                    self._send_rows("map/ds/attractor", a[ok], rr.Points3D.columns(positions=xyz))
+            if scans:
+                idx = np.array([(t, st) for t, st, _ in scans], dtype=np.float64)
+                pts = [p for _, _, p in scans]
+                cols = rr.Points3D.columns(positions=np.concatenate(pts)).partition(
+                    [len(p) for p in pts]
+                )
+                self._send_rows("map/scan", idx, cols)
+            if fields:
+                idx = np.array([(t, st) for t, st, _, _ in fields], dtype=np.float64)
+                origins = [o for _, _, o, _ in fields]
+                cols = rr.Arrows3D.columns(
+                    origins=np.concatenate(origins),
+                    vectors=np.concatenate([v for _, _, _, v in fields]),
+                ).partition([len(o) for o in origins])
+                self._send_rows("map/ds/field", idx, cols)
+            for entity, rows in scalars.items():
+                a = np.asarray(rows, dtype=np.float64)
+                self._send_scalars(entity, a, a[:, 2])
+
+    def _send_rows(self, entity: str, rows: np.ndarray, columns: object) -> None:
+        """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
+        idx = [
+            rr.TimeColumn("sim_time", duration=rows[:, 0]),
+            rr.TimeColumn("step", sequence=rows[:, 1].astype(np.int64)),
+        ]
+        self.rec.send_columns(entity, indexes=idx, columns=columns)
+
+    def _send_scalars(self, entity: str, rows: np.ndarray, values: np.ndarray) -> None:
+        ok = np.isfinite(values)  # NaN means "not defined here" (e.g. no reference)
+        if ok.any():
+            self._send_rows(entity, rows[ok], rr.Scalars.columns(scalars=values[ok]))
+
+    def _scalar(self, entity: str, value: float) -> None:
+        self._scalars[entity].append((self._t, self._step, value))
+        self._count()
+
+    # ------------------------------------------------------------------ Recorder
+
+    def begin(self, scene: StaticScene) -> None:
+        with interrupt_deferred():
+            self.rec.send_blueprint(default_blueprint(scene))
+        self._log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        boxes, cyls = _obstacle_archetypes(scene.walls, _COLOR["wall"], 0.25)
+        self._log("map/walls/boxes", boxes, static=True)
+        self._log("map/walls/cylinders", cyls, static=True)
+        line = np.asarray(scene.centerline, dtype=np.float64).reshape(-1, 2)
+        if scene.centerline_closed and len(line) > 1:
+            line = np.vstack((line, line[:1]))
+        self._log(
+            "map/centerline",
+            rr.LineStrips3D([_xyz(line, _Z_LINES)], radii=0.01, colors=_COLOR["centerline"]),
+            static=True,
+        )
+        car = scene.car
+        cx = 0.5 * car.length - car.rear_overhang  # footprint centre ahead of base_link
+        self._log(
+            "map/car/footprint",
+            rr.Boxes3D(
+                centers=[[cx, 0.0, 0.05]],
+                half_sizes=[[0.5 * car.length, car.half_width, 0.05]],
+                colors=_COLOR["car"],
+            ),
+            rr.Arrows3D(origins=[[0, 0, 0.1]], vectors=[[car.length - car.rear_overhang, 0, 0]]),
+            static=True,
+        )
+        for series, color in (("cmd", (255, 140, 0)), ("actual", (60, 160, 255))):
+            for quantity in ("speed", "steering"):
+                self._log(
+                    f"series/{quantity}/{series}",
+                    rr.SeriesLines(colors=color, names=series),
+                    static=True,
+                )
+        self._log("series/speed/odom", rr.SeriesLines(names="odom"), static=True)
+        self._log("series/lyapunov/V", rr.SeriesLines(names="V(xi)"), static=True)
+
+    def set_time(self, t: float, step: int) -> None:
+        self._t = float(t)
+        self._step = int(step)
+
+    def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
+        self._car_xy = pose.xy
+        self._truth.append((self._t, self._step, pose.x, pose.y, pose.theta, speed, steering))
+        self._count()
+
+    def log_odometry(self, odom: Odometry) -> None:
+        self._odom.append((self._t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
+        self._count()
+
+    def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
+        self._n_scans += 1
+        if (self._n_scans - 1) % self.every_n:
+            return
+        hits = laser_pose.transform_points(scan.points())
+        self._scans.append((self._t, self._step, _xyz(hits, _Z_TOP)))
+        self._count()
+
+    def log_grid(self, grid: OccupancyGrid) -> None:
+        self._n_grids += 1
+        if (self._n_grids - 1) % self.every_n:
+            return
+        last = self._last_grid
+        if (
+            last is not None
+            and last.data.shape == grid.data.shape
+            and last.origin == grid.origin
+            and np.array_equal(last.data, grid.data)
+        ):
+            return  # the viewer keeps showing the last one
+        self._last_grid = grid
+        h, w = grid.data.shape
+        self._log(
+            "map/grid",
+            rr.GridMap(
+                data=np.ascontiguousarray(grid.data).view(np.uint8).reshape(-1),
+                format=rr.components.ImageFormat(
+                    width=w, height=h, color_model="L", channel_datatype="U8"
+                ),
+                cell_size=grid.resolution,
+                translation=[grid.origin.x, grid.origin.y, _Z_GRID],
+                quaternion=_quat_z(grid.origin.theta),
+                colormap=rr.components.Colormap.RvizMap,
+                opacity=0.8,
+            ),
+        )
+
+    def log_waypoint(self, waypoint: Waypoint) -> None:
+        self._log(
+            "map/waypoint",
+            rr.Points3D(
+                [[waypoint.x, waypoint.y, _Z_TOP]],
+                radii=0.08,
+                colors=_COLOR["event"] if waypoint.ambiguous else _COLOR["waypoint"],
+                labels=f"wp {waypoint.index}" + (" (ambiguous)" if waypoint.ambiguous else ""),
+            ),
+        )
+
+    def log_plan(self, result: PlanResult) -> None:
+        edges = np.asarray(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2)
+        strips = np.concatenate((edges, np.full((len(edges), 2, 1), _Z_LINES, np.float32)), 2)
+        self._log("map/plan/tree", rr.LineStrips3D(strips, radii=0.005, colors=_COLOR["tree"]))
+        if result.path is not None and len(result.path) > 0:
+            path = [_xyz(result.path.points, 2 * _Z_LINES)]
+        else:
+            path = []
+        self._log("map/plan/path", rr.LineStrips3D(path, radii=0.03, colors=_COLOR["path"]))
+        self._log(
+            "map/plan/goal",
+            rr.Points3D(_xyz(result.goal, _Z_TOP), radii=0.06, colors=_COLOR["path"]),
+        )
+        for key, value in (
+            ("latency_s", result.compute_time_s),
+            ("iterations", result.iterations),
+            ("tree_size", result.tree_size),
+            ("solved", float(result.solved)),
+            ("cost", result.cost),
+        ):
+            self._scalar(f"series/scalars/planner/{key}", float(value))
+
+    def log_command(self, command: DriveCommand, state: ControllerState) -> None:
+        nan = math.nan
+        seg = (nan,) * 4
+        if state.segment is not None:
+            seg = tuple(np.asarray(state.segment, dtype=np.float64).reshape(4).tolist())
+        att = (nan, nan)
+        if state.attractor is not None:
+            att = tuple(np.asarray(state.attractor, dtype=np.float64).reshape(2).tolist())
+        self._cmd.append(
+            (self._t, self._step, command.speed, command.steering_angle, state.lyapunov, *seg, *att)
+        )
+        self._count()
+        self._n_fields += 1
+        if len(state.field_points) and (self._n_fields - 1) % self.every_n == 0:
+            self._fields.append(
+                (
+                    self._t,
+                    self._step,
+                    _xyz(state.field_points, _Z_TOP),
+                    _xyz(state.field_vectors, 0.0),
+                )
+            )
+            self._count()
+
+    def log_obstacles(self, obstacles: list[Obstacle]) -> None:
+        boxes, cyls = _obstacle_archetypes(obstacles, _COLOR["obstacle"], 0.3)
+        self._log("map/obstacles/boxes", boxes)
+        self._log("map/obstacles/cylinders", cyls)
+
+    def log_event(self, kind: str, text: str) -> None:
+        level = "WARN" if kind in ("collision", "disturbance") else "INFO"
+        self._log("events", rr.TextLog(f"[{kind}] {text}", level=level))
+        self._log(
+            f"map/events/{kind}",
+            rr.Points3D(
+                [[self._car_xy[0], self._car_xy[1], 2 * _Z_TOP]],
+                radii=0.15,
+                colors=_COLOR["event"],
+                labels=kind,
+            ),
+        )
+
+    def log_scalars(self, values: dict[str, float]) -> None:
+        for key, value in values.items():
+            name = "/".join(rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
+            self._scalar(f"series/scalars/{name}", float(value))
+
+    def close(self) -> None:
+        """Send what is buffered, then flush and finish the file (footer included).
+
+        Idempotent; a Ctrl-C arriving meanwhile is delivered after the file is complete.
+        """
+        if self.closed:
+            return
+        with interrupt_deferred():
+            try:
+                self.flush()
+                self.rec.flush()
+                self.rec.disconnect()  # drops the file sink: writes the footer
+            finally:
+                self.closed = True
+
+
+def open_viewer(run_dir: Path) -> int:
+    """Open the Rerun viewer on ``run_dir/recording.rrd`` (or on an .rrd path); returns the
+    viewer's exit code."""
+    run_dir = Path(run_dir)
+    rrd = run_dir if run_dir.suffix == ".rrd" else run_dir / RRD_NAME
+    if not rrd.is_file():
+        raise UserInputError(
+            f"no Rerun recording at {rrd}: run the scenario with recording on "
+            "(record: {rerun: true}) or pass the run's output directory"
+        )
+    exe = shutil.which("rerun")
+    cmd = [exe, str(rrd)] if exe else [sys.executable, "-m", "rerun", str(rrd)]
+    return subprocess.call(cmd)
+
+
+__all__ = ["RerunRecorder", "default_blueprint", "open_viewer"]
