@@ -1,0 +1,429 @@
+"""The simulated world: a track composed with the RoboRacer car, stepped at 1 kHz.
+
+``World`` owns the MuJoCo model and data. It applies Ackermann ``DriveCommand``s through
+rate-limited servos, reports the true pose and twist of ``base_link``, detects collisions
+of the car with anything but the floor, measures the clearance to walls and obstacles, and
+applies run-time disturbances (teleport, push, obstacles). Only ``sim/`` and ``sensors/``
+touch ``world.model`` / ``world.data``; everything else sees messages.
+
+Composition (``mujoco.MjSpec``): the track spec (TRACK CONTRACT: a ``floor`` plane in geom
+group 1, walls ``wall_*``/``box_*`` in group 0 with contype=conaffinity=1) gets the car
+attached under the prefix ``car/`` via a frame, its floor gets conaffinity bit 4 (the
+tyres' contype, see ``models/roboracer.xml``), and the obstacle slots are added.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sbamp_twin.errors import TrackError, UserInputError
+from sbamp_twin.messages import DriveCommand, Obstacle, Pose2D, Twist2D, wrap_angle
+from sbamp_twin.params import F1TENTH, CarParams
+from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
+
+CAR_XML = Path(__file__).resolve().parents[2] / "models" / "roboracer.xml"
+CAR_PREFIX = "car/"
+_TYRE_BIT = 4  # contype of the tyres; only the floor's conaffinity carries it
+ORIGIN = Pose2D(0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """How the world is built and how the car's actuators behave."""
+
+    physics_dt: float = 0.001  # s, physics step (1 kHz)
+    max_accel: float = F1TENTH.max_accel  # m/s^2, ramp of the wheel-speed set point
+    max_steer_rate: float = F1TENTH.max_steer_rate  # rad/s, ramp of the bicycle angle
+    obstacle_slots: int = 8  # pre-allocated run-time obstacles
+    max_obstacle_half_extent: float = 2.0  # m, largest box half side / cylinder radius
+    obstacle_height: float = 0.5  # m, tall enough for the lidar (0.12 m) to see
+    keep_velocity_on_teleport: bool = True  # keep the body-frame velocity across a teleport
+    clearance_cutoff: float = 10.0  # m, clearance() never reports more than this
+    # s without contact that ends a collision episode: a car pressed against a wall
+    # chatters in and out of contact, and that must count as one collision, not dozens.
+    collision_release_s: float = 0.2
+    car: CarParams = field(default_factory=CarParams)  # geometry and limits (F1TENTH)
+    car_xml: Path = CAR_XML  # the MJCF car; its numbers must match ``car``
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.physics_dt <= 0.01):
+            raise UserInputError(f"physics_dt must be in (0, 0.01] s, got {self.physics_dt}")
+        if self.max_accel <= 0.0 or self.max_steer_rate <= 0.0:
+            raise UserInputError("max_accel and max_steer_rate must be positive")
+        if self.obstacle_slots < 0:
+            raise UserInputError(f"obstacle_slots must be >= 0, got {self.obstacle_slots}")
+
+
+def compose(track_xml: str | Path, config: WorldConfig) -> mujoco.MjSpec:
+    """Build the world spec: track + car (prefix ``car/``) + obstacle slots."""
+    track_xml = Path(track_xml)
+    if not track_xml.is_file():
+        raise TrackError(f"track file not found: {track_xml}")
+    try:
+        spec = mujoco.MjSpec.from_file(str(track_xml))
+    except ValueError as exc:
+        raise TrackError(f"{track_xml}: not a loadable MJCF track: {exc}") from None
+    car = mujoco.MjSpec.from_file(str(config.car_xml))
+    # The car file is standalone-loadable: drop its own floor and light before attaching.
+    car.delete(car.geom("floor"))
+    for light in list(car.lights):
+        car.delete(light)
+    for s in (spec, car):  # equal options on both sides: no attach conflict
+        s.option.timestep = config.physics_dt
+        s.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    floor = spec.geom("floor")
+    if floor is None:
+        raise TrackError(
+            f"{track_xml}: no plane geom named 'floor' (TRACK CONTRACT: a floor plane in group 1)"
+        )
+    floor.contype |= 1
+    floor.conaffinity |= 1 | _TYRE_BIT
+    spec.attach(car, prefix=CAR_PREFIX, frame=spec.worldbody.add_frame())
+    add_obstacle_slots(spec, config.obstacle_slots, config.max_obstacle_half_extent,
+                       config.obstacle_height)
+    for name, geom2 in (("car/chassis_contacts", None), ("car/chassis_floor_contacts", "floor")):
+        sensor = spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_CONTACT,
+                                 objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=CAR_PREFIX + "chassis")
+        if geom2 is not None:
+            sensor.reftype = mujoco.mjtObj.mjOBJ_GEOM
+            sensor.refname = geom2
+        sensor.intprm[:3] = [1, 0, 1]  # data="found", no reduction, num=1
+    return spec
+
+
+class World:
+    """A track with the car on it. ``step()`` advances physics by ``physics_dt``."""
+
+    def __init__(
+        self,
+        track_xml: str | Path,
+        config: WorldConfig | None = None,
+        start: Pose2D = ORIGIN,
+    ) -> None:
+        self.config = config or WorldConfig()
+        self.track_xml = Path(track_xml)
+        self.spec = compose(track_xml, self.config)
+        self.model: mujoco.MjModel = self.spec.compile()
+        self.data: mujoco.MjData = mujoco.MjData(self.model)
+        m = self.model
+        name = self._id
+        self._free_q = int(m.jnt_qposadr[name(mujoco.mjtObj.mjOBJ_JOINT, "base_free")])
+        self._free_v = int(m.jnt_dofadr[name(mujoco.mjtObj.mjOBJ_JOINT, "base_free")])
+        self._steer_q = [int(m.jnt_qposadr[name(mujoco.mjtObj.mjOBJ_JOINT, j)])
+                         for j in ("front_left_steer", "front_right_steer")]
+        acts = ("steer_left", "steer_right", "drive_rear_left", "drive_rear_right")
+        self._act = [name(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in acts]
+        if self._act != [0, 1, 2, 3]:  # the fast path writes ctrl[0..3] directly
+            raise TrackError(f"{track_xml}: a track must not define actuators of its own")
+        self.base_body = name(mujoco.mjtObj.mjOBJ_BODY, "base_link")
+        self.chassis_geom = name(mujoco.mjtObj.mjOBJ_GEOM, "chassis")
+        self.lidar_site = name(mujoco.mjtObj.mjOBJ_SITE, "lidar")
+        self.floor_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._ctrl = self.data.ctrl  # cached views: re-creating them costs per step
+        self._sens = self.data.sensordata
+        self._qpos = self.data.qpos
+        self._qvel = self.data.qvel
+        self._mat = np.zeros(9)
+        self.obstacle_pool = ObstaclePool(m, self.data, self.config.max_obstacle_half_extent,
+                                          self.config.obstacle_height)
+        self._walls = self._static_wall_geoms()
+        self._reset_state()
+        self.reset(start)
+
+    # -- construction helpers -----------------------------------------------------------
+    def _id(self, kind: mujoco.mjtObj, short: str) -> int:
+        full = CAR_PREFIX + short
+        i = mujoco.mj_name2id(self.model, kind, full)
+        if i < 0:
+            raise TrackError(f"{self.config.car_xml}: the car model has no {kind.name} {short!r}")
+        return int(i)
+
+    def _static_wall_geoms(self) -> np.ndarray:
+        m = self.model
+        ids = [g for g in range(m.ngeom)
+               if m.geom_bodyid[g] == 0 and m.geom_group[g] == LIDAR_GROUP
+               and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)]
+        return np.asarray(ids, dtype=np.int64)
+
+    def _reset_state(self) -> None:
+        self._v_cmd = 0.0  # commanded rear-axle speed (m/s)
+        self._d_cmd = 0.0  # commanded bicycle steering angle (rad)
+        self._v_ref = 0.0  # ramped speed set point
+        self._d_ref = 0.0  # ramped bicycle angle set point
+        self._a_lim = self.config.max_accel * self.config.physics_dt
+        self._s_lim = self.config.max_steer_rate * self.config.physics_dt
+        self._ramping = False
+        self._steps = 0
+        self._collisions = 0
+        self._colliding = False
+        self._release = max(1, round(self.config.collision_release_s / self.config.physics_dt))
+        self._free_steps = self._release  # steps since the last contact
+
+    # -- commands and stepping ----------------------------------------------------------
+    def apply(self, command: DriveCommand) -> None:
+        """Latch a drive command; it holds until the next one (the servos ramp toward it).
+
+        Speed and steering are clamped to the car's limits. A positive ``acceleration`` or
+        ``steering_angle_velocity`` lowers the ramp rate (ackermann_msgs: 0 = as fast as
+        the car can).
+        """
+        car = self.config.car
+        if not (math.isfinite(command.speed) and math.isfinite(command.steering_angle)):
+            raise ValueError(f"drive command must be finite, got {command}")
+        self._v_cmd = min(max(command.speed, car.min_speed), car.max_speed)
+        self._d_cmd = min(max(command.steering_angle, -car.max_steer), car.max_steer)
+        dt = self.config.physics_dt
+        accel, rate = self.config.max_accel, self.config.max_steer_rate
+        if command.acceleration > 0.0:
+            accel = min(accel, command.acceleration)
+        if command.steering_angle_velocity > 0.0:
+            rate = min(rate, command.steering_angle_velocity)
+        self._a_lim, self._s_lim = accel * dt, rate * dt
+        self._ramping = self._v_ref != self._v_cmd or self._d_ref != self._d_cmd
+
+    def _advance_ramps(self) -> None:
+        dv = self._v_cmd - self._v_ref
+        self._v_ref = (self._v_cmd if abs(dv) <= self._a_lim
+                       else self._v_ref + math.copysign(self._a_lim, dv))
+        dd = self._d_cmd - self._d_ref
+        self._d_ref = (self._d_cmd if abs(dd) <= self._s_lim
+                       else self._d_ref + math.copysign(self._s_lim, dd))
+        self._ramping = self._v_ref != self._v_cmd or self._d_ref != self._d_cmd
+        self._write_ctrl()
+
+    def _write_ctrl(self) -> None:
+        # Ackermann: the rear-axle turn radius R = L / tan(delta); wheel angles
+        # tan(d_left/right) = L / (R -+ t/2), rear wheel speeds v (R -+ t/2) / R.
+        car = self.config.car
+        wheelbase, half_track = car.wheelbase, 0.5 * car.track_width
+        k = math.tan(self._d_ref)  # = L / R
+        ctrl = self._ctrl
+        ctrl[0] = math.atan2(wheelbase * k, wheelbase - half_track * k)
+        ctrl[1] = math.atan2(wheelbase * k, wheelbase + half_track * k)
+        w = self._v_ref / car.wheel_radius
+        ctrl[2] = w * (1.0 - half_track * k / wheelbase)
+        ctrl[3] = w * (1.0 + half_track * k / wheelbase)
+
+    def step(self, n: int = 1) -> None:
+        """Advance physics by ``n`` steps, checking for collisions at every step.
+
+        A collision episode starts with a contact after at least ``collision_release_s``
+        without one, and counts once however long it lasts.
+        """
+        m, d, sens, step = self.model, self.data, self._sens, mujoco.mj_step
+        count, free, release = self._collisions, self._free_steps, self._release
+        hit = self._colliding
+        for _ in range(n):
+            if self._ramping:
+                self._advance_ramps()
+            step(m, d)
+            hit = sens[0] > sens[1]  # chassis contacts beyond those with the floor
+            if hit:
+                if free >= release:
+                    count += 1
+                free = 0
+            else:
+                free += 1
+        self._colliding, self._collisions, self._free_steps = hit, count, free
+        self._steps += n
+
+    def reset(self, pose: Pose2D) -> None:
+        """Put the car at rest at ``pose`` (time, counters and servos reset; obstacles stay)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self._reset_state()
+        self._set_base_pose(pose.x, pose.y, 0.0, pose.theta)
+        self._write_ctrl()
+        self.obstacle_pool.restore()
+        mujoco.mj_forward(self.model, self.data)
+
+    def _set_base_pose(self, x: float, y: float, z: float, yaw: float) -> None:
+        q = self._free_q
+        self._qpos[q:q + 3] = (x, y, z)
+        self._qpos[q + 3:q + 7] = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+
+    # -- truth ---------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def step_count(self) -> int:
+        return self._steps
+
+    @property
+    def collision_count(self) -> int:
+        """Number of collision episodes so far (see ``step``: one per contact episode)."""
+        return self._collisions
+
+    def in_collision(self) -> bool:
+        """True if the car touches anything but the floor (as of the last step)."""
+        return self._colliding
+
+    def _yaw(self) -> float:
+        w, x, y, z = self._qpos[self._free_q + 3:self._free_q + 7]
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+    def pose(self) -> Pose2D:
+        """True pose of ``base_link`` in ``map``."""
+        q = self._free_q
+        return Pose2D(float(self._qpos[q]), float(self._qpos[q + 1]), self._yaw())
+
+    def twist(self) -> Twist2D:
+        """True planar twist of ``base_link`` in ``base_link``."""
+        v = self._free_v
+        vx_w, vy_w = self._qvel[v], self._qvel[v + 1]
+        yaw = self._yaw()
+        c, s = math.cos(yaw), math.sin(yaw)
+        mujoco.mju_quat2Mat(self._mat, self._qpos[self._free_q + 3:self._free_q + 7])
+        # free-joint angular velocity is in the body frame; yaw rate is its world z part
+        omega = float(self._mat[6:9] @ self._qvel[v + 3:v + 6])
+        return Twist2D(float(c * vx_w + s * vy_w), float(-s * vx_w + c * vy_w), omega)
+
+    @property
+    def speed(self) -> float:
+        """Forward speed of ``base_link`` (m/s, negative when reversing)."""
+        v, yaw = self._free_v, self._yaw()
+        return float(math.cos(yaw) * self._qvel[v] + math.sin(yaw) * self._qvel[v + 1])
+
+    @property
+    def steering_angle(self) -> float:
+        """Bicycle-equivalent angle of the actual front wheels (mean of both inversions)."""
+        car = self.config.car
+        wheelbase, half_track = car.wheelbase, 0.5 * car.track_width
+        tl = math.tan(self._qpos[self._steer_q[0]])
+        tr = math.tan(self._qpos[self._steer_q[1]])
+        kl = wheelbase * tl / (wheelbase + half_track * tl)
+        kr = wheelbase * tr / (wheelbase - half_track * tr)
+        return 0.5 * (math.atan(kl) + math.atan(kr))
+
+    @property
+    def wheel_angles(self) -> tuple[float, float]:
+        """Actual (left, right) front wheel steering angles (rad)."""
+        return float(self._qpos[self._steer_q[0]]), float(self._qpos[self._steer_q[1]])
+
+    @property
+    def setpoints(self) -> tuple[float, float]:
+        """The ramped (speed, bicycle angle) set points the servos track now."""
+        return self._v_ref, self._d_ref
+
+    def laser_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position (3,) and rotation (3, 3) of the ``lidar`` site, from the current
+        ``qpos`` (exact even right after a teleport, unlike the last step's ``site_xpos``)."""
+        q = self._free_q
+        mujoco.mju_quat2Mat(self._mat, self._qpos[q + 3:q + 7])
+        rot = self._mat.reshape(3, 3).copy()
+        pos = self._qpos[q:q + 3] + rot @ self.model.site_pos[self.lidar_site]
+        return pos, rot
+
+    def laser_pose(self) -> Pose2D:
+        """Planar pose of the ``laser`` frame in ``map``."""
+        pos, rot = self.laser_frame()
+        return Pose2D(float(pos[0]), float(pos[1]), math.atan2(rot[1, 0], rot[0, 0]))
+
+    # -- geometry queries ----------------------------------------------------------------
+    def static_walls(self) -> list[Obstacle]:
+        """The track's static box/cylinder geoms (group 0, in the world body) seen from above."""
+        m, d = self.model, self.data
+        out = []
+        for g in self._walls:
+            gtype = int(m.geom_type[g])
+            if gtype not in (int(mujoco.mjtGeom.mjGEOM_BOX), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
+                continue
+            mat = d.geom_xmat[g]
+            pose = Pose2D(float(d.geom_xpos[g][0]), float(d.geom_xpos[g][1]),
+                          math.atan2(mat[3], mat[0]))
+            size = m.geom_size[g]
+            if gtype == int(mujoco.mjtGeom.mjGEOM_BOX):
+                out.append(Obstacle(m.geom(g).name, "box", pose, (float(size[0]), float(size[1]))))
+            else:
+                out.append(Obstacle(m.geom(g).name, "cylinder", pose,
+                                    (float(size[0]), float(size[0]))))
+        return out
+
+    def clearance(self) -> float:
+        """Minimum distance (m) from the car's chassis to any wall or obstacle (negative when
+        penetrating), capped at ``config.clearance_cutoff``.
+
+        Geoms are visited nearest-first by a cheap lower bound (centre distance minus both
+        bounding radii), and ``mj_geomDistance`` runs only while a geom could still be nearer.
+        """
+        m, d = self.model, self.data
+        ids = self._walls
+        extra = self.obstacle_pool.geom_ids
+        if extra:
+            ids = np.concatenate((ids, np.asarray(extra, dtype=np.int64)))
+        cutoff = self.config.clearance_cutoff
+        if ids.size == 0:
+            return cutoff
+        c = self.chassis_geom
+        centre = d.geom_xpos[c]
+        lower = (np.linalg.norm(d.geom_xpos[ids, :2] - centre[:2], axis=1)
+                 - m.geom_rbound[ids] - m.geom_rbound[c])
+        best = cutoff
+        for i in np.argsort(lower):
+            if lower[i] >= best:
+                break
+            best = min(best, mujoco.mj_geomDistance(m, d, c, int(ids[i]), best, None))
+        return float(best)
+
+    # -- disturbances --------------------------------------------------------------------
+    def teleport(self, dx: float, dy: float, dtheta: float) -> None:
+        """Move the car by (dx, dy) in ``map`` and rotate it by dtheta about ``base_link``.
+
+        With ``keep_velocity_on_teleport`` the body-frame velocity is kept (the world-frame
+        linear velocity turns with the car); otherwise the car stops dead.
+        """
+        q, v = self._free_q, self._free_v
+        x, y, z = self._qpos[q:q + 3]
+        yaw = self._yaw()
+        self._set_base_pose(x + dx, y + dy, z, wrap_angle(yaw + dtheta))
+        if self.config.keep_velocity_on_teleport:
+            c, s = math.cos(dtheta), math.sin(dtheta)
+            vx, vy = self._qvel[v], self._qvel[v + 1]
+            self._qvel[v:v + 2] = (c * vx - s * vy, s * vx + c * vy)
+        else:
+            self._qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def push(self, impulse_xy: tuple[float, float], angular_impulse: float = 0.0) -> None:
+        """Apply an instantaneous impulse (N s) at the car's centre of mass and an angular
+        impulse (N m s) about the vertical: ``qvel += M^-1 J^T p``."""
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        jacp = np.zeros((3, m.nv))
+        jacr = np.zeros((3, m.nv))
+        mujoco.mj_jacSubtreeCom(m, d, jacp, self.base_body)
+        mujoco.mj_jacBody(m, d, None, jacr, self.base_body)
+        gen = (jacp.T @ np.array([impulse_xy[0], impulse_xy[1], 0.0])
+               + jacr.T @ np.array([0.0, 0.0, angular_impulse]))
+        dq = np.zeros((1, m.nv))
+        mujoco.mj_solveM(m, d, dq, gen.reshape(1, -1))
+        d.qvel[:] += dq[0]
+        mujoco.mj_forward(m, d)
+
+    def spawn_obstacle(
+        self, name: str, shape: str, pose: Pose2D, half_extents: tuple[float, float]
+    ) -> Obstacle:
+        """Place a box (half extents x, y) or cylinder (radius = half_extents[0]) at ``pose``;
+        it collides and shows in the lidar from the next step/scan."""
+        obstacle = self.obstacle_pool.spawn(name, shape, pose, half_extents)
+        mujoco.mj_forward(self.model, self.data)
+        return obstacle
+
+    def move_obstacle(self, name: str, pose: Pose2D) -> Obstacle:
+        obstacle = self.obstacle_pool.move(name, pose)
+        mujoco.mj_forward(self.model, self.data)
+        return obstacle
+
+    def remove_obstacle(self, name: str) -> None:
+        self.obstacle_pool.remove(name)
+        mujoco.mj_forward(self.model, self.data)
+
+    def obstacles(self) -> list[Obstacle]:
+        """The run-time obstacles in use."""
+        return self.obstacle_pool.obstacles()
