@@ -230,7 +230,9 @@ def read_image(path: str | Path, *, with_alpha_in_mean: bool = True
                ) -> tuple[FloatArray, FloatArray | None]:
     """A map image as (shade 0..1 per pixel, opacity 0..1 or None), image row 0 on top."""
     path = Path(path)
-    if path.suffix.lower() in (".pgm", ".pnm") or path.read_bytes()[:2] in (b"P2", b"P5"):
+    with path.open("rb") as fh:
+        magic = fh.read(2)
+    if path.suffix.lower() in (".pgm", ".pnm") or magic in (b"P2", b"P5"):
         return _read_netpbm(path), None
     try:
         from PIL import Image, UnidentifiedImageError
