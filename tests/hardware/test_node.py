@@ -1,0 +1,382 @@
+"""Tests of the hardware node's logic with a fake clock and fake topics (no ROS needed).
+
+Messages are real ROS 2 classes from rosbags' typestore, built by hardware/convert.py,
+so what the node publishes is checked to serialise to CDR as on the wire.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sbamp_twin.controllers.safety import SafetyConfig, SafetyLayer
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.hardware.convert import (
+    ACKERMANN_DRIVE_STAMPED,
+    LASER_SCAN,
+    ODOMETRY,
+    RosbagsTypes,
+    drive_from_ros,
+    odometry_to_ros,
+    ros2_typestore,
+    scan_to_ros,
+)
+from sbamp_twin.hardware.node import HardwareConfig, StackNode
+from sbamp_twin.messages import (
+    ControllerState,
+    DriveCommand,
+    Odometry,
+    Path,
+    PlanResult,
+    Pose2D,
+    Scan,
+    Twist2D,
+)
+from sbamp_twin.params import F1TENTH
+
+TYPES = RosbagsTypes()
+REAL_TIMEOUT_S = 10.0  # only guards against a hang; never reached when the node is right
+
+
+# -- fakes --------------------------------------------------------------------------------
+class FakePublisher:
+    def __init__(self) -> None:
+        self.messages: list[Any] = []
+
+    def publish(self, msg: Any) -> None:
+        self.messages.append(msg)
+
+
+@dataclass
+class FakeTimer:
+    period_s: float
+    callback: Callable[[], None]
+    group: str
+
+
+class FakeRos:
+    """RosInterface with a settable clock; timers are fired by the test."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.subscriptions: dict[str, tuple[str, Callable[[Any], None], str]] = {}
+        self.publishers: dict[str, tuple[str, FakePublisher]] = {}
+        self.timers: list[FakeTimer] = []
+        self.logs: list[tuple[str, str]] = []
+
+    def now(self) -> float:
+        return self.t
+
+    def subscribe(self, topic: str, msg_type_name: str, callback: Any, qos: str) -> None:
+        self.subscriptions[topic] = (msg_type_name, callback, qos)
+
+    def publisher(self, topic: str, msg_type_name: str) -> FakePublisher:
+        pub = FakePublisher()
+        self.publishers[topic] = (msg_type_name, pub)
+        return pub
+
+    def timer(self, period_s: float, callback: Any, group: str) -> None:
+        self.timers.append(FakeTimer(period_s, callback, group))
+
+    def log(self, level: str, text: str) -> None:
+        self.logs.append((level, text))
+
+    # test helpers
+    def deliver(self, topic: str, msg: Any) -> None:
+        self.subscriptions[topic][1](msg)
+
+    def timer_of(self, group: str) -> FakeTimer:
+        (timer,) = [t for t in self.timers if t.group == group]
+        return timer
+
+    def drives(self, topic: str = "/drive") -> list[DriveCommand]:
+        return [drive_from_ros(m) for m in self.publishers[topic][1].messages]
+
+
+class FakeStack:
+    """Records calls; drives at 1 m/s through a real SafetyLayer once a plan arrived.
+
+    It flags any overlap between its short calls (which the node must serialise) and
+    counts control steps made while ``run_planner`` is in progress.
+    """
+
+    def __init__(
+        self, safety: SafetyLayer | None = None, plan_gate: Callable[[], None] | None = None
+    ):
+        self.safety = safety or SafetyLayer(SafetyConfig(aeb_enabled=False), F1TENTH)
+        self.scans: list[Scan] = []
+        self.odoms: list[Odometry] = []
+        self.plans: list[PlanResult] = []
+        self.plan_gate = plan_gate
+        self.planning = threading.Event()
+        self.controls_during_planning = 0
+        self.overlap = False
+        self._busy = threading.Lock()
+
+    def _enter(self) -> None:
+        if not self._busy.acquire(blocking=False):
+            self.overlap = True
+            self._busy.acquire()
+
+    def on_scan(self, scan: Scan) -> None:
+        self._enter()
+        self.scans.append(scan)
+        self.safety.on_scan(scan)
+        self._busy.release()
+
+    def on_odometry(self, odom: Odometry) -> None:
+        self._enter()
+        self.odoms.append(odom)
+        self.safety.on_odometry(odom)
+        self._busy.release()
+
+    def plan_request(self, t: float) -> float | None:
+        self._enter()
+        self._busy.release()
+        return t if self.odoms else None
+
+    def run_planner(self, request: float) -> PlanResult:
+        self.planning.set()
+        if self.plan_gate is not None:
+            self.plan_gate()
+        self.planning.clear()
+        path = Path(request, np.array([[0.0, 0.0], [1.0, 0.0]]))
+        return PlanResult(request, "solved", path, np.array([1.0, 0.0]), compute_time_s=0.1)
+
+    def on_plan(self, result: PlanResult) -> None:
+        self._enter()
+        self.plans.append(result)
+        self._busy.release()
+
+    def control(self, t: float) -> tuple[DriveCommand, ControllerState]:
+        self._enter()
+        if self.planning.is_set():
+            self.controls_during_planning += 1
+        speed = 1.0 if self.plans else 0.0
+        cmd = self.safety.filter(DriveCommand(t, speed, 0.05), t)
+        self._busy.release()
+        return cmd, ControllerState(t, "fake", bool(self.plans))
+
+
+def scan_msg(t: float) -> Any:
+    ranges = np.full(811, 3.0, dtype=np.float32)
+    scan = Scan(t, -0.75 * math.pi, 1.5 * math.pi / 810, 0.05, 25.0, ranges)
+    return scan_to_ros(TYPES, scan)
+
+
+def odom_msg(t: float, vx: float = 0.0) -> Any:
+    return odometry_to_ros(TYPES, Odometry(t, Pose2D(1.0, 2.0, 0.3), Twist2D(vx, 0.0, 0.0)))
+
+
+def make_node(config: HardwareConfig | None = None, stack: FakeStack | None = None, **kw: Any):
+    ros, stack = FakeRos(), stack or FakeStack()
+    node = StackNode(
+        ros,
+        stack,
+        config or HardwareConfig(),
+        control_hz=kw.get("control_hz", 60.0),
+        planner_period_s=kw.get("planner_period_s", 0.25),
+        types=TYPES,
+    )
+    return ros, stack, node
+
+
+# -- wiring -------------------------------------------------------------------------------
+def test_node_wires_the_f1tenth_topics_types_qos_and_timer_groups() -> None:
+    ros, _, _ = make_node(HardwareConfig(odom_topic="/pf/pose/odom"), control_hz=100.0)
+    assert ros.subscriptions["/scan"][0] == LASER_SCAN
+    assert ros.subscriptions["/pf/pose/odom"][0] == ODOMETRY
+    assert {q for _, _, q in ros.subscriptions.values()} == {"sensor"}
+    assert ros.publishers["/drive"][0] == ACKERMANN_DRIVE_STAMPED
+    assert ros.timer_of("control").period_s == pytest.approx(0.01)
+    assert ros.timer_of("planner").period_s == pytest.approx(0.25)
+
+
+def test_node_rejects_a_control_rate_below_60_hz() -> None:
+    with pytest.raises(UserInputError, match="control_hz"):
+        make_node(control_hz=30.0)
+
+
+def test_hardware_config_rejects_an_empty_topic() -> None:
+    with pytest.raises(ValueError, match="drive_topic"):
+        HardwareConfig(drive_topic="")
+
+
+def test_ros_messages_reach_the_stack_as_typed_messages() -> None:
+    ros, stack, _ = make_node()
+    ros.deliver("/scan", scan_msg(1.25))
+    ros.deliver("/odom", odom_msg(1.5, vx=0.7))
+    assert stack.scans[0].stamp == pytest.approx(1.25)
+    assert stack.scans[0].num_beams == 811
+    odom = stack.odoms[0]
+    assert (odom.pose.x, odom.pose.y, odom.pose.theta) == pytest.approx((1.0, 2.0, 0.3))
+    assert odom.twist.vx == pytest.approx(0.7)
+
+
+def test_receive_stamps_replace_header_stamps_when_configured() -> None:
+    ros, stack, _ = make_node(HardwareConfig(stamp_source="receive"))
+    ros.t = 42.0
+    ros.deliver("/scan", scan_msg(0.0))
+    ros.deliver("/odom", odom_msg(0.0))
+    assert stack.scans[0].stamp == 42.0
+    assert stack.odoms[0].stamp == 42.0
+
+
+def test_control_publishes_serialisable_ackermann_commands_at_the_node_time() -> None:
+    ros, stack, node = make_node()
+    stack.plans.append(PlanResult(0.0, "solved", None, np.zeros(2)))
+    for k in range(1, 11):
+        ros.t = k / 60
+        ros.deliver("/scan", scan_msg(ros.t))
+        ros.deliver("/odom", odom_msg(ros.t, vx=1.0))
+        ros.timer_of("control").callback()
+    drives = ros.drives()
+    assert [d.stamp for d in drives] == pytest.approx([k / 60 for k in range(1, 11)])
+    assert drives[-1].speed == pytest.approx(1.0)
+    msg = ros.publishers["/drive"][1].messages[-1]
+    assert msg.header.frame_id == "base_link"
+    raw = ros2_typestore().serialize_cdr(msg, ACKERMANN_DRIVE_STAMPED)
+    back = ros2_typestore().deserialize_cdr(raw, ACKERMANN_DRIVE_STAMPED)
+    assert back.drive.speed == pytest.approx(1.0)
+    assert node.stats.control_steps == 10
+
+
+# -- safety through the node --------------------------------------------------------------
+def test_node_stops_the_car_within_one_control_period_after_scans_stop() -> None:
+    ros, stack, _ = make_node()
+    stack.plans.append(PlanResult(0.0, "solved", None, np.zeros(2)))
+    last_scan = -1.0
+    for k in range(1, 120):
+        ros.t = k / 60
+        if ros.t <= 1.0 and k % 4 == 0:  # 15 Hz scans until t = 1 s
+            ros.deliver("/scan", scan_msg(ros.t))
+            last_scan = ros.t
+        ros.deliver("/odom", odom_msg(ros.t, vx=1.0))
+        ros.timer_of("control").callback()
+    drives = ros.drives()
+    moving = [d for d in drives if 0.3 < d.stamp <= last_scan + 0.1 - 1e-9]
+    assert moving and all(d.speed > 0.5 for d in moving)
+    stale_at = last_scan + 0.1
+    first_stop = min(d.stamp for d in drives if d.stamp > 0.3 and d.speed == 0.0)
+    assert stale_at - 1e-9 <= first_stop <= stale_at + 1 / 60 + 1e-9
+    assert all(d.speed == 0.0 for d in drives if d.stamp >= first_stop)
+
+
+def test_a_failing_control_step_publishes_a_stop_and_logs_once_per_second() -> None:
+    ros, stack, node = make_node()
+
+    def broken(t: float) -> Any:
+        raise RuntimeError("controller blew up")
+
+    stack.control = broken  # type: ignore[method-assign]
+    for k in range(1, 31):
+        ros.t = k / 60
+        ros.timer_of("control").callback()
+    assert [d.speed for d in ros.drives()] == [0.0] * 30
+    errors = [text for level, text in ros.logs if level == "error"]
+    assert len(errors) == 1 and "controller blew up" in errors[0]
+    assert node.stats.control_errors == 30
+
+
+def test_shutdown_sends_one_zero_speed_command_and_silences_control() -> None:
+    ros, stack, node = make_node()
+    stack.plans.append(PlanResult(0.0, "solved", None, np.zeros(2)))
+    ros.t = 0.5
+    ros.deliver("/scan", scan_msg(0.5))
+    ros.deliver("/odom", odom_msg(0.5, vx=1.0))
+    ros.timer_of("control").callback()
+    node.shutdown()
+    node.shutdown()
+    ros.t = 0.52
+    ros.timer_of("control").callback()
+    drives = ros.drives()
+    assert len(drives) == 2
+    assert drives[-1].speed == 0.0 and drives[-1].stamp == 0.5
+
+
+# -- planning off the control path ---------------------------------------------------------
+def test_planner_cycle_snapshots_computes_and_delivers_a_plan() -> None:
+    ros, stack, node = make_node()
+    ros.timer_of("planner").callback()  # no odometry yet: nothing to plan
+    assert stack.plans == []
+    ros.t = 0.3
+    ros.deliver("/odom", odom_msg(0.3))
+    ros.timer_of("planner").callback()
+    assert [p.stamp for p in stack.plans] == [0.3]
+    assert node.stats.plans_solved == 1
+
+
+def test_a_failing_planning_cycle_is_logged_and_control_goes_on() -> None:
+    ros, stack, node = make_node()
+
+    def broken(request: Any) -> PlanResult:
+        raise ValueError("tree exploded")
+
+    stack.run_planner = broken  # type: ignore[method-assign]
+    ros.deliver("/odom", odom_msg(0.0))
+    ros.timer_of("planner").callback()
+    ros.t = 0.01
+    ros.timer_of("control").callback()
+    assert node.stats.planner_errors == 1
+    assert any("tree exploded" in text for _, text in ros.logs)
+    assert len(ros.drives()) == 1
+
+
+def test_control_ticks_keep_their_period_while_a_plan_takes_several_periods() -> None:
+    """A fake planner that needs 6 control periods of (fake) time: the planner timer's
+    callback runs on its own thread, as in the executor, while the test fires control
+    ticks on the main thread at the control period. Every tick must publish on time while
+    the plan is being computed, and the plan must then be delivered."""
+    clock = threading.Condition()
+    period = 1 / 60
+    started_at: list[float] = []
+
+    def gate() -> None:  # block until 6 control periods of fake time have passed
+        with clock:
+            started_at.append(ros.t)
+            clock.wait_for(lambda: ros.t >= started_at[0] + 6 * period - 1e-12, REAL_TIMEOUT_S)
+
+    stack = FakeStack(plan_gate=gate)
+    ros, _, node = make_node(stack=stack)
+    ros.deliver("/scan", scan_msg(0.0))
+    ros.deliver("/odom", odom_msg(0.0))
+    worker = threading.Thread(target=ros.timer_of("planner").callback)
+    worker.start()
+    assert stack.planning.wait(REAL_TIMEOUT_S), "the planner never started"
+    for k in range(1, 13):
+        with clock:
+            ros.t = k * period
+            clock.notify_all()
+        ros.deliver("/odom", odom_msg(ros.t))
+        ros.deliver("/scan", scan_msg(ros.t))
+        ros.timer_of("control").callback()
+        if k == 6:
+            worker.join(REAL_TIMEOUT_S)
+            assert not worker.is_alive()
+    drives = ros.drives()
+    assert [d.stamp for d in drives] == pytest.approx([k * period for k in range(1, 13)])
+    assert stack.controls_during_planning >= 5  # ticks 1-5 ran while the plan was computing
+    assert len(stack.plans) == 1 and not stack.overlap
+    assert drives[0].speed == 0.0 and drives[-1].speed > 0.0  # the plan was then used
+    assert node.stats.planner_cycles == 1
+
+
+def test_an_overlapping_planner_tick_is_skipped_not_queued() -> None:
+    release = threading.Event()
+    stack = FakeStack(plan_gate=lambda: release.wait(REAL_TIMEOUT_S))
+    ros, _, node = make_node(stack=stack)
+    ros.deliver("/odom", odom_msg(0.0))
+    worker = threading.Thread(target=ros.timer_of("planner").callback)
+    worker.start()
+    assert stack.planning.wait(REAL_TIMEOUT_S)
+    ros.timer_of("planner").callback()  # a second tick while the first is computing
+    release.set()
+    worker.join(REAL_TIMEOUT_S)
+    assert node.stats.planner_busy_skips == 1
+    assert node.stats.planner_cycles == 1
