@@ -57,7 +57,13 @@ def tracks_dir() -> Path:
 
 
 def _load_builtin(name: str) -> Track:
-    return load_track(tracks_dir() / f"{name}.xml")
+    xml = tracks_dir() / f"{name}.xml"
+    if not xml.is_file():
+        raise TrackError(
+            f"built-in track {name!r} not found at {xml}: install sbamp-twin editable "
+            "(pip install -e .) or set SBAMP_TWIN_MODELS to the repository's models directory"
+        )
+    return load_track(xml)
 
 
 TRACKS: dict[str, Callable[[], Track]] = {n: partial(_load_builtin, n) for n in BUILTIN_TRACKS}

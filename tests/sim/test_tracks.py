@@ -343,3 +343,9 @@ def test_every_registered_track_hosts_the_car_at_its_default_start(name):
     # Nothing nearer than the wall clearance of the laser's own position.
     laser = world.laser_pose()
     assert hits.min() >= distance_to_walls(laser.xy[None], track.walls)[0] - 0.01
+
+
+def test_missing_models_dir_names_the_env_var(tmp_path, monkeypatch):
+    monkeypatch.setenv("SBAMP_TWIN_MODELS", str(tmp_path))
+    with pytest.raises(TrackError, match="SBAMP_TWIN_MODELS"):
+        load_track("corridor_5x2")
