@@ -1,0 +1,139 @@
+"""A planar 2D lidar (SICK TIM781 defaults) cast in one ``mujoco.mj_multiRay`` call.
+
+Beams leave the car's ``lidar`` site. Their directions are precomputed in the sensor
+frame and rotated by the full site rotation each scan, so when the car pitches or rolls
+the beams stay in the sensor plane, as on the real car. Only geom group 0 (walls and
+run-time obstacles) is cast against: the car (groups 2, 3) and the floor (group 1) never
+return.
+
+Out-of-range readings follow REP 117, as documented in ``messages.Scan``: ``+inf`` when
+nothing is hit within ``range_max``, ``-inf`` for a return closer than ``range_min``.
+All beams of a sweep are cast at the same instant (``time_increment = 0``): the motion
+distortion of a spinning mirror is not modelled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import Scan
+from sbamp_twin.sim.world import World
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """Beam layout, rate, range and noise. Defaults: SICK TIM781 (270 deg, 0.333 deg,
+    15 Hz, 0.05-25 m)."""
+
+    num_beams: int = 812  # beams per sweep (270 deg / 0.333 deg + 1)
+    fov: float = math.radians(270.0)  # rad, first to last beam, centred on +x
+    rate_hz: float = 15.0  # sweeps per second
+    range_min: float = 0.05  # m, closer returns read -inf
+    range_max: float = 25.0  # m, no return within this reads +inf
+    noise_std: float = 0.02  # m, Gaussian range noise (0 for exact tests)
+    frame_id: str = "laser"
+
+    def __post_init__(self) -> None:
+        if self.num_beams < 2:
+            raise UserInputError(f"lidar num_beams must be >= 2, got {self.num_beams}")
+        if not (0.0 < self.fov <= 2.0 * math.pi):
+            raise UserInputError(f"lidar fov must be in (0, 2 pi] rad, got {self.fov}")
+        if not (0.0 <= self.range_min < self.range_max):
+            raise UserInputError(
+                f"lidar needs 0 <= range_min < range_max, got {self.range_min}, {self.range_max}"
+            )
+        if self.rate_hz <= 0.0 or self.noise_std < 0.0:
+            raise UserInputError("lidar rate_hz must be > 0 and noise_std >= 0")
+
+    @property
+    def angle_min(self) -> float:
+        return -0.5 * self.fov
+
+    @property
+    def angle_increment(self) -> float:
+        return self.fov / (self.num_beams - 1)
+
+    @property
+    def period(self) -> float:
+        """Seconds between sweeps."""
+        return 1.0 / self.rate_hz
+
+    def angles(self) -> NDArray[np.float64]:
+        return self.angle_min + self.angle_increment * np.arange(self.num_beams)
+
+
+# Cast only against group 0 (walls + obstacles): never the floor (1) or the car (2, 3).
+GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
+
+
+class Lidar:
+    """Scans the world from its ``lidar`` site."""
+
+    def __init__(
+        self, world: World, config: LidarConfig | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.world = world
+        self.config = config or LidarConfig()
+        if self.config.noise_std > 0.0 and rng is None:
+            raise ValueError("a noisy lidar needs an explicit np.random.Generator (rng)")
+        self.rng = rng
+        a = self.config.angles()
+        # (N, 3) unit beam directions in the sensor frame (x forward, y left).
+        self._dirs = np.column_stack((np.cos(a), np.sin(a), np.zeros_like(a)))
+        n = self.config.num_beams
+        self._vec = np.empty(3 * n)
+        self._geomid = np.empty(n, dtype=np.int32)
+        self._dist = np.empty(n)
+
+    @property
+    def period(self) -> float:
+        return self.config.period
+
+    def world_rays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The sweep's origin (3,) and (N, 3) unit directions in the world frame, now."""
+        pos, rot = self.world.laser_frame()
+        return pos, self._dirs @ rot.T
+
+    def cast(self) -> NDArray[np.float64]:
+        """Exact hit distances (m) of every beam, ``-1`` where nothing is hit within range."""
+        cfg = self.config
+        pos, dirs = self.world_rays()
+        self._vec[:] = dirs.ravel()
+        mujoco.mj_multiRay(
+            self.world.model, self.world.data, pos, self._vec, GEOMGROUP, True, -1,
+            self._geomid, self._dist, None, cfg.num_beams, cfg.range_max,
+        )
+        return self._dist.copy()
+
+    def scan(self, stamp: float) -> Scan:
+        """One sweep at sim time ``stamp`` (REP 117 out-of-range values)."""
+        cfg = self.config
+        dist = self.cast()
+        hit = dist >= 0.0
+        if cfg.noise_std > 0.0:
+            assert self.rng is not None
+            # Draw for every beam so the random stream does not depend on the scene.
+            noise = self.rng.normal(0.0, cfg.noise_std, cfg.num_beams)
+            dist = np.where(hit, dist + noise, dist)
+        ranges = np.full(cfg.num_beams, np.inf)
+        ranges[hit] = dist[hit]
+        ranges[hit & (dist > cfg.range_max)] = np.inf
+        ranges[hit & (dist < cfg.range_min)] = -np.inf
+        return Scan(
+            stamp=stamp,
+            angle_min=cfg.angle_min,
+            angle_increment=cfg.angle_increment,
+            range_min=cfg.range_min,
+            range_max=cfg.range_max,
+            ranges=ranges.astype(np.float32),
+            time_increment=0.0,
+            scan_time=cfg.period,
+            frame_id=cfg.frame_id,
+        )

@@ -1,0 +1,102 @@
+"""Odometry of the simulated car: the true pose and twist with optional noise and drift.
+
+Noise is white per measurement. Drift is a random walk of a map-frame offset (x, y, yaw)
+whose standard deviation grows as ``rate * sqrt(elapsed time)``, so a long run wanders off
+slowly the way wheel odometry or a particle filter without a map does. Everything is off
+by default (perfect odometry, as from the particle filter on a good map).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import Odometry, Pose2D, Twist2D, wrap_angle
+from sbamp_twin.sim.world import World
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """Rate, noise and drift of the odometry source."""
+
+    rate_hz: float = 100.0  # measurements per second
+    position_noise_std: float = 0.0  # m, white noise on x and y
+    yaw_noise_std: float = 0.0  # rad, white noise on the heading
+    speed_noise_std: float = 0.0  # m/s, white noise on vx and vy
+    yaw_rate_noise_std: float = 0.0  # rad/s, white noise on the yaw rate
+    drift_rate: float = 0.0  # m/sqrt(s), random-walk drift of the position offset
+    yaw_drift_rate: float = 0.0  # rad/sqrt(s), random-walk drift of the heading offset
+    frame_id: str = "map"
+    child_frame_id: str = "base_link"
+
+    def __post_init__(self) -> None:
+        if self.rate_hz <= 0.0:
+            raise UserInputError(f"odometry rate_hz must be > 0, got {self.rate_hz}")
+        stds = (self.position_noise_std, self.yaw_noise_std, self.speed_noise_std,
+                self.yaw_rate_noise_std, self.drift_rate, self.yaw_drift_rate)
+        if any(s < 0.0 for s in stds):
+            raise UserInputError("odometry noise and drift values must be >= 0")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def noisy(self) -> bool:
+        return any(s > 0.0 for s in (self.position_noise_std, self.yaw_noise_std,
+                                     self.speed_noise_std, self.yaw_rate_noise_std,
+                                     self.drift_rate, self.yaw_drift_rate))
+
+
+class OdometrySensor:
+    """Measures ``base_link`` in ``map`` from the world's truth."""
+
+    def __init__(
+        self, world: World, config: OdometryConfig | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.world = world
+        self.config = config or OdometryConfig()
+        if self.config.noisy and rng is None:
+            raise ValueError("noisy odometry needs an explicit np.random.Generator (rng)")
+        self.rng = rng
+        self._drift = np.zeros(3)  # x, y, yaw offset
+        self._last_stamp: float | None = None
+
+    @property
+    def period(self) -> float:
+        return self.config.period
+
+    @property
+    def drift(self) -> Pose2D:
+        """The current drift offset (x, y, yaw) added to the true pose."""
+        return Pose2D(float(self._drift[0]), float(self._drift[1]), float(self._drift[2]))
+
+    def measure(self, stamp: float) -> Odometry:
+        cfg = self.config
+        pose, twist = self.world.pose(), self.world.twist()
+        if not cfg.noisy:
+            return Odometry(stamp, pose, twist, cfg.frame_id, cfg.child_frame_id)
+        assert self.rng is not None
+        rng = self.rng
+        dt = 0.0 if self._last_stamp is None else max(0.0, stamp - self._last_stamp)
+        self._last_stamp = stamp
+        # One fixed-size draw per measurement keeps the random stream independent of dt.
+        z = rng.standard_normal(9)
+        sq = math.sqrt(dt)
+        self._drift += (cfg.drift_rate * sq * z[0], cfg.drift_rate * sq * z[1],
+                        cfg.yaw_drift_rate * sq * z[2])
+        noisy_pose = Pose2D(
+            pose.x + self._drift[0] + cfg.position_noise_std * z[3],
+            pose.y + self._drift[1] + cfg.position_noise_std * z[4],
+            wrap_angle(pose.theta + self._drift[2] + cfg.yaw_noise_std * z[5]),
+        )
+        noisy_twist = Twist2D(
+            twist.vx + cfg.speed_noise_std * z[6],
+            twist.vy + cfg.speed_noise_std * z[7],
+            twist.omega + cfg.yaw_rate_noise_std * z[8],
+        )
+        return Odometry(stamp, noisy_pose, noisy_twist, cfg.frame_id, cfg.child_frame_id)
