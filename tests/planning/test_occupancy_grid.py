@@ -115,5 +115,5 @@ def test_collision_map_queries_match_the_inflated_grid():
     out = cm.segments_free(np.array([[1.0, 1.0], [1.0, 3.4]]), np.array([[4.0, 1.0], [4.0, 3.4]]))
     assert out.tolist() == [False, True]
     assert cm.points_free(np.array([[-1.0, 1.0], [np.nan, 1.0]])).tolist() == [False, False]
-    c = cm.clearance(np.array([[1.8, 2.0], [np.nan, 0.0]]))
+    c = cm.clearance(np.array([[1.8, 2.025], [np.nan, 0.0]]))
     assert abs(c[0] - (2.025 - 1.8)) < 1e-9 and np.isnan(c[1])
