@@ -1,0 +1,122 @@
+"""recording.rrd: read back with Rerun's own reader (rerun.chunk.RrdReader)."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.recording.rerun import RerunRecorder, open_viewer
+
+
+def _rows(path: Path) -> Counter[str]:
+    from rerun.chunk import RrdReader
+
+    rows: Counter[str] = Counter()
+    for chunk in RrdReader(path).stream().to_chunks():
+        rows[chunk.entity_path] += chunk.num_rows
+    return rows
+
+
+def _record(tmp_path: Path, frames, scene, steps: int = 100, every_n: int = 1):
+    rec = RerunRecorder(tmp_path, every_n=every_n)
+    rec.begin(scene)
+    counts = frames(rec, steps, np.random.default_rng(3))
+    rec.close()
+    return tmp_path / "recording.rrd", counts
+
+
+def test_rrd_has_the_expected_entities(tmp_path: Path, frames, scene) -> None:
+    path, counts = _record(tmp_path, frames, scene)
+    rows = _rows(path)
+    for entity in (
+        "/map/walls/boxes",
+        "/map/centerline",
+        "/map/car",
+        "/map/car/footprint",
+        "/map/odom",
+        "/map/scan",
+        "/map/grid",
+        "/map/plan/tree",
+        "/map/plan/path",
+        "/map/waypoint",
+        "/map/ds/segment",
+        "/map/ds/attractor",
+        "/map/ds/field",
+        "/map/obstacles/boxes",
+        "/events",
+        "/series/speed/cmd",
+        "/series/speed/actual",
+        "/series/steering/cmd",
+        "/series/lyapunov/V",
+        "/series/scalars/clearance",
+        "/series/scalars/planner/latency_s",
+    ):
+        assert rows[entity] > 0, entity
+    assert rows["/map/car"] == counts["odom"]
+    # +1: the static SeriesLines style row
+    assert rows["/series/speed/cmd"] == counts["drive"] + 1
+
+
+def test_rrd_has_one_scan_frame_per_scan(tmp_path: Path, frames, scene) -> None:
+    path, counts = _record(tmp_path, frames, scene)
+    assert _rows(path)["/map/scan"] == counts["scan"] > 0
+
+
+def test_every_n_thins_scans_grids_and_fields(tmp_path: Path, frames, scene) -> None:
+    path, counts = _record(tmp_path, frames, scene, every_n=4)
+    rows = _rows(path)
+    assert rows["/map/scan"] == -(-counts["scan"] // 4)
+    assert rows["/map/ds/field"] == -(-counts["drive"] // 4)
+    assert rows["/map/grid"] <= -(-counts["grid"] // 4)
+
+
+def test_blueprint_is_stored_in_the_file(tmp_path: Path, frames, scene) -> None:
+    from rerun.chunk import RrdReader
+
+    path, _ = _record(tmp_path, frames, scene, steps=5)
+    reader = RrdReader(path)
+    (recording,) = reader.recordings()
+    assert recording.application_id == "sbamp-twin"
+    blueprints = reader.blueprints()
+    assert blueprints
+    entities = {c.entity_path for c in reader.stream(store=blueprints[-1]).to_chunks()}
+    assert any(e.startswith("/view/") for e in entities)
+    assert "/viewport" in entities
+
+
+def test_unchanged_grid_is_logged_once(tmp_path: Path, scene) -> None:
+    from sbamp_twin.messages import OccupancyGrid, Pose2D
+
+    rec = RerunRecorder(tmp_path)
+    rec.begin(scene)
+    data = np.zeros((10, 20), dtype=np.int8)
+    for k in range(5):
+        rec.set_time(0.25 * k, k)
+        rec.log_grid(OccupancyGrid(0.25 * k, 0.1, Pose2D(0.0, 0.0, 0.0), data.copy()))
+    rec.close()
+    assert _rows(tmp_path / "recording.rrd")["/map/grid"] == 1
+
+
+def test_close_in_keyboard_interrupt_handler_leaves_readable_file(
+    tmp_path: Path, frames, scene
+) -> None:
+    rec = RerunRecorder(tmp_path)
+    rec.begin(scene)
+    counts: Counter[str] = Counter()
+    with pytest.raises(KeyboardInterrupt):
+        try:
+            counts = frames(rec, 60, np.random.default_rng(1))
+            raise KeyboardInterrupt
+        finally:
+            rec.close()
+    rec.close()  # idempotent
+    assert _rows(tmp_path / "recording.rrd")["/map/scan"] == counts["scan"]
+
+
+def test_open_viewer_without_recording_names_the_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(UserInputError, match=r"recording\.rrd"):
+        open_viewer(tmp_path)
