@@ -28,6 +28,9 @@ from typing import TYPE_CHECKING, Any
 from sbamp_twin.errors import HardwareUnavailableError, UserInputError
 
 if TYPE_CHECKING:
+    from sbamp_twin.hardware.node import HardwareConfig
+    from sbamp_twin.runtime.config import StackConfig
+    from sbamp_twin.runtime.stack import Stack
     from sbamp_twin.scenario import Scenario
 
 RCLPY_MISSING = (
@@ -155,6 +158,29 @@ def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
+def build_hardware_stack(scenario: Scenario) -> tuple[HardwareConfig, StackConfig, Stack]:
+    """The scenario's hardware section, stack config and Stack, as the car runs them.
+
+    ``hardware.stale_timeout_s``, when set, replaces ``safety.stale_timeout_s``.
+    """
+    from dataclasses import replace
+
+    from sbamp_twin.hardware.node import HardwareConfig
+    from sbamp_twin.runtime.config import stack_config_from_scenario
+    from sbamp_twin.runtime.stack import Stack
+    from sbamp_twin.scenario import apply_overrides
+    from sbamp_twin.sim.tracks import load_track
+
+    src = scenario.source or "<scenario>"
+    hw = apply_overrides(HardwareConfig(), scenario.hardware, "hardware", src)
+    config = stack_config_from_scenario(scenario)
+    if hw.stale_timeout_s is not None:
+        config = replace(config, safety=replace(config.safety, stale_timeout_s=hw.stale_timeout_s))
+    track = load_track(scenario.track, centerline=scenario.centerline)
+    stack = Stack(config, track.centerline, bounds=track.bounds, seed=scenario.seed)
+    return hw, config, stack
+
+
 def run_hardware(scenario: Path | str | Scenario) -> int:
     """Run a scenario's stack on the car until Ctrl-C; returns 0 after a clean stop.
 
@@ -174,23 +200,10 @@ def run_hardware(scenario: Path | str | Scenario) -> int:
     else:
         require_rclpy()
 
-    from dataclasses import replace
-
     from sbamp_twin.hardware.convert import RclpyTypes
-    from sbamp_twin.hardware.node import HardwareConfig, StackNode
-    from sbamp_twin.runtime.config import stack_config_from_scenario
-    from sbamp_twin.runtime.stack import Stack
-    from sbamp_twin.scenario import apply_overrides
-    from sbamp_twin.sim.tracks import load_track
+    from sbamp_twin.hardware.node import StackNode
 
-    src = scenario.source or "<scenario>"
-    hw = apply_overrides(HardwareConfig(), scenario.hardware, "hardware", src)
-    config = stack_config_from_scenario(scenario)
-    if hw.stale_timeout_s is not None:
-        config = replace(config, safety=replace(config.safety, stale_timeout_s=hw.stale_timeout_s))
-    track = load_track(scenario.track, centerline=scenario.centerline)
-    stack = Stack(config, track.centerline, bounds=track.bounds, seed=scenario.seed)
-
+    hw, config, stack = build_hardware_stack(scenario)
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     ros = RclpyInterface(hw.node_name, qos_depth=hw.qos_depth)
     previous_term = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)

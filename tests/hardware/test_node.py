@@ -380,3 +380,57 @@ def test_an_overlapping_planner_tick_is_skipped_not_queued() -> None:
     worker.join(REAL_TIMEOUT_S)
     assert node.stats.planner_busy_skips == 1
     assert node.stats.planner_cycles == 1
+
+
+# -- the real Stack behind the node ---------------------------------------------------------
+def test_node_drives_the_real_stack_built_from_a_scenario_and_stops_when_inputs_stop(
+    tmp_path: Any,
+) -> None:
+    """The scenario -> Stack path the car uses, minus rclpy: odometry on the straightaway
+    start, empty scans, planning cycles run by the test, control ticks at 60 Hz."""
+    # Skips only while another engineer's stack modules are not in the checkout yet.
+    pytest.importorskip("sbamp_twin.runtime.stack", reason="the Stack's modules are not all in")
+    from sbamp_twin.hardware.rclpy_adapter import build_hardware_stack
+    from sbamp_twin.scenario import load_scenario
+
+    scenario_file = tmp_path / "car.yaml"
+    scenario_file.write_text(
+        "name: car\ntrack: straightaway\nduration_s: 10\nbackend: hardware\n"
+        "hardware: {odom_topic: /pf/pose/odom, stale_timeout_s: 0.15}\n"
+    )
+    hw, config, stack = build_hardware_stack(load_scenario(scenario_file))
+    assert hw.odom_topic == "/pf/pose/odom"
+    assert config.safety.stale_timeout_s == 0.15
+    ros = FakeRos()
+    node = StackNode(
+        ros,
+        stack,
+        hw,
+        control_hz=config.control_hz,
+        planner_period_s=config.planner_period_s,
+        types=TYPES,
+    )
+    start = stack.centerline.points[0]
+    heading = float(stack.centerline.headings()[0])
+    x, speed = 0.0, 0.0
+    for k in range(1, 121):
+        ros.t = k / 60
+        pose = Pose2D(start[0] + x * math.cos(heading), start[1] + x * math.sin(heading), heading)
+        if ros.t <= 1.5:
+            ros.deliver(
+                hw.odom_topic, odometry_to_ros(TYPES, Odometry(ros.t, pose, Twist2D(speed)))
+            )
+            if k % 4 == 0:
+                ranges = np.full(811, np.inf, dtype=np.float32)
+                scan = Scan(ros.t, -0.75 * math.pi, 1.5 * math.pi / 810, 0.05, 25.0, ranges)
+                ros.deliver(hw.scan_topic, scan_to_ros(TYPES, scan))
+        if k % 15 == 1:
+            ros.timer_of("planner").callback()
+        ros.timer_of("control").callback()
+        speed = ros.drives()[-1].speed
+        x += speed / 60
+    drives = ros.drives()
+    assert node.stats.planner_cycles >= 1 and node.stats.control_errors == 0
+    assert max(d.speed for d in drives if d.stamp <= 1.5) > 0.3  # it drove
+    assert all(d.speed == 0.0 for d in drives if d.stamp > 1.5 + 0.15 + 1 / 60)  # then stopped
+    assert stack.safety.episodes["watchdog"] >= 1
