@@ -1,0 +1,173 @@
+"""Planning benchmarks: grid update time per 812-beam scan, and our RRT* against OMPL's RRTstar.
+
+Both planners get the same inflated grid (the CollisionMap's ``blocked`` cells), start, goal,
+goal tolerance and steering range; OMPL checks motions by sampling states at half a cell
+(through a Python validity callback, which costs it time), ours walks the grid exactly.
+Printed ratios are ours / OMPL: cost ratio < 1 means our path is shorter at that budget.
+
+    python benchmarks/bench_planning.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
+from sbamp_twin.planning.collision_map import CollisionMap
+from sbamp_twin.planning.occupancy_grid import OccupancyGridMapper
+from sbamp_twin.planning.rrt_star import RRTStar, RRTStarConfig
+
+
+def corridor_scan(pose: Pose2D, n: int = 812) -> Scan:
+    """Exact scan of walls y = +-1 m (long grazing beams: a worst case for traversal)."""
+    amin, inc = -np.deg2rad(135.0), np.deg2rad(270.0) / (n - 1)
+    a = pose.theta + amin + inc * np.arange(n)
+    with np.errstate(divide="ignore"):
+        t = np.where(np.sin(a) > 0, (1.0 - pose.y) / np.sin(a),
+                     np.where(np.sin(a) < 0, (-1.0 - pose.y) / np.sin(a), np.inf))
+    t[t > 25.0] = np.inf
+    return Scan(0.0, amin, inc, 0.05, 25.0, t.astype(np.float32))
+
+
+def bench_grid(n_scans: int) -> None:
+    m = OccupancyGridMapper(bounds=(-5.0, -5.0, 45.0, 5.0))
+    m.update(corridor_scan(Pose2D(0, 0, 0)), Pose2D(0, 0, 0))  # compile / load the cache
+    poses = [Pose2D(0.02 * i, 0.1 * np.sin(i / 7), 0.05 * np.sin(i / 5)) for i in range(n_scans)]
+    scans = [corridor_scan(p) for p in poses]
+    t0 = time.perf_counter()
+    for s, p in zip(scans, poses, strict=True):
+        m.update(s, p)
+    us = (time.perf_counter() - t0) / n_scans * 1e6
+    t0 = time.perf_counter()
+    for _ in range(20):
+        m._snapshot = None
+        m.collision_map()
+    snap_us = (time.perf_counter() - t0) / 20 * 1e6
+    print(f"grid update, 812-beam scan, 50 m x 10 m at 0.05 m: {us:8.1f} us/scan "
+          f"(goal <= 1000 us: {'OK' if us <= 1000 else 'MISSED'}); collision snapshot "
+          f"{snap_us:.0f} us")
+
+
+def hallway_loop_map() -> OccupancyGrid:
+    """A map_server-like map: a 30 m x 14 m hallway loop, 2 m wide, with a few pillars."""
+    res = 0.05
+    d = np.full((round(14 / res), round(30 / res)), 100, dtype=np.int8)
+    d[round(1 / res) : round(13 / res), round(1 / res) : round(29 / res)] = 0
+    d[round(3 / res) : round(11 / res), round(3 / res) : round(27 / res)] = 100
+    for x, y in ((8.0, 2.0), (20.0, 12.0), (28.0, 7.0)):
+        d[round((y - 0.2) / res) : round((y + 0.2) / res),
+          round((x - 0.2) / res) : round((x + 0.2) / res)] = 100
+    return OccupancyGrid(0.0, res, Pose2D(0.0, 0.0, 0.0), d)
+
+
+def problems(quick: bool):
+    out = []
+    try:
+        from sbamp_twin.sim.tracks import load_track, rasterize
+
+        for name in ("indoor_loop",) if quick else ("indoor_loop", "straightaway"):
+            tr = load_track(name)
+            cl = tr.centerline
+            s_goal = 0.5 * cl.length if cl.closed else cl.length - 0.5
+            out.append((name, rasterize(tr), cl.point_at(0.3), cl.point_at(s_goal)))
+    except ImportError as exc:
+        print(f"(tracks unavailable: {exc})")
+    out.append(("hallway_loop (map_server-like)", hallway_loop_map(), np.array([2.0, 2.0]),
+                np.array([28.0, 12.0])))
+    return out
+
+
+def ours(cm: CollisionMap, start, goal, budget: float, seed: int) -> tuple[float, float, int]:
+    cfg = RRTStarConfig(max_iterations=None, time_budget_s=budget, max_nodes=20000,
+                        report_tree_edges=False)
+    p = RRTStar(cfg, rng=np.random.default_rng(seed))
+    # Time to first solution: small iteration chunks until solved.
+    first = RRTStar(RRTStarConfig(max_iterations=32, max_nodes=20000, report_tree_edges=False),
+                    rng=np.random.default_rng(seed))
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < budget:
+        if first.plan(Pose2D(*start, 0.0), goal, cm, 0.0).solved:
+            break
+    t_first = time.perf_counter() - t0
+    res = p.plan(Pose2D(*start, 0.0), goal, cm, 0.0)
+    return res.cost, t_first, res.iterations
+
+
+def ompl_cost(cm: CollisionMap, start, goal, budget: float, seed: int) -> float:
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    ou.RNG.setSeed(seed + 1)  # OMPL rejects seed 0
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    xmin, ymin, xmax, ymax = cm.bounds
+    space = ob.RealVectorStateSpace(2)
+    b = ob.RealVectorBounds(2)
+    b.setLow(0, xmin)
+    b.setLow(1, ymin)
+    b.setHigh(0, xmax - 1e-6)
+    b.setHigh(1, ymax - 1e-6)
+    space.setBounds(b)
+    ss = og.SimpleSetup(space)
+    blocked, res, ox, oy = cm.blocked, cm.resolution, cm.origin.x, cm.origin.y
+
+    def valid(state) -> bool:
+        c, r = int((state[0] - ox) / res), int((state[1] - oy) / res)
+        return 0 <= r < blocked.shape[0] and 0 <= c < blocked.shape[1] and not blocked[r, c]
+
+    ss.setStateValidityChecker(valid)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(0.5 * res / space.getMaximumExtent())
+    s, g = space.allocState(), space.allocState()
+    s[0], s[1] = float(start[0]), float(start[1])
+    g[0], g[1] = float(goal[0]), float(goal[1])
+    ss.setStartAndGoalStates(s, g, RRTStarConfig().goal_tolerance)
+    planner = og.RRTstar(si)
+    planner.setRange(RRTStarConfig().step_size)
+    ss.setPlanner(planner)
+    ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    ss.solve(budget)
+    if not ss.haveExactSolutionPath():
+        return float("inf")
+    return float(ss.getSolutionPath().length())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one track, two budgets, one seed")
+    args = ap.parse_args()
+    bench_grid(50 if args.quick else 300)
+    budgets = (0.05, 0.2) if args.quick else (0.05, 0.2, 1.0)
+    seeds = (0,) if args.quick else (0, 1, 2)
+    try:
+        import ompl  # noqa: F401
+        have_ompl = True
+    except ImportError:
+        have_ompl = False
+        print("OMPL not installed (pip install ompl): printing our numbers only")
+    for name, grid, start, goal in problems(args.quick):
+        cm = CollisionMap.from_grid(grid)
+        ours(cm, start, goal, 0.01, 0)  # warm the compiled kernels
+        print(f"\n{name}: {grid.width}x{grid.height} cells, start {start.round(2)}, goal "
+              f"{goal.round(2)}, straight line {np.linalg.norm(goal - start):.2f} m")
+        print(f"{'budget':>7} {'ours cost':>10} {'OMPL cost':>10} {'ratio':>7} "
+              f"{'ours t_first':>13} {'ours iters':>11}")
+        for budget in budgets:
+            mine, theirs, tf, iters = [], [], [], []
+            for seed in seeds:
+                c, t_first, it = ours(cm, start, goal, budget, seed)
+                mine.append(c)
+                tf.append(t_first)
+                iters.append(it)
+                theirs.append(ompl_cost(cm, start, goal, budget, seed) if have_ompl
+                              else float("nan"))
+            m, o = float(np.median(mine)), float(np.median(theirs))
+            print(f"{budget:7.2f} {m:10.3f} {o:10.3f} {m / o:7.3f} {np.median(tf) * 1e3:10.1f} ms "
+                  f"{int(np.median(iters)):11d}")
+
+
+if __name__ == "__main__":
+    main()
