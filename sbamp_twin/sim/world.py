@@ -15,7 +15,7 @@ tyres' contype, see ``models/roboracer.xml``), and the obstacle slots are added.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -97,15 +97,22 @@ def compose(track_xml: str | Path, config: WorldConfig) -> mujoco.MjSpec:
 
 
 class World:
-    """A track with the car on it. ``step()`` advances physics by ``physics_dt``."""
+    """A track with the car on it. ``step()`` advances physics by ``physics_dt``.
+
+    ``car`` (optional) replaces ``config.car``: its limits (steering, speed) are used as
+    given, its geometry must match the MJCF car (checked). The ramp rates come from
+    ``config.max_accel`` / ``config.max_steer_rate``.
+    """
 
     def __init__(
         self,
         track_xml: str | Path,
         config: WorldConfig | None = None,
         start: Pose2D = ORIGIN,
+        car: CarParams | None = None,
     ) -> None:
-        self.config = config or WorldConfig()
+        config = config or WorldConfig()
+        self.config = replace(config, car=car) if car is not None else config
         self.track_xml = Path(track_xml)
         self.spec = compose(track_xml, self.config)
         self.model: mujoco.MjModel = self.spec.compile()
@@ -132,6 +139,7 @@ class World:
         self.obstacle_pool = ObstaclePool(m, self.data, self.config.max_obstacle_half_extent,
                                           self.config.obstacle_height)
         self._walls = self._static_wall_geoms()
+        self._check_geometry()
         self._reset_state()
         self.reset(start)
 
@@ -142,6 +150,25 @@ class World:
         if i < 0:
             raise TrackError(f"{self.config.car_xml}: the car model has no {kind.name} {short!r}")
         return int(i)
+
+    def _check_geometry(self) -> None:
+        """The Ackermann maths uses ``config.car``: it must describe the MJCF car."""
+        m, car = self.model, self.config.car
+        body = {n: m.body_pos[self._id(mujoco.mjtObj.mjOBJ_BODY, n)]
+                for n in ("rear_left_wheel", "rear_right_wheel", "front_left_knuckle")}
+        tyre = m.geom_size[self._id(mujoco.mjtObj.mjOBJ_GEOM, "rear_left_tyre")][0]
+        measured = {
+            "wheelbase": body["front_left_knuckle"][0] - body["rear_left_wheel"][0],
+            "track_width": body["rear_left_wheel"][1] - body["rear_right_wheel"][1],
+            "wheel_radius": tyre,
+            "lidar_x": m.site_pos[self.lidar_site][0],
+        }
+        for key, value in measured.items():
+            if abs(getattr(car, key) - value) > 1e-4:
+                raise UserInputError(
+                    f"CarParams.{key} = {getattr(car, key)} does not match the car model "
+                    f"{self.config.car_xml} ({value:.5f}); edit one to match the other"
+                )
 
     def _static_wall_geoms(self) -> np.ndarray:
         m = self.model

@@ -275,3 +275,14 @@ def test_track_without_a_floor_raises_a_track_error(tmp_path: Path):
 def test_non_finite_command_is_rejected(corridor_xml: Path):
     with pytest.raises(ValueError, match="finite"):
         World(corridor_xml).apply(DriveCommand(0.0, math.nan, 0.0))
+
+
+def test_car_params_override_limits_and_must_match_the_model_geometry(open_floor_xml: Path):
+    from dataclasses import replace
+
+    gentle = replace(F1TENTH, max_steer=0.2)
+    world = World(open_floor_xml, car=gentle)
+    drive(world, 0.5, 0.4, 0.5)
+    assert world.setpoints[1] == pytest.approx(0.2)
+    with pytest.raises(UserInputError, match="wheelbase"):
+        World(open_floor_xml, car=replace(F1TENTH, lf=0.2))
