@@ -59,7 +59,7 @@ def run(
     if hardware or sc.backend == "hardware":
         from sbamp_twin.hardware import run_hardware
 
-        raise typer.Exit(run_hardware(scenario))
+        raise typer.Exit(run_hardware(sc))
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 

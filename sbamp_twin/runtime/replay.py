@@ -115,7 +115,7 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
         "commands": len(rows),
         "duration_s": round(duration, 6),
         "valid_command_rate_hz": round(float(table[:, 3].sum()) / max(duration, 1e-9), 6),
-        "safety_interventions": dict(sorted(stack.safety.interventions.items())),
+        "safety_interventions": stack.safety.report(),
     }
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     return metrics

@@ -231,7 +231,7 @@ class SimRun:
             sim_steps=steps,
             wall_time_s=round(wall, 4),
             real_time_factor=round(duration / wall, 3) if wall > 0 else None,
-            safety_interventions=dict(sorted(self.stack.safety.interventions.items())),
+            safety_interventions=self.stack.safety.report(),
         )
         return out
 
