@@ -15,6 +15,8 @@ from sbamp_twin.sim.world import World
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 CORRIDOR = FIXTURES / "corridor_5x2.xml"  # free space x in [0, 5], y in [-1, 1]
+# The project's own corridor track (same inner faces), built by the tracks engineer.
+TRACK_CORRIDOR = Path(__file__).resolve().parents[2] / "models" / "tracks" / "corridor_5x2.xml"
 OPEN_FLOOR = FIXTURES / "open_floor.xml"  # open floor, one box at x in [27.5, 28.5]
 EXACT = LidarConfig(noise_std=0.0)
 
@@ -38,11 +40,14 @@ def test_default_beam_layout_is_the_tim781():
     assert (cfg.rate_hz, cfg.range_min, cfg.range_max, cfg.noise_std) == (15.0, 0.05, 25.0, 0.02)
 
 
+@pytest.mark.parametrize("track", [CORRIDOR, TRACK_CORRIDOR], ids=["fixture", "track"])
 @pytest.mark.parametrize(
     "start", [Pose2D(1.0, 0.0, 0.0), Pose2D(2.5, 0.4, 0.7), Pose2D(3.8, -0.5, -2.6)]
 )
-def test_corridor_scan_matches_the_analytic_wall_distances_within_1cm(start: Pose2D):
-    world = World(CORRIDOR, start=start)
+def test_corridor_scan_matches_the_analytic_wall_distances_within_1cm(
+    track: Path, start: Pose2D
+):
+    world = World(track, start=start)
     world.step(300)  # settle on the tyres: the real sensor frame, pitch and all
     lidar = Lidar(world, EXACT)
     scan = lidar.scan(world.time)

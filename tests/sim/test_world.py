@@ -15,6 +15,7 @@ from sbamp_twin.params import F1TENTH
 from sbamp_twin.sim.world import CAR_XML, World, WorldConfig
 
 L = F1TENTH.wheelbase
+TRACKS = Path(__file__).resolve().parents[2] / "models" / "tracks"
 
 
 def drive(world: World, speed: float, steer: float, seconds: float) -> None:
@@ -65,8 +66,12 @@ def test_car_geoms_never_collide_with_each_other():
 
 
 # -- driving ----------------------------------------------------------------------------
-def test_car_reaches_1mps_on_a_straight_and_holds_it_within_5_percent(straight_xml: Path):
-    world = World(straight_xml, start=Pose2D(0.0, 0.0, 0.0))
+@pytest.mark.parametrize("track", ["fixture", "straightaway"])
+def test_car_reaches_1mps_on_a_straight_and_holds_it_within_5_percent(
+    straight_xml: Path, track: str
+):
+    xml = straight_xml if track == "fixture" else TRACKS / "straightaway.xml"
+    world = World(xml, start=Pose2D(0.0, 0.0, 0.0))
     drive(world, 1.0, 0.0, 1.0)
     speeds = []
     for _ in range(300):  # 3 s sampled every 10 ms
