@@ -226,7 +226,9 @@ class PlanResult:
 
     ``path`` is None when no path was found yet; ``status`` says why ("solved", "no_path",
     "start_in_collision", "goal_in_collision", "goal_off_map", "start_off_map").
-    ``stamp`` is the time of the inputs the plan was computed from.
+    ``stamp`` is the time of the inputs the plan was computed from. With
+    "start_in_collision" a path may still come back: its first edge escapes from the car
+    (inside the inflated obstacles, e.g. pushed near a wall) to the nearest free cell.
     """
 
     stamp: float
