@@ -290,11 +290,49 @@ def _merge_row_runs(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
     return np.column_stack((rows[start], c0[start], rows[end] + 1, c1[start])).astype(np.int64)
 
 
-def merge_rectangles(mask: NDArray[np.bool_]) -> list[Rect]:
-    """Cover the True cells of a 2-D mask exactly with few non-overlapping rectangles.
+def _grow_and_prune(mask: NDArray[np.bool_], rects: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Grow each rectangle over occupied cells (overlap allowed), then drop those the
+    others already cover: crossing walls become one box each instead of pieces."""
+    h, w = mask.shape
+    sat = np.zeros((h + 1, w + 1), dtype=np.int64)  # summed-area table: O(1) block sums
+    sat[1:, 1:] = mask.cumsum(axis=0).cumsum(axis=1)
 
-    Returns ``(row0, col0, row1, col1)`` half-open. Runs are merged along rows and along
-    columns and the smaller cover is kept (a filled block is one rectangle, a room four).
+    def full(r0: int, c0: int, r1: int, c1: int) -> bool:
+        return bool(sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0] == (r1 - r0) * (c1 - c0))
+
+    grown = []
+    for r0, c0, r1, c1 in rects.tolist():
+        while r0 > 0 and full(r0 - 1, c0, r0, c1):
+            r0 -= 1
+        while r1 < h and full(r1, c0, r1 + 1, c1):
+            r1 += 1
+        while c0 > 0 and full(r0, c0 - 1, r1, c0):
+            c0 -= 1
+        while c1 < w and full(r0, c1, r1, c1 + 1):
+            c1 += 1
+        grown.append((r0, c0, r1, c1))
+    grown = sorted(set(grown), key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))
+    count = np.zeros((h, w), dtype=np.int32)
+    for r0, c0, r1, c1 in grown:
+        count[r0:r1, c0:c1] += 1
+    kept = []
+    for r0, c0, r1, c1 in grown:  # smallest first: the likeliest to be redundant
+        block = count[r0:r1, c0:c1]
+        if block.min() >= 2:
+            block -= 1
+        else:
+            kept.append((r0, c0, r1, c1))
+    return np.asarray(kept, dtype=np.int64).reshape(-1, 4)
+
+
+def merge_rectangles(mask: NDArray[np.bool_], *, overlap: bool = True) -> list[Rect]:
+    """Cover the True cells of a 2-D mask exactly (union == mask) with few rectangles.
+
+    Returns ``(row0, col0, row1, col1)`` half-open. Maximal runs are stacked along rows
+    and along columns, and the smaller cover is kept (a filled block is one rectangle).
+    With ``overlap`` (fine for geoms) each rectangle then grows over occupied cells and
+    redundant ones are dropped, so a room whose walls cross is four boxes; without it the
+    rectangles are disjoint.
     """
     mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2:
@@ -302,6 +340,8 @@ def merge_rectangles(mask: NDArray[np.bool_]) -> list[Rect]:
     by_rows = _merge_row_runs(mask)
     by_cols = _merge_row_runs(mask.T)[:, [1, 0, 3, 2]]
     best = by_rows if len(by_rows) <= len(by_cols) else by_cols
+    if overlap and len(best) > 1:
+        best = _grow_and_prune(mask, best)
     return [tuple(int(v) for v in r) for r in best]  # type: ignore[misc]
 
 

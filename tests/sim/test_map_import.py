@@ -189,11 +189,16 @@ def _paint(rects, shape) -> np.ndarray:
 
 @settings(max_examples=150, deadline=None)
 @given(arrays(np.bool_, st.tuples(st.integers(1, 14), st.integers(1, 14))))
-def test_merged_rectangles_cover_exactly_the_occupied_cells_once(mask):
+def test_merged_rectangles_cover_exactly_the_occupied_cells(mask):
+    disjoint = merge_rectangles(mask, overlap=False)
+    assert np.array_equal(_paint(disjoint, mask.shape), mask.astype(np.int32))  # each cell once
     rects = merge_rectangles(mask)
     cover = _paint(rects, mask.shape)
-    assert np.array_equal(cover, mask.astype(np.int32))  # exact, no overlap, nothing extra
-    assert len(rects) <= mask.sum()
+    assert np.array_equal(cover > 0, mask)  # union is exactly the occupied cells
+    assert len(rects) <= len(disjoint) <= mask.sum()
+    # None is redundant: each covers some cell no other rectangle covers.
+    for r0, c0, r1, c1 in rects:
+        assert (cover[r0:r1, c0:c1] == 1).any()
 
 
 def test_simple_shapes_merge_into_few_rectangles():
@@ -204,6 +209,10 @@ def test_simple_shapes_merge_into_few_rectangles():
     room = np.zeros((50, 60), dtype=bool)
     room[0:2, :] = room[-2:, :] = room[:, 0:3] = room[:, -3:] = True
     assert len(merge_rectangles(room)) == 4
+    crossing = np.zeros((40, 50), dtype=bool)  # walls that run past each other's ends
+    crossing[2:4, :] = crossing[-4:-2, :] = crossing[:, 2:4] = crossing[:, -4:-2] = True
+    assert len(merge_rectangles(crossing)) == 4
+    assert len(merge_rectangles(crossing, overlap=False)) == 8
     ell = np.zeros((10, 10), dtype=bool)
     ell[:, :2] = True
     ell[-2:, :] = True
