@@ -127,12 +127,17 @@ def import_map(
     map_yaml: Annotated[Path, typer.Argument(help="A ROS map_server map .yaml.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="MJCF world to write.")],
     wall_height: Annotated[float, typer.Option(help="Wall height (m).")] = 0.3,
+    min_cells: Annotated[int, typer.Option(help="Drop occupied specks smaller than this.")] = 1,
 ) -> None:
-    """Import a ROS map_server map (yaml + pgm/png) into a MuJoCo world."""
+    """Import a ROS map_server map (yaml + pgm/png) into a MuJoCo world.
+
+    Put a centerline CSV (f1tenth_racetracks format) next to the world as NAME.csv and
+    scenarios can use the track by name.
+    """
     from sbamp_twin.sim.map_import import import_map as do_import
 
-    rep = do_import(map_yaml, out, wall_height=wall_height)
-    console.print(f"[green]wrote[/] {out}: {rep.summary()}", highlight=False)
+    rep = do_import(map_yaml, out, wall_height=wall_height, min_cells=min_cells)
+    console.print(f"[green]wrote[/] {rep.summary()}", highlight=False)
 
 
 @app.command()
