@@ -185,6 +185,10 @@ class World:
         self._a_lim = self.config.max_accel * self.config.physics_dt
         self._s_lim = self.config.max_steer_rate * self.config.physics_dt
         self._ramping = False
+        car = self.config.car
+        self._wheelbase, self._half_track = car.wheelbase, 0.5 * car.track_width
+        self._wheel_radius = car.wheel_radius
+        self._diff = 0.0
         self._steps = 0
         self._collisions = 0
         self._colliding = False
@@ -218,23 +222,31 @@ class World:
         self._v_ref = (self._v_cmd if abs(dv) <= self._a_lim
                        else self._v_ref + math.copysign(self._a_lim, dv))
         dd = self._d_cmd - self._d_ref
-        self._d_ref = (self._d_cmd if abs(dd) <= self._s_lim
-                       else self._d_ref + math.copysign(self._s_lim, dd))
+        if dd != 0.0:  # the trigonometry only when the steering moves
+            self._d_ref = (self._d_cmd if abs(dd) <= self._s_lim
+                           else self._d_ref + math.copysign(self._s_lim, dd))
+            self._write_steer()
         self._ramping = self._v_ref != self._v_cmd or self._d_ref != self._d_cmd
-        self._write_ctrl()
+        self._write_speed()
+
+    def _write_steer(self) -> None:
+        # Ackermann: the rear-axle turn radius R = L / tan(delta); wheel angles
+        # tan(d_left/right) = L / (R -+ t/2), i.e. atan2(L k, L -+ k t/2) with k = L / R.
+        wheelbase, half_track = self._wheelbase, self._half_track
+        k = math.tan(self._d_ref)
+        self._ctrl[0] = math.atan2(wheelbase * k, wheelbase - half_track * k)
+        self._ctrl[1] = math.atan2(wheelbase * k, wheelbase + half_track * k)
+        self._diff = half_track * k / wheelbase  # (t/2) / R
+
+    def _write_speed(self) -> None:
+        # Rear wheel speeds v (R -+ t/2) / R: an ideal differential, no scrub in turns.
+        w = self._v_ref / self._wheel_radius
+        self._ctrl[2] = w * (1.0 - self._diff)
+        self._ctrl[3] = w * (1.0 + self._diff)
 
     def _write_ctrl(self) -> None:
-        # Ackermann: the rear-axle turn radius R = L / tan(delta); wheel angles
-        # tan(d_left/right) = L / (R -+ t/2), rear wheel speeds v (R -+ t/2) / R.
-        car = self.config.car
-        wheelbase, half_track = car.wheelbase, 0.5 * car.track_width
-        k = math.tan(self._d_ref)  # = L / R
-        ctrl = self._ctrl
-        ctrl[0] = math.atan2(wheelbase * k, wheelbase - half_track * k)
-        ctrl[1] = math.atan2(wheelbase * k, wheelbase + half_track * k)
-        w = self._v_ref / car.wheel_radius
-        ctrl[2] = w * (1.0 - half_track * k / wheelbase)
-        ctrl[3] = w * (1.0 + half_track * k / wheelbase)
+        self._write_steer()
+        self._write_speed()
 
     def step(self, n: int = 1) -> None:
         """Advance physics by ``n`` steps, checking for collisions at every step.

@@ -1,0 +1,190 @@
+"""Benchmark the simulated world and lidar: ``python benchmarks/bench_sim.py``.
+
+Prints, all measured in this run on this machine (one core, best of a few repeats):
+1. physics steps/s: ``World.step`` (Python actuation + per-step collision check) against
+   raw ``mujoco.mj_step(nstep=...)`` on the same model, with a constant command and with
+   a command that changes every 10 ms (ramps active);
+2. lidar microseconds per 812-beam scan: one ``mj_multiRay`` call against a Python loop
+   of ``mj_ray`` (asserts identical distances);
+3. the real-time factor of a 20 s drive on the straightaway with the lidar at 15 Hz,
+   odometry at 100 Hz and a proportional lane keeper at 50 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sbamp_twin.messages import DriveCommand, Pose2D
+from sbamp_twin.sensors.lidar import GEOMGROUP, Lidar, LidarConfig
+from sbamp_twin.sensors.odometry import OdometrySensor
+from sbamp_twin.sim.world import World
+
+ROOT = Path(__file__).resolve().parents[1]
+TRACKS = ROOT / "models" / "tracks"
+FIXTURES = ROOT / "tests" / "fixtures"
+
+
+def track(name: str) -> Path:
+    built = TRACKS / f"{name}.xml"
+    return built if built.is_file() else FIXTURES / {"corridor_5x2": "corridor_5x2.xml",
+                                                      "straightaway": "straight_40m.xml"}[name]
+
+
+def best_of(fn, repeats: int = 5) -> float:
+    return min(fn() for _ in range(repeats))
+
+
+def bench_physics(xml: Path, n: int = 4000, rounds: int = 5) -> dict[str, float]:
+    """Seconds per step, best over interleaved rounds (the machine is shared and noisy)."""
+    world = World(xml, start=Pose2D(0.5, 0.0, 0.0))
+    m, d = world.model, world.data
+
+    def raw() -> None:
+        mujoco.mj_step(m, d, nstep=n)
+
+    def steady() -> None:
+        world.step(n)
+
+    def ramping() -> None:
+        for k in range(n // 10):
+            world.apply(DriveCommand(0.0, 1.0 + 0.2 * math.sin(0.1 * k), 0.3 * math.sin(0.05 * k)))
+            world.step(10)
+
+    cases = {"raw mj_step": raw, "World.step steady": steady, "World.step ramping": ramping}
+    best = dict.fromkeys(cases, math.inf)
+    for _ in range(rounds):
+        for name, fn in cases.items():
+            world.reset(Pose2D(0.5, 0.0, 0.0))
+            world.apply(DriveCommand(0.0, 1.0, 0.0))
+            world.step(300)  # up to speed: every case times a moving car
+            t = time.perf_counter()
+            fn()
+            best[name] = min(best[name], (time.perf_counter() - t) / n)
+    return best
+
+
+def bench_clearance(xml: Path, start: Pose2D, k: int = 2000) -> tuple[float, float, int]:
+    """Microseconds per ``World.clearance()`` call, the value, and the number of walls."""
+    world = World(xml, start=start)
+    world.step(100)
+
+    def run() -> float:
+        t = time.perf_counter()
+        for _ in range(k):
+            world.clearance()
+        return (time.perf_counter() - t) / k
+
+    return best_of(run), world.clearance(), len(world.static_walls())
+
+
+def bench_lidar(xml: Path, repeats: int = 200) -> tuple[float, float, float]:
+    world = World(xml, start=Pose2D(1.0, 0.1, 0.2))
+    world.spawn_obstacle("post", "cylinder", Pose2D(3.0, 0.3, 0.0), (0.2, 0.2))
+    world.step(200)
+    lidar = Lidar(world, LidarConfig(noise_std=0.0))
+    m, d = world.model, world.data
+    geomid = np.zeros(1, dtype=np.int32)
+
+    def loop_cast() -> np.ndarray:
+        origin, dirs = lidar.world_rays()
+        out = np.empty(len(dirs))
+        for i, v in enumerate(dirs):
+            out[i] = mujoco.mj_ray(m, d, origin, v, GEOMGROUP, True, -1, geomid)
+        out[out > lidar.config.range_max] = -1.0  # mj_multiRay's cutoff
+        return out
+
+    fast, slow = lidar.cast(), loop_cast()
+    if not np.array_equal(fast, slow):
+        raise AssertionError(f"mj_multiRay and mj_ray disagree: max diff "
+                             f"{np.max(np.abs(fast - slow)):.3e} m")
+
+    def time_it(fn, k: int) -> float:
+        t = time.perf_counter()
+        for _ in range(k):
+            fn()
+        return (time.perf_counter() - t) / k
+
+    multi = best_of(lambda: time_it(lidar.cast, repeats))
+    loop = best_of(lambda: time_it(loop_cast, max(10, repeats // 10)))
+    scan = best_of(lambda: time_it(lambda: lidar.scan(0.0), repeats))
+    return multi, loop, scan
+
+
+def bench_drive(xml: Path, seconds: float = 20.0) -> tuple[float, float, int, int]:
+    world = World(xml, start=Pose2D(0.0, 0.3, 0.05))
+    lidar = Lidar(world, LidarConfig(), np.random.default_rng(0))
+    odom = OdometrySensor(world)
+    dt = world.config.physics_dt
+    scan_every, odom_every, ctrl_every = round(1 / 15 / dt), round(0.01 / dt), round(0.02 / dt)
+    n_steps = round(seconds / dt)
+    scans = 0
+    wall = time.perf_counter()
+    tick = 0
+    while tick < n_steps:
+        if tick % scan_every == 0:
+            lidar.scan(tick * dt)
+            scans += 1
+        if tick % odom_every == 0:
+            o = odom.measure(tick * dt)
+        if tick % ctrl_every == 0:  # keep to y = 0 at 1.5 m/s
+            steer = -1.0 * o.pose.y - 1.5 * o.pose.theta
+            world.apply(DriveCommand(tick * dt, 1.5, steer))
+        nxt = min((tick // k + 1) * k for k in (scan_every, odom_every, ctrl_every))
+        world.step(min(nxt, n_steps) - tick)
+        tick = min(nxt, n_steps)
+    wall = time.perf_counter() - wall
+    return seconds / wall, world.pose().x, scans, world.collision_count
+
+
+def main() -> int:
+    corridor, straight = track("corridor_5x2"), track("straightaway")
+    indoor = TRACKS / "indoor_loop.xml"
+    print(f"mujoco {mujoco.__version__}, python {sys.version.split()[0]}")
+    print(f"tracks: {corridor.relative_to(ROOT)}, {straight.relative_to(ROOT)}\n")
+
+    print("| physics (1 ms step)        | track        | us/step | steps/s | x raw |")
+    print("|----------------------------|--------------|---------|---------|-------|")
+    for xml in (corridor, straight, indoor):
+        if not xml.is_file():
+            continue
+        res = bench_physics(xml)
+        base = res["raw mj_step"]
+        for name, sec in res.items():
+            print(f"| {name:<26} | {xml.stem:<12} | {sec * 1e6:7.1f} | {1 / sec:7.0f} |"
+                  f" {sec / base:5.2f} |")
+
+    multi, loop, scan = bench_lidar(corridor)
+    print("\n| lidar (812 beams, corridor)        | us/scan |")
+    print("|------------------------------------|---------|")
+    print(f"| one mj_multiRay (Lidar.cast)       | {multi * 1e6:7.0f} |")
+    print(f"| Lidar.scan (cast + REP 117 + noise)| {scan * 1e6:7.0f} |")
+    print(f"| Python loop of mj_ray              | {loop * 1e6:7.0f} |")
+    print(f"multiRay is {loop / multi:.1f}x faster than the loop; distances identical")
+
+    print("\n| clearance()  | walls | us/call | clearance m |")
+    print("|--------------|-------|---------|-------------|")
+    for xml, start in ((corridor, Pose2D(2.0, 0.0, 0.0)), (indoor, None)):
+        if not xml.is_file():
+            continue
+        if start is None:  # first centerline point of the loop, facing the second
+            pts = np.loadtxt(xml.with_suffix(".csv"), delimiter=",", comments="#")[:2, :2]
+            start = Pose2D(pts[0, 0], pts[0, 1], math.atan2(*(pts[1] - pts[0])[::-1]))
+        sec, value, walls = bench_clearance(xml, start)
+        print(f"| {xml.stem:<12} | {walls:5d} | {sec * 1e6:7.1f} | {value:11.3f} |")
+
+    rtf, x, scans, collisions = bench_drive(straight)
+    print(f"\n20 s drive on {straight.stem} at 1.5 m/s, lidar 15 Hz + odometry 100 Hz + "
+          f"control 50 Hz:")
+    print(f"real-time factor {rtf:.1f}x ({scans} scans, ended at x = {x:.1f} m, "
+          f"{collisions} collisions)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
