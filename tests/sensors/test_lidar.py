@@ -149,3 +149,13 @@ def test_multiray_matches_a_loop_of_single_rays():
     slow = np.array([mujoco.mj_ray(world.model, world.data, origin, v, GEOMGROUP, True, -1,
                                    geomid) for v in dirs])
     np.testing.assert_allclose(fast, slow, atol=1e-12)
+
+
+def test_scan_matches_the_stored_regression_scan():
+    # Regenerate (only after a deliberate change) with the same poses and np.save.
+    world = World(CORRIDOR, start=Pose2D(1.2, -0.3, 0.4))
+    world.spawn_obstacle("crate", "box", Pose2D(3.0, 0.4, 0.6), (0.3, 0.15))
+    world.spawn_obstacle("post", "cylinder", Pose2D(2.2, -0.6, 0.0), (0.12, 0.12))
+    scan = Lidar(world, EXACT).scan(0.0)
+    stored = np.load(FIXTURES / "scan_corridor_regression.npy")
+    np.testing.assert_allclose(scan.ranges, stored, atol=1e-4)

@@ -163,6 +163,8 @@ def test_clearance_is_the_distance_from_chassis_to_nearest_wall(corridor_xml: Pa
     assert world.clearance() == pytest.approx(1.0 - 0.5 * F1TENTH.width, abs=2e-3)
     world.spawn_obstacle("post", "cylinder", Pose2D(2.1, -0.6, 0.0), (0.1, 0.1))
     assert world.clearance() == pytest.approx(0.6 - 0.5 * F1TENTH.width - 0.1, abs=2e-3)
+    world.step(20)  # near, but not touching: the resized geom, not its compiled size, counts
+    assert not world.in_collision() and world.collision_count == 0
 
 
 def test_static_walls_are_read_from_the_track(corridor_xml: Path):
