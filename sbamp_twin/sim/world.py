@@ -15,6 +15,7 @@ tyres' contype, see ``models/roboracer.xml``), and the obstacle slots are added.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -26,7 +27,9 @@ from sbamp_twin.messages import DriveCommand, Obstacle, Pose2D, Twist2D, wrap_an
 from sbamp_twin.params import F1TENTH, CarParams
 from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
 
-CAR_XML = Path(__file__).resolve().parents[2] / "models" / "roboracer.xml"
+# The models directory: $SBAMP_TWIN_MODELS if set (as for the tracks), else the repository's.
+CAR_XML = Path(os.environ.get("SBAMP_TWIN_MODELS")
+               or Path(__file__).resolve().parents[2] / "models") / "roboracer.xml"
 CAR_PREFIX = "car/"
 _TYRE_BIT = 4  # contype of the tyres; only the floor's conaffinity carries it
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
