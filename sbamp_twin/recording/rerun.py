@@ -123,6 +123,7 @@ class RerunRecorder:
     """Writes ``recording.rrd`` headless (``path`` may be the file or its directory)."""
 
     FLUSH_ROWS = 4096  # buffered rows (all entities) per batch
+    FLUSH_GRID_BYTES = 32 << 20  # bounds the memory held by buffered grids
 
     def __init__(
         self,
@@ -151,6 +152,10 @@ class RerunRecorder:
         self._scans: list[tuple[float, int, np.ndarray]] = []
         self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []
         self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
+        self._grids: list[tuple[float, int, OccupancyGrid]] = []
+        self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
+        self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray]] = []
+        self._grid_bytes = 0
         self._rows = 0
         self._car_xy = np.zeros(2)
         self._n_scans = self._n_grids = self._n_fields = 0
@@ -161,7 +166,7 @@ class RerunRecorder:
 
     def _count(self) -> None:
         self._rows += 1
-        if self._rows >= self.FLUSH_ROWS:
+        if self._rows >= self.FLUSH_ROWS or self._grid_bytes >= self.FLUSH_GRID_BYTES:
             self.flush()
 
     def _log(self, entity: str, *archetypes: object, static: bool = False) -> None:
@@ -179,8 +184,22 @@ class RerunRecorder:
         with interrupt_deferred():
             truth, odom, cmd = self._truth, self._odom, self._cmd
             scans, fields, scalars = self._scans, self._fields, self._scalars
+            grids, waypoints, plans = self._grids, self._waypoints, self._plans
             self._truth, self._odom, self._cmd, self._scans, self._fields = [], [], [], [], []
-            self._scalars, self._rows = defaultdict(list), 0
+            self._grids, self._waypoints, self._plans = [], [], []
+            self._scalars, self._rows, self._grid_bytes = defaultdict(list), 0, 0
+            if grids:
+                self._send_grids(grids)
+            if waypoints:
+                a = np.asarray(waypoints, dtype=np.float64)
+                xyz = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), _Z_TOP)))
+                colors = np.where(
+                    a[:, 4:5] > 0, np.array([_COLOR["event"]]), np.array([_COLOR["waypoint"]])
+                ).astype(np.uint8)
+                cols = rr.Points3D.columns(positions=xyz, colors=colors)
+                self._send_rows("map/waypoint", a, cols)
+            if plans:
+                self._send_plans(plans)
             if truth:
                 a = np.asarray(truth, dtype=np.float64)
                 n = len(a)
@@ -232,6 +251,45 @@ class RerunRecorder:
             for entity, rows in scalars.items():
                 a = np.asarray(rows, dtype=np.float64)
                 self._send_scalars(entity, a, a[:, 2])
+
+    def _send_grids(self, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
+        idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
+        data = [np.ascontiguousarray(g.data).view(np.uint8).reshape(-1) for _, _, g in grids]
+        if len({d.size for d in data}) == 1:
+            data = np.stack(data)  # one contiguous copy: rerun's fast path for equal blobs
+        fmt = [
+            rr.components.ImageFormat(
+                width=g.width, height=g.height, color_model="L", channel_datatype="U8"
+            )
+            for _, _, g in grids
+        ]
+        cols = rr.GridMap.columns(
+            data=data,
+            format=fmt,
+            cell_size=[g.resolution for _, _, g in grids],
+            translation=[[g.origin.x, g.origin.y, _Z_GRID] for _, _, g in grids],
+            quaternion=[_quat_z(g.origin.theta) for _, _, g in grids],
+        )
+        self._send_rows("map/grid", idx, cols)
+
+    def _send_plans(self, plans: list) -> None:
+        idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
+        trees = [p[2] for p in plans]
+        cols = rr.LineStrips3D.columns(strips=np.concatenate(trees)).partition(
+            [len(e) for e in trees]
+        )
+        self._send_rows("map/plan/tree", idx, cols)
+        # a plan without a path clears the drawn path (an empty row)
+        paths = [p[3] for p in plans]
+        cols = rr.LineStrips3D.columns(strips=[q for q in paths if q is not None]).partition(
+            [0 if q is None else 1 for q in paths]
+        )
+        self._send_rows("map/plan/path", idx, cols)
+        goals = [p[4] for p in plans]
+        cols = rr.Points3D.columns(positions=np.concatenate(goals)).partition(
+            [len(g) for g in goals]
+        )
+        self._send_rows("map/plan/goal", idx, cols)
 
     def _send_rows(self, entity: str, rows: np.ndarray, columns: object) -> None:
         """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
@@ -287,6 +345,23 @@ class RerunRecorder:
                     static=True,
                 )
         self._log("series/speed/odom", rr.SeriesLines(names="odom"), static=True)
+        # Styles of the columnar entities, once: static components join every row.
+        for entity, arch in (
+            ("map/scan", rr.Points3D.from_fields(radii=0.02, colors=_COLOR["scan"])),
+            ("map/odom", rr.Points3D.from_fields(radii=0.02, colors=_COLOR["odom"])),
+            ("map/ds/attractor", rr.Points3D.from_fields(radii=0.07, colors=_COLOR["attractor"])),
+            ("map/ds/segment", rr.LineStrips3D.from_fields(radii=0.02, colors=_COLOR["segment"])),
+            ("map/ds/field", rr.Arrows3D.from_fields(radii=0.01, colors=_COLOR["field"])),
+            ("map/plan/tree", rr.LineStrips3D.from_fields(radii=0.005, colors=_COLOR["tree"])),
+            ("map/plan/path", rr.LineStrips3D.from_fields(radii=0.03, colors=_COLOR["path"])),
+            ("map/plan/goal", rr.Points3D.from_fields(radii=0.06, colors=_COLOR["path"])),
+            ("map/waypoint", rr.Points3D.from_fields(radii=0.08)),
+            (
+                "map/grid",
+                rr.GridMap.from_fields(colormap=rr.components.Colormap.RvizMap, opacity=0.8),
+            ),
+        ):
+            self._log(entity, arch, static=True)
         self._log("series/lyapunov/V", rr.SeriesLines(names="V(xi)"), static=True)
 
     def set_time(self, t: float, step: int) -> None:
@@ -323,46 +398,25 @@ class RerunRecorder:
         ):
             return  # the viewer keeps showing the last one
         self._last_grid = grid
-        h, w = grid.data.shape
-        self._log(
-            "map/grid",
-            rr.GridMap(
-                data=np.ascontiguousarray(grid.data).view(np.uint8).reshape(-1),
-                format=rr.components.ImageFormat(
-                    width=w, height=h, color_model="L", channel_datatype="U8"
-                ),
-                cell_size=grid.resolution,
-                translation=[grid.origin.x, grid.origin.y, _Z_GRID],
-                quaternion=_quat_z(grid.origin.theta),
-                colormap=rr.components.Colormap.RvizMap,
-                opacity=0.8,
-            ),
-        )
+        self._grids.append((self._t, self._step, grid))
+        self._grid_bytes += grid.data.nbytes
+        self._count()
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
-        self._log(
-            "map/waypoint",
-            rr.Points3D(
-                [[waypoint.x, waypoint.y, _Z_TOP]],
-                radii=0.08,
-                colors=_COLOR["event"] if waypoint.ambiguous else _COLOR["waypoint"],
-                labels=f"wp {waypoint.index}" + (" (ambiguous)" if waypoint.ambiguous else ""),
-            ),
+        self._waypoints.append(
+            (self._t, self._step, waypoint.x, waypoint.y, float(waypoint.ambiguous))
         )
+        self._count()
 
     def log_plan(self, result: PlanResult) -> None:
         edges = np.asarray(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2)
         strips = np.concatenate((edges, np.full((len(edges), 2, 1), _Z_LINES, np.float32)), 2)
-        self._log("map/plan/tree", rr.LineStrips3D(strips, radii=0.005, colors=_COLOR["tree"]))
+        path = None
         if result.path is not None and len(result.path) > 0:
-            path = [_xyz(result.path.points, 2 * _Z_LINES)]
-        else:
-            path = []
-        self._log("map/plan/path", rr.LineStrips3D(path, radii=0.03, colors=_COLOR["path"]))
-        self._log(
-            "map/plan/goal",
-            rr.Points3D(_xyz(result.goal, _Z_TOP), radii=0.06, colors=_COLOR["path"]),
-        )
+            path = _xyz(result.path.points, 2 * _Z_LINES)
+        goal = _xyz(result.goal, _Z_TOP).reshape(-1, 3)[:1]
+        self._plans.append((self._t, self._step, strips, path, goal))
+        self._count()
         for key, value in (
             ("latency_s", result.compute_time_s),
             ("iterations", result.iterations),

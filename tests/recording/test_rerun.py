@@ -15,9 +15,10 @@ from sbamp_twin.recording.rerun import RerunRecorder, open_viewer
 def _rows(path: Path) -> Counter[str]:
     from rerun.chunk import RrdReader
 
-    rows: Counter[str] = Counter()
+    rows: Counter[str] = Counter()  # temporal rows only: static styles are not frames
     for chunk in RrdReader(path).stream().to_chunks():
-        rows[chunk.entity_path] += chunk.num_rows
+        if not chunk.is_static:
+            rows[chunk.entity_path] += chunk.num_rows
     return rows
 
 
@@ -30,13 +31,14 @@ def _record(tmp_path: Path, frames, scene, steps: int = 100, every_n: int = 1):
 
 
 def test_rrd_has_the_expected_entities(tmp_path: Path, frames, scene) -> None:
+    from rerun.chunk import RrdReader
+
     path, counts = _record(tmp_path, frames, scene)
     rows = _rows(path)
+    static = {c.entity_path for c in RrdReader(path).stream().to_chunks() if c.is_static}
+    assert {"/map/walls/boxes", "/map/centerline", "/map/car/footprint"} <= static
     for entity in (
-        "/map/walls/boxes",
-        "/map/centerline",
         "/map/car",
-        "/map/car/footprint",
         "/map/odom",
         "/map/scan",
         "/map/grid",
@@ -57,8 +59,8 @@ def test_rrd_has_the_expected_entities(tmp_path: Path, frames, scene) -> None:
     ):
         assert rows[entity] > 0, entity
     assert rows["/map/car"] == counts["odom"]
-    # +1: the static SeriesLines style row
-    assert rows["/series/speed/cmd"] == counts["drive"] + 1
+    assert rows["/series/speed/cmd"] == counts["drive"]
+    assert rows["/map/plan/tree"] == counts["plan"]
 
 
 def test_rrd_has_one_scan_frame_per_scan(tmp_path: Path, frames, scene) -> None:
