@@ -105,7 +105,7 @@ class SimRun:
                              on_plan=self.metrics.on_plan)
         end_tick = round(sc.duration_s / dt)
         queue = list(self.schedule)
-        in_collision = False
+        collisions_seen = self.world.collision_count
         wall0 = time.perf_counter()
         tick = 0
         self.recorder.begin(self._scene())
@@ -141,12 +141,12 @@ class SimRun:
                 n = max(1, min(nxt) - tick)
                 self.world.step(n)
                 tick += n
-                hit = self.world.in_collision()
-                if hit and not in_collision:
+                # The world counts debounced contact episodes at every physics step.
+                while collisions_seen < self.world.collision_count:
+                    collisions_seen += 1
                     self.metrics.on_collision(tick * dt)
                     self.recorder.set_time(tick * dt, tick)
                     self.recorder.log_event("collision", f"collision at t={tick * dt:.3f} s")
-                in_collision = hit
                 if self.progress is not None:
                     self.progress(tick * dt)
         finally:
