@@ -1,0 +1,214 @@
+"""From a desired planar velocity to an Ackermann ``DriveCommand``, reversing if it must.
+
+Forward: heading error e -> yaw rate omega = k e -> delta = atan(L omega / v); speed from
+|xi'| capped at the nominal speed and reduced with heading error and footprint clearance.
+
+Reverse (corner entrapment; a 90 deg rotation in a 2 m corridor where the turning circle
+does not fit): when the attractor lies well off the nose (|e| large) and the forward arc
+that would turn the car towards it collides within ``check_distance_m``, the car backs up
+with mirrored steering (the same formula with v < 0, so the yaw rate keeps its sign). It
+drives forward again once the forward arc is free, the heading error is small, or the
+space behind runs out: alternating, this is a multi-point turn.
+
+Collision checks use ``FreeSpace.clearance`` on circles covering the car footprint along
+exact bicycle-model arcs; with ``free=None`` there is no clearance logic and no reversing.
+Every command goes through ``CommandLimiter``: steering within +-max_steer and its rate
+limit, speed within +-nominal speed (and the car's limits) and its acceleration limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import DriveCommand, FloatArray, FreeSpace, Odometry, Pose2D, wrap_angle
+from sbamp_twin.params import F1TENTH, CarParams
+
+
+@dataclass(frozen=True)
+class AckermannConfig:
+    """Gains, speed shaping and reverse logic of the mapping."""
+
+    nominal_speed: float = 1.0  # m/s, cap on |speed| (the scenario's nominal speed)
+    heading_gain: float = 2.5  # 1/s, yaw rate commanded per rad of heading error
+    min_steer_speed: float = 0.3  # m/s, floor of v in atan(L omega / v): no blow-up at rest
+    min_heading_factor: float = 0.25  # speed factor at |e| >= 90 deg: keep creeping round
+    slow_clearance_m: float = 0.4  # footprint clearance below which speed is reduced
+    stop_clearance_m: float = 0.05  # footprint clearance counted as a collision
+    reverse_heading_rad: float = 1.0  # |e| above which reversing is considered (~57 deg)
+    forward_heading_rad: float = 0.35  # |e| below which a reverse manoeuvre ends (~20 deg)
+    check_distance_m: float = 0.8  # arc length of the "can I turn forward" check
+    immediate_distance_m: float = 0.12  # arc length that must be free to move at all
+    check_step_m: float = 0.04  # spacing of the poses checked along an arc
+    slow_horizon_s: float = 0.5  # s, clearance is checked this far ahead at the current speed
+    reverse_speed: float = 0.5  # m/s, |speed| while reversing
+    min_mode_time_s: float = 0.4  # hysteresis between forward and reverse
+    footprint_circles: int = 4  # circles covering the footprint in collision checks
+
+    def __post_init__(self) -> None:
+        if self.nominal_speed <= 0 or self.reverse_speed <= 0:
+            raise UserInputError("AckermannConfig: nominal_speed and reverse_speed must be > 0")
+        if self.forward_heading_rad >= self.reverse_heading_rad:
+            raise UserInputError(
+                "AckermannConfig: forward_heading_rad must be < reverse_heading_rad "
+                "(it is the hysteresis band of the reverse logic)"
+            )
+
+
+def footprint_circles(car: CarParams, n: int) -> tuple[FloatArray, float]:
+    """(n, 2) circle centres in ``base_link`` and their radius, covering the footprint."""
+    seg = car.length / n
+    x = -car.rear_overhang + seg * (np.arange(n) + 0.5)
+    return np.column_stack((x, np.zeros(n))), math.hypot(0.5 * seg, car.half_width)
+
+
+def arc_poses(pose: Pose2D, steer: float, distance: float, step: float, car: CarParams):
+    """(M, 3) poses of the rear axle along a constant-steering arc of signed length."""
+    n = max(2, math.ceil(abs(distance) / step) + 1)
+    s = np.linspace(0.0, distance, n)
+    k = math.tan(steer) / car.wheelbase
+    th = pose.theta + k * s
+    if abs(k) < 1e-9:
+        x = pose.x + s * math.cos(pose.theta)
+        y = pose.y + s * math.sin(pose.theta)
+    else:
+        x = pose.x + (np.sin(th) - math.sin(pose.theta)) / k
+        y = pose.y - (np.cos(th) - math.cos(pose.theta)) / k
+    return np.column_stack((x, y, th))
+
+
+class CommandLimiter:
+    """Clamps and rate-limits commands: steering, steering rate, speed, acceleration."""
+
+    def __init__(self, nominal_speed: float, car: CarParams = F1TENTH) -> None:
+        self.car = car
+        self.v_max = min(nominal_speed, car.max_speed)
+        self.v_min = max(-nominal_speed, car.min_speed)
+        self.reset()
+
+    def reset(self) -> None:
+        self.speed = 0.0
+        self.steer = 0.0
+
+    def apply(self, speed: float, steer: float, t: float, dt: float) -> DriveCommand:
+        c = self.car
+        dv = c.max_accel * dt
+        ds = c.max_steer_rate * dt
+        speed = min(max(speed, self.v_min), self.v_max)
+        speed = min(max(speed, self.speed - dv), self.speed + dv)
+        steer = min(max(steer, -c.max_steer), c.max_steer)
+        steer = min(max(steer, self.steer - ds), self.steer + ds)
+        self.speed, self.steer = speed, steer
+        return DriveCommand(stamp=t, speed=speed, steering_angle=steer)
+
+
+class AckermannMapper:
+    """Maps a desired map-frame velocity to a limited ``DriveCommand`` (with reverse)."""
+
+    def __init__(self, config: AckermannConfig = AckermannConfig(), car: CarParams = F1TENTH):
+        self.config = config
+        self.car = car
+        self.limiter = CommandLimiter(config.nominal_speed, car)
+        self._circles, self._radius = footprint_circles(car, config.footprint_circles)
+        self.reset()
+
+    def reset(self) -> None:
+        self.limiter.reset()
+        self.reversing = False
+        self._mode_since = -math.inf
+        self._turn_sign = 1.0
+
+    # -- collision checks ------------------------------------------------------------
+    def _arc_clearance(self, pose: Pose2D, steer: float, distance: float, free: FreeSpace):
+        """Smallest footprint clearance (m) along an arc (includes the start pose)."""
+        P = arc_poses(pose, steer, distance, self.config.check_step_m, self.car)
+        c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+        cx = self._circles[:, 0]
+        pts = np.stack((P[:, :1] + c[:, None] * cx, P[:, 1:2] + s[:, None] * cx), axis=-1)
+        return float(free.clearance(pts.reshape(-1, 2)).min()) - self._radius
+
+    def _arc_free(self, pose: Pose2D, steer: float, distance: float, free: FreeSpace) -> bool:
+        return self._arc_clearance(pose, steer, distance, free) > self.config.stop_clearance_m
+
+    # -- the mapping -----------------------------------------------------------------
+    def command(
+        self,
+        desired_velocity: FloatArray,
+        odom: Odometry,
+        free: FreeSpace | None,
+        t: float,
+        dt: float,
+    ) -> tuple[DriveCommand, bool]:
+        """One limited command and whether the car is reversing."""
+        cfg, car = self.config, self.car
+        pose = odom.pose
+        vx, vy = float(desired_velocity[0]), float(desired_velocity[1])
+        vmag = math.hypot(vx, vy)
+        if vmag < 1e-6:
+            return self.limiter.apply(0.0, self.limiter.steer, t, dt), self.reversing
+        e = wrap_angle(math.atan2(vy, vx) - pose.theta)
+        # Keep the turn direction when the target is nearly straight behind: the sign of e
+        # flips there and would make the car dither between left and right.
+        if abs(e) < 2.6 or not self.reversing:
+            self._turn_sign = 1.0 if e >= 0 else -1.0
+        turn = self._turn_sign
+        if abs(e) >= 2.6:
+            e = turn * abs(e)
+        omega = cfg.heading_gain * e
+        speed_fwd = min(vmag, cfg.nominal_speed) * max(cfg.min_heading_factor, math.cos(e))
+
+        if free is not None:
+            self._update_mode(pose, e, turn, free, t)
+        else:
+            self.reversing = False
+
+        if self.reversing:
+            speed = -min(cfg.reverse_speed, cfg.nominal_speed)
+        else:
+            speed = speed_fwd
+        v_steer = math.copysign(max(abs(speed), cfg.min_steer_speed), speed)
+        steer = math.atan(car.wheelbase * omega / v_steer)  # v < 0 mirrors the steering
+        if free is not None:
+            # Slow down with the clearance along the short arc about to be driven.
+            # The horizon grows with the speed already commanded, so a stopped car may
+            # still creep up to the wall while a fast one brakes early.
+            v_now = abs(self.limiter.speed)
+            dist = math.copysign(max(cfg.immediate_distance_m, v_now * cfg.slow_horizon_s), speed)
+            clr = self._arc_clearance(pose, steer, dist, free)
+            span = cfg.slow_clearance_m - cfg.stop_clearance_m
+            factor = min(1.0, max(0.0, (clr - cfg.stop_clearance_m) / span))
+            # Creep rather than stall while there is still room to move.
+            speed *= max(factor, 0.3 if clr > cfg.stop_clearance_m else 0.0)
+        return self.limiter.apply(speed, steer, t, dt), self.reversing
+
+    def _update_mode(self, pose: Pose2D, e: float, turn: float, free: FreeSpace, t: float):
+        cfg, car = self.config, self.car
+        full = turn * car.max_steer
+        dwell_ok = t - self._mode_since >= cfg.min_mode_time_s
+        if not self.reversing:
+            if abs(e) < cfg.reverse_heading_rad and self._arc_free(
+                pose, self._steer_for(e, 1.0), cfg.immediate_distance_m, free
+            ):
+                return
+            fwd_ok = self._arc_free(pose, full, cfg.check_distance_m, free)
+            fwd_now = self._arc_free(pose, full, cfg.immediate_distance_m, free)
+            back_now = self._arc_free(pose, -full, -cfg.immediate_distance_m, free)
+            if back_now and (not fwd_now or (not fwd_ok and dwell_ok)):
+                self.reversing = True
+                self._mode_since = t
+        else:
+            back_now = self._arc_free(pose, -full, -cfg.immediate_distance_m, free)
+            fwd_ok = self._arc_free(pose, full, cfg.check_distance_m, free)
+            done = abs(e) < cfg.forward_heading_rad or fwd_ok
+            if not back_now or (done and dwell_ok):
+                self.reversing = False
+                self._mode_since = t
+
+    def _steer_for(self, e: float, direction: float) -> float:
+        cfg = self.config
+        v = direction * max(cfg.nominal_speed, cfg.min_steer_speed)
+        steer = math.atan(self.car.wheelbase * cfg.heading_gain * e / v)
+        return min(max(steer, -self.car.max_steer), self.car.max_steer)

@@ -1,0 +1,127 @@
+"""The paper's "RRT*" arm: pure pursuit along the latest RRT* path.
+
+It tracks the latest *valid* path only: before the first solved plan, after a failed
+plan, or once the car has run past the end of its path it has no reference, so it stops
+(speed 0, ``valid_reference=False``). Commands pass the same ``CommandLimiter`` as SBAMP's
+(steering, steering rate, speed and acceleration limits). It never reverses.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbamp_twin.controllers.ackermann import CommandLimiter
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import (
+    ControllerState,
+    DriveCommand,
+    FloatArray,
+    FreeSpace,
+    Odometry,
+    PlanResult,
+)
+from sbamp_twin.params import F1TENTH, CarParams
+
+
+@dataclass(frozen=True)
+class PurePursuitConfig:
+    """Parameters of the pure-pursuit baseline."""
+
+    lookahead_m: float = 0.8  # m, the authors' lookahead
+    nominal_speed: float = 1.0  # m/s, constant cruise speed (the paper's 1 m/s)
+    goal_reached_m: float = 0.2  # m, the path is used up this close to its end
+    slow_down_gain: float = 2.0  # 1/s, speed <= gain * distance to the path's end
+    control_rate_hz: float = 60.0
+
+    def __post_init__(self) -> None:
+        if self.lookahead_m <= 0 or self.nominal_speed <= 0:
+            raise UserInputError("PurePursuitConfig: lookahead_m and nominal_speed must be > 0")
+
+
+class PurePursuitController:
+    """Pure pursuit on the latest valid RRT* path; stops without one."""
+
+    arm = "rrt_pure_pursuit"
+
+    def __init__(self, config: PurePursuitConfig = PurePursuitConfig(), car: CarParams = F1TENTH):
+        self.config = config
+        self.car = car
+        self.limiter = CommandLimiter(config.nominal_speed, car)
+        self.reset()
+
+    def reset(self) -> None:
+        self.limiter.reset()
+        self._path: FloatArray | None = None
+        self._cum: FloatArray | None = None
+        self._last_t: float | None = None
+
+    def on_plan(self, result: PlanResult, free: FreeSpace | None) -> None:
+        """Adopt a solved path; a failed plan leaves the car without a reference."""
+        if result.path is None or len(result.path) < 2:
+            self._path = None
+            return
+        P = np.asarray(result.path.points, dtype=np.float64)
+        self._path = P
+        self._cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))))
+
+    def _point_at(self, s: float) -> FloatArray:
+        assert self._path is not None and self._cum is not None
+        s = min(max(s, 0.0), float(self._cum[-1]))
+        j = int(np.searchsorted(self._cum, s, side="right")) - 1
+        j = min(max(j, 0), len(self._path) - 2)
+        seg = self._cum[j + 1] - self._cum[j]
+        u = 0.0 if seg <= 0 else (s - self._cum[j]) / seg
+        return self._path[j] + u * (self._path[j + 1] - self._path[j])
+
+    def _project(self, x: FloatArray) -> tuple[float, float]:
+        """Arc length of the nearest path point and whether the car is past the end."""
+        assert self._path is not None and self._cum is not None
+        a, b = self._path[:-1], self._path[1:]
+        d = b - a
+        L2 = np.maximum((d * d).sum(1), 1e-12)
+        raw = np.einsum("ij,ij->i", x - a, d) / L2
+        u = np.clip(raw, 0.0, 1.0)
+        dist = np.linalg.norm(a + u[:, None] * d - x, axis=1)
+        j = int(np.argmin(dist))
+        s = float(self._cum[j] + u[j] * math.sqrt(L2[j]))
+        return s, bool(j == len(d) - 1 and raw[j] > 1.0)
+
+    def compute(
+        self, odom: Odometry, free: FreeSpace | None, t: float
+    ) -> tuple[DriveCommand, ControllerState]:
+        cfg = self.config
+        dt_c = 1.0 / cfg.control_rate_hz
+        dt = dt_c if self._last_t is None else min(max(t - self._last_t, 0.0), 0.1) or dt_c
+        self._last_t = t
+        x = odom.pose.xy
+        if self._path is not None:
+            s, past = self._project(x)
+            to_end = float(np.linalg.norm(self._path[-1] - x))
+            if past or to_end < cfg.goal_reached_m:
+                self._path = None  # used up: nothing left to pursue
+        if self._path is None:
+            cmd = self.limiter.apply(0.0, self.limiter.steer, t, dt)
+            return cmd, ControllerState(stamp=t, arm=self.arm, valid_reference=False)
+        target = self._point_at(s + cfg.lookahead_m)
+        th = odom.pose.theta
+        dx, dy = target - x
+        # Target in base_link: lateral offset y_l and distance ld -> curvature 2 y_l / ld^2.
+        y_l = -math.sin(th) * dx + math.cos(th) * dy
+        ld2 = max(dx * dx + dy * dy, 1e-6)
+        steer = math.atan(2.0 * self.car.wheelbase * y_l / ld2)
+        speed = min(cfg.nominal_speed, cfg.slow_down_gain * to_end)
+        cmd = self.limiter.apply(speed, steer, t, dt)
+        vel = np.array([math.cos(th), math.sin(th)]) * cmd.speed
+        state = ControllerState(
+            stamp=t,
+            arm=self.arm,
+            valid_reference=True,
+            desired_velocity=vel,
+            attractor=target,
+            segment=np.stack((x, target)),
+            lyapunov=math.nan,  # no Lyapunov function: pure pursuit has no certificate
+        )
+        return cmd, state

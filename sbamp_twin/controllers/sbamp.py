@@ -1,0 +1,294 @@
+"""The SBAMP decision logic: RRT* waypoints become Lyapunov-stable attractors.
+
+- ``on_plan`` is the only place that fits: a solved plan gets one ``SegmentDS`` per segment
+  (up to ``max_segments``); an unsolved plan changes nothing, so the car keeps converging
+  on the last valid waypoint and ``valid_reference`` stays True.
+- The active attractor is the next waypoint of the latest path that is reachable: not
+  yet reached and in line of sight (``FreeSpace.segment_free`` on the inflated grid).
+- When the car reaches its attractor it moves on to the following waypoint only if that
+  one is reachable too; otherwise it holds the attractor until a newer plan confirms the
+  way on ("withhold progress"). The last waypoint of a path is always held.
+- Attractor switches are spaced by at least the dwell time tau_D (the average dwell-time
+  condition dt_C << tau_D <= dt_G), and over tau_D the commanded velocity is blended from
+  the old field to the new one with a smoothstep; on top, the desired velocity may change
+  by at most ``max_velocity_jump`` per control step, so handoffs are continuous.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sbamp_twin.controllers.ackermann import AckermannConfig, AckermannMapper
+from sbamp_twin.controllers.seds import DemoConfig, SegmentDS, fit
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import (
+    ControllerState,
+    DriveCommand,
+    FloatArray,
+    FreeSpace,
+    Odometry,
+    PlanResult,
+)
+from sbamp_twin.params import F1TENTH, CarParams
+
+
+@dataclass(frozen=True)
+class SbampConfig:
+    """Parameters of the SBAMP controller."""
+
+    n_components: int = 2  # K, Gaussian components per segment
+    eps: float = 0.2  # 1/s, lambda_max(A_k + A_k^T) <= -eps: V decays at >= eps V
+    stability: str = "per_component"  # or "shared_lyapunov" (cvxpy, slower fits)
+    gmm: str = "em"  # "em" (built-in, < 1 ms) or "sklearn"
+    control_rate_hz: float = 60.0  # dt_C = 1/60 s
+    # tau_D = 0.15 s: 9 control steps at 60 Hz (>> dt_C, so a handoff is spread over many
+    # commands) and below the shortest planner period dt_G ~ 0.2 s (so a switch has settled
+    # before the next plan can arrive).
+    dwell_time_s: float = 0.15
+    nominal_speed: float = 1.0  # m/s, the scenario's cruise speed
+    demo_gain: float = 2.0  # 1/s, convergence rate of the pseudo-demos near the attractor
+    waypoint_reached_m: float = 0.35  # distance at which the attractor counts as reached
+    waypoint_passed_m: float = 1.0  # ... or past it along its segment and this close
+    max_velocity_jump: float = 0.1  # m/s, bound on |change of xi'_des| per control step
+    max_segments: int = 10  # segments fitted per plan (waypoints further on are dropped)
+    field_grid_n: int = 7  # the logged field is sampled on an n x n grid around the car
+    field_half_extent_m: float = 1.0  # half width of that grid
+    field_every_n_steps: int = 6  # sample the field every N steps (0: never)
+    ackermann: AckermannConfig | None = None  # None: defaults with this nominal_speed
+    demos: DemoConfig | None = None  # None: defaults with nominal_speed and demo_gain
+
+    def __post_init__(self) -> None:
+        dt_c = 1.0 / self.control_rate_hz
+        if self.dwell_time_s < 2.0 * dt_c:
+            raise UserInputError(
+                f"SbampConfig.dwell_time_s={self.dwell_time_s} must be >> the control period "
+                f"{dt_c:.4f} s (at least 2 steps); the paper requires dt_C << tau_D <= dt_G"
+            )
+        if self.max_velocity_jump <= 0 or self.waypoint_reached_m <= 0:
+            raise UserInputError(
+                "SbampConfig: max_velocity_jump and waypoint_reached_m must be > 0"
+            )
+
+
+def _smoothstep(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+@dataclass
+class _ActivePlan:
+    points: FloatArray  # (N, 2)
+    models: list[SegmentDS]  # models[j - 1] converges on points[j]
+    stamp: float
+    index: int = 1  # index of the attractor in points
+    held: bool = False
+
+
+@dataclass
+class SbampStats:
+    """Counters the runtime may put into metrics."""
+
+    fits: int = 0
+    fit_time_s: float = 0.0
+    plans_received: int = 0
+    plans_failed: int = 0
+    switches: int = 0
+    holds: int = 0
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+class SbampController:
+    """SBAMP: a blended, Lyapunov-stable field towards the reachable RRT* waypoint."""
+
+    arm = "sbamp"
+
+    def __init__(
+        self, config: SbampConfig = SbampConfig(), car: CarParams = F1TENTH, *, seed: int = 0
+    ) -> None:
+        self.config = config
+        self.car = car
+        self.seed = seed
+        ack = config.ackermann or AckermannConfig(nominal_speed=config.nominal_speed)
+        self.mapper = AckermannMapper(ack, car)
+        self._demos = config.demos or DemoConfig(
+            nominal_speed=config.nominal_speed, gain=config.demo_gain
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        self.mapper.reset()
+        self.stats = SbampStats()
+        self._plan: _ActivePlan | None = None
+        self._pending: _ActivePlan | None = None
+        self._ds: SegmentDS | None = None
+        self._old_ds: SegmentDS | None = None
+        self._switch_t = -math.inf
+        self._last_v = np.zeros(2)
+        self._last_t: float | None = None
+        self._step = 0
+
+    # -- planning side ---------------------------------------------------------------
+    def on_plan(self, result: PlanResult, free: FreeSpace | None) -> None:
+        """Fit the new path's segments; an unsolved plan keeps the current model."""
+        self.stats.plans_received += 1
+        path = result.path
+        if path is None or len(path) < 2:
+            self.stats.plans_failed += 1
+            return
+        pts = np.asarray(path.points, dtype=np.float64)[: self.config.max_segments + 1]
+        t0 = time.perf_counter()
+        models = [
+            fit(
+                pts[j - 1],
+                pts[j],
+                n_components=self.config.n_components,
+                seed=self.seed,
+                stability=self.config.stability,
+                eps=self.config.eps,
+                demos=self._demos,
+                gmm=self.config.gmm,
+            )
+            for j in range(1, len(pts))
+        ]
+        self.stats.fit_time_s += time.perf_counter() - t0
+        self.stats.fits += len(models)
+        self._pending = _ActivePlan(points=pts, models=models, stamp=result.stamp)
+
+    # -- attractor logic -------------------------------------------------------------
+    def _reachable(self, x: FloatArray, target: FloatArray, free: FreeSpace | None) -> bool:
+        return free is None or bool(free.segment_free(x, target))
+
+    def _choose_index(self, plan: _ActivePlan, x: FloatArray, free: FreeSpace | None) -> int | None:
+        """Index of the next reachable, not yet reached waypoint (None if none is)."""
+        P = plan.points
+        a, b = P[:-1], P[1:]
+        d = b - a
+        u = np.clip(np.einsum("ij,ij->i", x - a, d) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+        dist = np.linalg.norm(a + u[:, None] * d - x, axis=1)
+        j = int(np.argmin(dist)) + 1  # end point of the nearest segment
+        reached = self.config.waypoint_reached_m
+        while j < len(P) - 1 and np.linalg.norm(P[j] - x) < reached:
+            j += 1
+        # Prefer the nearest candidate that is in line of sight, back to the first.
+        for k in range(j, 0, -1):
+            if self._reachable(x, P[k], free):
+                return k
+        return None
+
+    def _reached(self, x: FloatArray, plan: _ActivePlan) -> bool:
+        """Within ``waypoint_reached_m``, or past the waypoint along its segment and within
+        ``waypoint_passed_m``: a car cannot orbit into a point beside it (turning radius)."""
+        wp = plan.points[plan.index]
+        dist = float(np.linalg.norm(x - wp))
+        if dist < self.config.waypoint_reached_m:
+            return True
+        d = wp - plan.points[plan.index - 1]
+        return bool(d @ (x - wp) > 0.0 and dist < self.config.waypoint_passed_m)
+
+    def _switch_to(self, ds: SegmentDS, t: float) -> None:
+        if self._ds is not None and ds is not self._ds:
+            self._old_ds = self._ds
+            self._switch_t = t
+            self.stats.switches += 1
+        self._ds = ds
+
+    def _update_attractor(self, x: FloatArray, free: FreeSpace | None, t: float) -> None:
+        dwell_ok = t - self._switch_t >= self.config.dwell_time_s
+        if self._pending is not None and (dwell_ok or self._ds is None):
+            plan = self._pending
+            j = self._choose_index(plan, x, free)
+            if j is not None or self._ds is None:
+                plan.index = j if j is not None else 1
+                self._plan, self._pending = plan, None
+                self._switch_to(plan.models[plan.index - 1], t)
+                return
+            # Nothing of the new plan is in sight: keep the current attractor.
+            self._pending = None
+        plan = self._plan
+        if plan is None or not dwell_ok:
+            return
+        if not self._reached(x, plan):
+            return
+        nxt = plan.index + 1
+        if nxt < len(plan.points) and self._reachable(x, plan.points[nxt], free):
+            plan.index = nxt
+            plan.held = False
+            self._switch_to(plan.models[nxt - 1], t)
+        elif not plan.held:
+            plan.held = True  # withhold progress until a newer plan confirms the way on
+            self.stats.holds += 1
+
+    def _field(self, x: FloatArray, t: float) -> FloatArray:
+        assert self._ds is not None
+        v = self._ds.velocity(x)
+        if self._old_ds is not None:
+            a = _smoothstep((t - self._switch_t) / self.config.dwell_time_s)
+            if a >= 1.0:
+                self._old_ds = None
+            else:
+                v = (1.0 - a) * self._old_ds.velocity(x) + a * v
+        return v
+
+    # -- control side ----------------------------------------------------------------
+    def compute(
+        self, odom: Odometry, free: FreeSpace | None, t: float
+    ) -> tuple[DriveCommand, ControllerState]:
+        cfg = self.config
+        dt_c = 1.0 / cfg.control_rate_hz
+        dt = dt_c if self._last_t is None else min(max(t - self._last_t, 0.0), 0.1) or dt_c
+        self._last_t = t
+        self._step += 1
+        x = odom.pose.xy
+        self._update_attractor(x, free, t)
+        if self._ds is None:
+            self._last_v = np.zeros(2)
+            cmd, rev = self.mapper.command(self._last_v, odom, free, t, dt)
+            return cmd, ControllerState(stamp=t, arm=self.arm, valid_reference=False)
+        v = self._field(x, t)
+        dv = v - self._last_v
+        n = math.hypot(dv[0], dv[1])
+        if n > cfg.max_velocity_jump:
+            v = self._last_v + dv * (cfg.max_velocity_jump / n)
+        self._last_v = v
+        cmd, rev = self.mapper.command(v, odom, free, t, dt)
+        ds = self._ds
+        e = x - ds.attractor
+        pts = vecs = np.zeros((0, 2))
+        if cfg.field_every_n_steps > 0 and (self._step - 1) % cfg.field_every_n_steps == 0:
+            pts, vecs = self.sample_field(x)
+        state = ControllerState(
+            stamp=t,
+            arm=self.arm,
+            valid_reference=True,
+            desired_velocity=v.copy(),
+            attractor=ds.attractor.copy(),
+            segment=np.stack((ds.start, ds.attractor)),
+            lyapunov=float(e @ e),
+            reversing=rev,
+            field_points=pts,
+            field_vectors=vecs,
+        )
+        return cmd, state
+
+    def sample_field(self, center: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The active field on the logging grid around ``center``: (M, 2), (M, 2)."""
+        if self._ds is None:
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        n, h = self.config.field_grid_n, self.config.field_half_extent_m
+        g = np.linspace(-h, h, n)
+        gx, gy = np.meshgrid(g, g)
+        pts = np.column_stack((gx.ravel(), gy.ravel())) + center
+        return pts, self._ds.velocity(pts)
+
+    @property
+    def attractor(self) -> FloatArray | None:
+        """The active attractor x* (None before the first solved plan)."""
+        return None if self._ds is None else self._ds.attractor.copy()
+
+    @property
+    def active_model(self) -> SegmentDS | None:
+        return self._ds

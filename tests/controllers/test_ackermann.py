@@ -1,0 +1,79 @@
+import math
+
+import numpy as np
+from controller_worlds import BoxWorld, EmptyPlane
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sbamp_twin.controllers.ackermann import AckermannConfig, AckermannMapper, arc_poses
+from sbamp_twin.messages import Odometry, Pose2D
+from sbamp_twin.params import F1TENTH
+
+DT = 1.0 / 60.0
+vel = st.tuples(st.floats(-5, 5), st.floats(-5, 5))
+pose = st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-math.pi, math.pi))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(vel, pose), min_size=2, max_size=40), st.booleans(), st.floats(0.3, 3))
+def test_mapping_never_exceeds_steering_rate_speed_or_accel_limits(seq, walls, nominal):
+    m = AckermannMapper(AckermannConfig(nominal_speed=nominal))
+    free = BoxWorld(-2.5, -1.0, 2.5, 1.0) if walls else None
+    prev_speed, prev_steer = 0.0, 0.0
+    for k, ((vx, vy), (x, y, th)) in enumerate(seq):
+        odom = Odometry(stamp=k * DT, pose=Pose2D(x, y, th))
+        cmd, _ = m.command(np.array([vx, vy]), odom, free, k * DT, DT)
+        assert abs(cmd.steering_angle) <= F1TENTH.max_steer + 1e-12
+        assert abs(cmd.steering_angle - prev_steer) <= F1TENTH.max_steer_rate * DT + 1e-12
+        assert abs(cmd.speed) <= nominal + 1e-12
+        assert abs(cmd.speed - prev_speed) <= F1TENTH.max_accel * DT + 1e-12
+        prev_speed, prev_steer = cmd.speed, cmd.steering_angle
+
+
+def _settle(m, v, odom, free, n=60):
+    for k in range(n):
+        cmd, rev = m.command(np.asarray(v, float), odom, free, k * DT, DT)
+    return cmd, rev
+
+
+def test_target_ahead_drives_straight_at_capped_speed():
+    cmd, rev = _settle(AckermannMapper(), [3.0, 0.0], Odometry(0, Pose2D(0, 0, 0)), EmptyPlane())
+    assert not rev and cmd.speed == 1.0 and abs(cmd.steering_angle) < 1e-9
+
+
+def test_target_to_the_left_steers_left_and_slows_with_heading_error():
+    straight, _ = _settle(AckermannMapper(), [1.0, 0.0], Odometry(0, Pose2D(0, 0, 0)), None)
+    left, _ = _settle(AckermannMapper(), [0.7, 0.7], Odometry(0, Pose2D(0, 0, 0)), None)
+    assert left.steering_angle > 0.1
+    assert 0 < left.speed < straight.speed
+
+
+def test_speed_drops_near_obstacles_ahead():
+    world = BoxWorld(-2.5, -1.0, 2.5, 1.0)
+    far, _ = _settle(AckermannMapper(), [1.0, 0.0], Odometry(0, Pose2D(0.0, 0, 0)), world)
+    near, _ = _settle(AckermannMapper(), [1.0, 0.0], Odometry(0, Pose2D(1.85, 0, 0)), world)
+    assert near.speed < 0.5 * far.speed
+
+
+def test_target_behind_with_wall_ahead_reverses_with_mirrored_steering():
+    # 2 m corridor, car across it facing the +y wall, target along +x (to its right)
+    world = BoxWorld(-2.5, -1.0, 2.5, 1.0)
+    odom = Odometry(0, Pose2D(0.0, 0.0, math.pi / 2))
+    cmd, rev = _settle(AckermannMapper(), [1.0, 0.0], odom, world, n=20)
+    assert rev and cmd.speed < 0
+    # a right turn (yaw rate < 0) in reverse needs left steering
+    assert cmd.steering_angle > 0
+    assert cmd.speed / F1TENTH.wheelbase * math.tan(cmd.steering_angle) < 0
+
+
+def test_without_free_space_it_never_reverses():
+    odom = Odometry(0, Pose2D(0.0, 0.0, math.pi / 2))
+    cmd, rev = _settle(AckermannMapper(), [1.0, 0.0], odom, None)
+    assert not rev and cmd.speed > 0
+
+
+def test_arc_poses_follow_the_bicycle_model():
+    P = arc_poses(Pose2D(0, 0, 0), F1TENTH.max_steer, math.pi * 0.7, 0.01, F1TENTH)
+    R = F1TENTH.wheelbase / math.tan(F1TENTH.max_steer)
+    np.testing.assert_allclose(np.hypot(P[:, 0], P[:, 1] - R), R, atol=1e-9)
+    np.testing.assert_allclose(P[-1, 2], math.pi * 0.7 / R)
