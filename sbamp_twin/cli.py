@@ -68,12 +68,12 @@ def run(
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
                   TimeRemainingColumn(), console=console, transient=True) as bar:
-        task = bar.add_task(f"{sc.name} [{sc.arm}]", total=sc.duration_s)
+        task = bar.add_task(f"{sc.name} ({sc.arm})", total=sc.duration_s)
         result = run_scenario(sc, out, record=record,
                               progress=lambda t: bar.update(task, completed=t))
     m = result.metrics
     console.print(
-        f"[green]done[/] {sc.name} [{sc.arm}] seed {sc.seed}: {m['duration_s']:.1f} s sim in "
+        f"[green]done[/] {sc.name} ({sc.arm}, seed {sc.seed}): {m['duration_s']:.1f} s sim in "
         f"{m['wall_time_s']:.1f} s ({m['real_time_factor']}x real time), "
         f"collisions {m['collisions']}, progress {m['progress_m']:.1f} m -> {out}",
         highlight=False)

@@ -86,6 +86,11 @@ class RunMetrics:
     _handoff_pending: bool = False
     _path: FloatArray | None = None
 
+    @property
+    def arc_length(self) -> float | None:
+        """Centerline arc length at the last pose (None before the first)."""
+        return self._last_s
+
     # -- hooks ----------------------------------------------------------------------------
     def on_pose(self, t: float, pose: Pose2D) -> None:
         xy = pose.xy

@@ -19,7 +19,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from sbamp_twin.errors import ScenarioError
+from sbamp_twin.errors import ScenarioError, UserInputError
 
 Arm = Literal["sbamp", "rrt_pure_pursuit"]
 ARMS: tuple[str, ...] = typing.get_args(Arm)
@@ -338,7 +338,9 @@ def apply_overrides(base: Any, overrides: dict[str, Any], path: str, source: str
             raise ScenarioError(f"{where}: {exc}") from None
     try:
         return dataclasses.replace(base, **changes)
-    except (ValueError, TypeError) as exc:  # a dataclass __post_init__ rejected the value
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError, UserInputError) as exc:  # __post_init__ refused a value
         raise ScenarioError(f"{source}: field '{path}': {exc}") from None
 
 

@@ -43,6 +43,7 @@ def _with_speed(cfg: object, speed: float) -> object:
 
 
 def stack_config_from_scenario(scenario: object) -> StackConfig:
+    from sbamp_twin.errors import ScenarioError, UserInputError
     from sbamp_twin.scenario import Scenario, apply_overrides
 
     assert isinstance(scenario, Scenario)
@@ -61,6 +62,14 @@ def stack_config_from_scenario(scenario: object) -> StackConfig:
         name: apply_overrides(default, getattr(scenario, name), name, src)
         for name, default in sections.items()
     }
+    # One control rate for everything, and SBAMP maps its field with the ackermann section.
+    rate = scenario.rates.control_hz
+    try:
+        built["controller"] = dataclasses.replace(
+            built["controller"], control_rate_hz=rate, ackermann=built["ackermann"])
+        built["pure_pursuit"] = dataclasses.replace(built["pure_pursuit"], control_rate_hz=rate)
+    except (ValueError, UserInputError) as exc:  # a config's __post_init__ refused it
+        raise ScenarioError(f"{src}: {exc}") from None
     return StackConfig(
         arm=scenario.arm,
         nominal_speed=speed,

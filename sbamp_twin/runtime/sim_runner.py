@@ -205,8 +205,8 @@ class SimRun:
         cl = self.track.centerline
         if cl.closed or not self.scenario.stop_at_end:
             return False
-        s, _, _ = cl.project(self.world.pose().xy)
-        return s >= cl.length - 0.25
+        s = self.metrics.arc_length  # updated at odometry rate; projecting again is costly
+        return s is not None and s >= cl.length - 0.25
 
     def _scene(self) -> StaticScene:
         tr = self.track

@@ -51,8 +51,7 @@ class PlanRequest:
 
 def make_controller(config: StackConfig, seed: int) -> Controller:
     if config.arm == "sbamp":
-        return SbampController(config.controller, config.car, ackermann=config.ackermann,
-                               seed=seed)
+        return SbampController(config.controller, config.car, seed=seed)
     if config.arm == "rrt_pure_pursuit":
         return PurePursuitController(config.pure_pursuit, config.car)
     raise ValueError(f"unknown arm {config.arm!r} (allowed: sbamp, rrt_pure_pursuit)")
