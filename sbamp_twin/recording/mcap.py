@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
 import yaml
 
 from sbamp_twin.hardware import convert as cv
@@ -26,6 +27,7 @@ from sbamp_twin.messages import (
     PlanResult,
     Pose2D,
     Scan,
+    Twist2D,
     Waypoint,
 )
 from sbamp_twin.params import F1TENTH
@@ -66,6 +68,99 @@ def _qos_yaml(*, transient_local: bool, reliable: bool = True) -> str:
     return yaml.safe_dump([profile], sort_keys=False).strip()
 
 
+_SIZES = {"<f8": 8, "<f4": 4, "<i4": 4, "<u4": 4}
+
+
+def _set_path(msg: Any, path: str, value: Any) -> None:
+    *parents, leaf = path.split(".")
+    for part in parents:
+        msg = msg[int(part)] if part.isdigit() else getattr(msg, part)
+    setattr(msg, leaf, value)
+
+
+class _FixedLayoutCdr:
+    """Vectorised CDR for a message type whose layout is fixed once its strings are.
+
+    A prototype (built by ``hardware.convert``, so the layout is the real one) is
+    serialized once by rosbags with a distinct sentinel in every varying field; the byte
+    offset of each field is where its sentinel lands. Encoding N messages is then one
+    tiled copy of the template plus one strided write per field. Used for the 100 Hz
+    streams (/odom, /tf, /drive); a test checks its bytes equal rosbags' serializer.
+    """
+
+    def __init__(self, store: Any, typename: str, prototype: Any, fields: list[tuple[str, str]]):
+        for k, (path, dtype) in enumerate(fields):
+            _set_path(prototype, path, self._sentinel(k, dtype))
+        raw = bytes(store.serialize_cdr(prototype, typename))
+        self.template = np.frombuffer(raw, dtype=np.uint8)
+        self.fields: list[tuple[int, str]] = []
+        for k, (path, dtype) in enumerate(fields):
+            needle = np.array([self._sentinel(k, dtype)], dtype=dtype).tobytes()
+            if raw.count(needle) != 1:
+                raise ValueError(f"cannot locate {typename}.{path} in its CDR template")
+            self.fields.append((raw.index(needle), dtype))
+
+    @staticmethod
+    def _sentinel(k: int, dtype: str) -> float | int:
+        if dtype in ("<i4", "<u4"):
+            return 0x5A5A0000 + 17 * k
+        return (-3.0e37 if dtype == "<f4" else -7.0e300) * (1.0 + k / 64.0)
+
+    def encode(self, rows: np.ndarray) -> list[bytes]:
+        """``rows[:, j]`` holds the values of field j; one CDR payload per row."""
+        n = len(rows)
+        out = np.tile(self.template, (n, 1))
+        for j, (offset, dtype) in enumerate(self.fields):
+            size = _SIZES[dtype]
+            out[:, offset : offset + size] = (
+                rows[:, j].astype(dtype).view(np.uint8).reshape(n, size)
+            )
+        return [row.tobytes() for row in out]
+
+
+_STAMP = [("header.stamp.sec", "<i4"), ("header.stamp.nanosec", "<u4")]
+_ODOM_FIELDS = [
+    *_STAMP,
+    ("pose.pose.position.x", "<f8"),
+    ("pose.pose.position.y", "<f8"),
+    ("pose.pose.orientation.z", "<f8"),
+    ("pose.pose.orientation.w", "<f8"),
+    ("twist.twist.linear.x", "<f8"),
+    ("twist.twist.linear.y", "<f8"),
+    ("twist.twist.angular.z", "<f8"),
+]
+_TF_FIELDS = [
+    ("transforms.0.header.stamp.sec", "<i4"),
+    ("transforms.0.header.stamp.nanosec", "<u4"),
+    ("transforms.0.transform.translation.x", "<f8"),
+    ("transforms.0.transform.translation.y", "<f8"),
+    ("transforms.0.transform.rotation.z", "<f8"),
+    ("transforms.0.transform.rotation.w", "<f8"),
+]
+_DRIVE_FIELDS = [
+    *_STAMP,
+    ("drive.steering_angle", "<f4"),
+    ("drive.steering_angle_velocity", "<f4"),
+    ("drive.speed", "<f4"),
+    ("drive.acceleration", "<f4"),
+]
+
+
+def odometry_row(odom: Odometry) -> tuple[float, ...]:
+    """The values of ``_ODOM_FIELDS``, computed by the same helpers as ``odometry_to_ros``."""
+    sec, nanosec = cv.time_to_stamp(odom.stamp)
+    _, _, qz, qw = cv.yaw_to_quaternion(odom.pose.theta)
+    tw = odom.twist
+    return (sec, nanosec, odom.pose.x, odom.pose.y, qz, qw, tw.vx, tw.vy, tw.omega)
+
+
+def drive_row(command: DriveCommand) -> tuple[float, ...]:
+    """The values of ``_DRIVE_FIELDS`` (as ``drive_to_ros`` sets them)."""
+    sec, nanosec = cv.time_to_stamp(command.stamp)
+    c = command
+    return (sec, nanosec, c.steering_angle, c.steering_angle_velocity, c.speed, c.acceleration)
+
+
 class McapRecorder:
     """Writes ``run.mcap`` (``path`` may be the file or its directory)."""
 
@@ -84,7 +179,7 @@ class McapRecorder:
         self.types = cv.RosbagsTypes()
         self._store = self.types.typestore
         self._file: IO[bytes] | None = path.open("wb")
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.LZ4)
         self._writer.start(profile="ros2", library="sbamp-twin")
         self._channels: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
@@ -99,6 +194,9 @@ class McapRecorder:
                 topic, "cdr", schema_ids[typename], {"offered_qos_profiles": qos}
             )
         self._pending: list[tuple[int, int, bytes]] = []
+        # High-rate streams: rows of field values per (topic, frame ids), encoded at flush.
+        self._rows: dict[tuple[str, str, str], list[tuple[float, ...]]] = {}
+        self._encoders: dict[tuple[str, str, str], _FixedLayoutCdr] = {}
         self._pending_bytes = 0
         self._seq: dict[int, int] = dict.fromkeys(self._channels.values(), 0)
         self._t_ns = 0
@@ -120,12 +218,51 @@ class McapRecorder:
         if len(self._pending) >= self.FLUSH_MESSAGES or self._pending_bytes >= self.FLUSH_BYTES:
             self.flush()
 
+    def _put_row(self, key: tuple[str, str, str], row: tuple[float, ...]) -> None:
+        if self.closed:
+            return
+        rows = self._rows.get(key)
+        if rows is None:
+            rows = self._rows[key] = []
+        rows.append((self._t_ns, *row))
+        if len(rows) >= self.FLUSH_MESSAGES:
+            self.flush()
+
+    def _encoder(self, key: tuple[str, str, str]) -> _FixedLayoutCdr:
+        enc = self._encoders.get(key)
+        if enc is None:
+            topic, frame, child = key
+            if topic == "/odom":
+                proto = cv.odometry_to_ros(
+                    self.types, Odometry(0.0, Pose2D(0, 0, 0), Twist2D(), frame, child)
+                )
+                enc = _FixedLayoutCdr(self._store, TOPICS[topic], proto, _ODOM_FIELDS)
+            elif topic == "/tf":
+                tf = cv.FrameTransform(0.0, frame, child, Pose2D(0.0, 0.0, 0.0))
+                proto = cv.tf_message_to_ros(self.types, [tf])
+                enc = _FixedLayoutCdr(self._store, TOPICS[topic], proto, _TF_FIELDS)
+            else:
+                proto = cv.drive_to_ros(self.types, DriveCommand(0.0, 0.0, 0.0), frame)
+                enc = _FixedLayoutCdr(self._store, TOPICS[topic], proto, _DRIVE_FIELDS)
+            self._encoders[key] = enc
+        return enc
+
     def flush(self) -> None:
         """Hand the pending messages to the MCAP writer (chunks go to disk as they fill)."""
-        if not self._pending or self._file is None:
+        if not (self._pending or self._rows) or self._file is None:
             return
         with interrupt_deferred():
             pending, self._pending, self._pending_bytes = self._pending, [], 0
+            rows, self._rows = self._rows, {}
+            for key, values in rows.items():
+                a = np.asarray(values, dtype=np.float64)
+                channel = self._channels[key[0]]
+                payloads = self._encoder(key).encode(a[:, 1:])
+                pending.extend(
+                    zip(
+                        [channel] * len(a), a[:, 0].astype(np.int64).tolist(), payloads, strict=True
+                    )
+                )
             for channel, t_ns, data in pending:
                 seq = self._seq[channel]
                 self._seq[channel] = seq + 1
@@ -154,9 +291,11 @@ class McapRecorder:
         """Ground truth has no topic on the car; /tf comes from odometry as it would there."""
 
     def log_odometry(self, odom: Odometry) -> None:
-        self._put("/odom", cv.odometry_to_ros(self.types, odom))
-        tf = cv.FrameTransform(odom.stamp, odom.frame_id, odom.child_frame_id, odom.pose)
-        self._put("/tf", cv.tf_message_to_ros(self.types, [tf]))
+        # Equivalent to _put(odometry_to_ros(odom)) and _put(tf_message_to_ros([map ->
+        # base_link])), batched: see _FixedLayoutCdr.
+        row = odometry_row(odom)
+        self._put_row(("/odom", odom.frame_id, odom.child_frame_id), row)
+        self._put_row(("/tf", odom.frame_id, odom.child_frame_id), row[:6])
 
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
         self._n_scans += 1
@@ -176,7 +315,7 @@ class McapRecorder:
             self._put("/rrt_path", cv.path_to_ros(self.types, result.path))
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
-        self._put("/drive", cv.drive_to_ros(self.types, command))
+        self._put_row(("/drive", "base_link", ""), drive_row(command))
 
     def log_obstacles(self, obstacles: list[Obstacle]) -> None:
         """Run-time obstacles have no topic of the paper's nodes; the .rrd shows them."""

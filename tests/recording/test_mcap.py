@@ -174,3 +174,56 @@ def test_close_in_keyboard_interrupt_handler_leaves_readable_file(
             rec.close()
     msgs = _read_anyreader(tmp_path / "run.mcap")
     assert len(msgs["/odom"]) == counts["odom"] == 80
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_batched_odometry_tf_and_drive_bytes_equal_rosbags_serializer(seed: int) -> None:
+    from sbamp_twin.hardware import convert as cv
+    from sbamp_twin.messages import DriveCommand, Odometry, Twist2D
+    from sbamp_twin.recording import mcap as m
+
+    rng = np.random.default_rng(seed)
+    types = cv.RosbagsTypes()
+    store = types.typestore
+    odoms = [
+        Odometry(
+            float(t),
+            Pose2D(*rng.normal(0, 50, 2), rng.uniform(-3.14, 3.14)),
+            Twist2D(*rng.normal(0, 3, 3)),
+        )
+        for t in rng.uniform(0, 1e4, 20)
+    ]
+    cmds = [
+        DriveCommand(float(t), *rng.normal(0, 2, 2), *rng.normal(0, 1, 2))
+        for t in rng.uniform(0, 1e4, 20)
+    ]
+    proto = cv.odometry_to_ros(types, odoms[0])
+    enc = m._FixedLayoutCdr(store, cv.ODOMETRY, proto, m._ODOM_FIELDS)
+    got = enc.encode(np.array([m.odometry_row(o) for o in odoms], dtype=np.float64))
+    want = [bytes(store.serialize_cdr(cv.odometry_to_ros(types, o), cv.ODOMETRY)) for o in odoms]
+    assert got == want
+    tf_proto = cv.tf_message_to_ros(
+        types, [cv.FrameTransform(0, "map", "base_link", odoms[0].pose)]
+    )
+    enc = m._FixedLayoutCdr(store, cv.TF_MESSAGE, tf_proto, m._TF_FIELDS)
+    got = enc.encode(np.array([m.odometry_row(o)[:6] for o in odoms], dtype=np.float64))
+    want = [
+        bytes(
+            store.serialize_cdr(
+                cv.tf_message_to_ros(
+                    types, [cv.FrameTransform(o.stamp, "map", "base_link", o.pose)]
+                ),
+                cv.TF_MESSAGE,
+            )
+        )
+        for o in odoms
+    ]
+    assert got == want
+    proto = cv.drive_to_ros(types, cmds[0])
+    enc = m._FixedLayoutCdr(store, cv.ACKERMANN_DRIVE_STAMPED, proto, m._DRIVE_FIELDS)
+    got = enc.encode(np.array([m.drive_row(c) for c in cmds], dtype=np.float64))
+    want = [
+        bytes(store.serialize_cdr(cv.drive_to_ros(types, c), cv.ACKERMANN_DRIVE_STAMPED))
+        for c in cmds
+    ]
+    assert got == want
