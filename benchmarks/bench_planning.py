@@ -11,7 +11,10 @@ Printed ratios are ours / OMPL: cost ratio < 1 means our path is shorter at that
 from __future__ import annotations
 
 import argparse
+import copy
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +22,8 @@ from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
 from sbamp_twin.planning.collision_map import CollisionMap
 from sbamp_twin.planning.occupancy_grid import OccupancyGridMapper
 from sbamp_twin.planning.rrt_star import RRTStar, RRTStarConfig
+
+sys.path.insert(0, str(Path(__file__).parent))  # the baseline module next to this file
 
 
 def corridor_scan(pose: Pose2D, n: int = 812) -> Scan:
@@ -32,23 +37,50 @@ def corridor_scan(pose: Pose2D, n: int = 812) -> Scan:
     return Scan(0.0, amin, inc, 0.05, 25.0, t.astype(np.float32))
 
 
+def _time_scans(mapper: OccupancyGridMapper, scans, poses, passes: int = 3) -> float:
+    """Best of ``passes`` mean us/scan over the sequence (each pass on a fresh copy of the grid;
+    the machine is shared, so the best pass is the least disturbed one)."""
+    best = float("inf")
+    for _ in range(passes):
+        m = copy.deepcopy(mapper)
+        t0 = time.perf_counter()
+        for s, p in zip(scans, poses, strict=True):
+            m.update(s, p)
+        best = min(best, (time.perf_counter() - t0) / len(scans) * 1e6)
+    return best
+
+
 def bench_grid(n_scans: int) -> None:
-    m = OccupancyGridMapper(bounds=(-5.0, -5.0, 45.0, 5.0))
-    m.update(corridor_scan(Pose2D(0, 0, 0)), Pose2D(0, 0, 0))  # compile / load the cache
+    from grid_baseline import LegacyMapper
+
+    rng = np.random.default_rng(0)
     poses = [Pose2D(0.02 * i, 0.1 * np.sin(i / 7), 0.05 * np.sin(i / 5)) for i in range(n_scans)]
-    scans = [corridor_scan(p) for p in poses]
-    t0 = time.perf_counter()
-    for s, p in zip(scans, poses, strict=True):
+    exact = [corridor_scan(p) for p in poses]
+    noisy = [Scan(s.stamp, s.angle_min, s.angle_increment, s.range_min, s.range_max,
+                  (s.ranges + rng.normal(0.0, 0.02, s.num_beams)).astype(np.float32))
+             for s in exact]
+    print("grid update, 812-beam scans of a 2 m corridor (returns up to 25 m), "
+          "50 m x 10 m grid at 0.05 m (best of 3 passes):")
+    for label, scans in (("exact ranges", exact), ("ranges + 2 cm noise", noisy)):
+        times = {}
+        for name, cls in (("before (6e11e5b)", LegacyMapper), ("now", OccupancyGridMapper)):
+            m = cls(bounds=(-5.0, -5.0, 45.0, 5.0))
+            m.update(scans[0], poses[0])  # compile / load the cache
+            m = cls(bounds=(-5.0, -5.0, 45.0, 5.0))
+            times[name] = _time_scans(m, scans, poses)
+        us = times["now"]
+        print(f"  {label:20s} before {times['before (6e11e5b)']:7.1f} us/scan, now {us:7.1f} "
+              f"us/scan ({times['before (6e11e5b)'] / us:.1f}x; goal <= 1000 us: "
+              f"{'OK' if us <= 1000 else 'MISSED'})")
+    m = OccupancyGridMapper(bounds=(-5.0, -5.0, 45.0, 5.0))
+    for s, p in zip(noisy, poses, strict=True):
         m.update(s, p)
-    us = (time.perf_counter() - t0) / n_scans * 1e6
     t0 = time.perf_counter()
     for _ in range(20):
         m._snapshot = None
         m.collision_map()
     snap_us = (time.perf_counter() - t0) / 20 * 1e6
-    print(f"grid update, 812-beam scan, 50 m x 10 m at 0.05 m: {us:8.1f} us/scan "
-          f"(goal <= 1000 us: {'OK' if us <= 1000 else 'MISSED'}); collision snapshot "
-          f"{snap_us:.0f} us")
+    print(f"  collision_map() snapshot rebuild {snap_us:.0f} us (cached while no cell flips)")
 
 
 def hallway_loop_map() -> OccupancyGrid:

@@ -39,7 +39,8 @@ class GridConfig:
     l_occupied: float = 0.4  # log-odds above which a cell counts as occupied
     prior_occupied_logodds: float = 2.0  # log-odds of a prior map's occupied cells
     prior_free_logodds: float = -0.45  # log-odds of a prior map's free cells
-    max_carve_range_m: float = 10.0  # beams with no return clear free space this far at most
+    max_carve_range_m: float = 10.0  # m, beams clear free space this far at most (returns
+    # farther away still mark their end cell occupied)
     carve_no_return: bool = True  # let +inf beams (no return within range_max) clear cells
     unknown_is_free: bool = True  # the planner is optimistic about cells never seen
     occupied_percent: int = 65  # an OccupancyGrid cell >= this is occupied (map_server 0.65)
@@ -87,7 +88,9 @@ class OccupancyGridMapper:
         self._known = np.zeros((h, w), dtype=np.bool_)
         self._occ = np.zeros((h, w), dtype=np.uint8)
         self._infl = np.zeros((h, w), dtype=np.int32)
-        self._mark = np.zeros((h, w), dtype=np.uint8)
+        # Scan stamp per cell: a cell whose stamp is the current scan's id was updated already.
+        self._seen = np.zeros(h * w, dtype=np.int32)
+        self._scan_id = 0
 
     def _recount_inflation(self) -> None:
         dr, dc = self._disk
@@ -162,35 +165,36 @@ class OccupancyGridMapper:
     def update(self, scan: Scan, laser_pose: Pose2D) -> int:
         """Fuse one scan taken at ``laser_pose`` (the laser frame in ``map``).
 
-        Returns the number of cells updated. An empty scan, a non-finite pose or beams that
-        miss the map entirely leave the grid unchanged; NaN and -inf ranges are ignored.
+        Returns the number of cells whose log-odds changed. An empty scan, a non-finite pose
+        or beams that miss the map entirely leave the grid unchanged; NaN and -inf ranges are
+        ignored. Returns carve free space for at most ``max_carve_range_m``; their end cells
+        are marked occupied at any range.
         """
         if not laser_pose.is_finite() or scan.num_beams == 0:
             return 0
         cfg = self.config
         if self._rolling:
             self._ensure_window(laser_pose.x, laser_pose.y)
-        r = np.asarray(scan.ranges, dtype=np.float64)
-        hit = scan.valid_mask()
-        use = hit.copy()
-        if cfg.carve_no_return:
-            use |= np.isposinf(r)
-        if not use.any():
-            return 0
-        carve = min(scan.range_max, cfg.max_carve_range_m)
-        # Hits farther than the carve range are still fused: they are real walls.
-        dist = np.where(hit, r, carve)[use]
-        ang = scan.angles()[use] + laser_pose.theta
-        ex = laser_pose.x + dist * np.cos(ang)
-        ey = laser_pose.y + dist * np.sin(ang)
-        n = fuse_scan(self._logodds, self._known, self._occ, self._infl, self._mark,
-                      self._origin[0], self._origin[1], cfg.resolution,
-                      laser_pose.x, laser_pose.y, ex, ey, hit[use],
-                      cfg.l_hit, cfg.l_miss, cfg.l_min, cfg.l_max, cfg.l_occupied,
-                      self._disk[0], self._disk[1])
-        if n:
+        self._scan_id += 1
+        if self._scan_id >= 2**31 - 1:  # int32 stamps wrap after ~4.5 years at 15 Hz
+            self._seen[:] = 0
+            self._scan_id = 1
+        r = np.asarray(scan.ranges)
+        if r.dtype != np.float32 and r.dtype != np.float64:
+            r = r.astype(np.float64)
+        changed, flips, fresh = fuse_scan(
+            self._logodds.reshape(-1), self._known.reshape(-1), self._occ.reshape(-1),
+            self._infl, self._seen, self._scan_id, self._origin[0], self._origin[1],
+            cfg.resolution, laser_pose.x, laser_pose.y, laser_pose.theta, r,
+            float(scan.angle_min), float(scan.angle_increment), float(scan.range_min),
+            float(scan.range_max), min(float(scan.range_max), cfg.max_carve_range_m),
+            cfg.carve_no_return, cfg.l_hit, cfg.l_miss, cfg.l_min, cfg.l_max, cfg.l_occupied,
+            self._disk[0], self._disk[1])
+        # The snapshot only depends on the occupied cells (and on the known ones when unknown
+        # cells are blocked): keep it, and the planner's tree, while neither changed.
+        if flips or (fresh and not cfg.unknown_is_free):
             self._snapshot = None
-        return int(n)
+        return int(changed)
 
     def message(self, stamp: float) -> OccupancyGrid:
         """The grid as a ROS-style message: -1 unknown, else occupancy probability 0..100."""

@@ -10,7 +10,8 @@ Two traversals:
   exact for the grid, not a sampling of points along the edge.
 - ``fuse_scan`` walks each beam with the classic Amanatides-Woo traversal (no supercover, so a
   beam grazing a wall corner does not erase it) and applies one log-odds update per cell per
-  scan: a cell hit by any beam of the scan counts as a hit, otherwise as a miss.
+  scan: a cell hit by any beam of the scan counts as a hit, otherwise as a miss. A per-cell
+  scan stamp replaces a list of touched cells, so the update is applied on the first visit.
 """
 
 from __future__ import annotations
@@ -145,41 +146,99 @@ def _stamp(count: np.ndarray, r: int, c: int, disk_r: np.ndarray, disk_c: np.nda
             count[rr, cc] += d
 
 
+@nb.njit(cache=True, inline="always")
+def _set_cell(logodds, known, occ, infl, w, i, l_new, l_thresh, disk_r, disk_c) -> int:
+    """Store ``l_new`` in flat cell i; stamp or unstamp the inflation disk if it flips.
+
+    Returns 1 if the cell's occupied state flipped, else 0.
+    """
+    logodds[i] = l_new
+    known[i] = True
+    now = l_new > l_thresh
+    if now == (occ[i] != 0):
+        return 0
+    occ[i] = 1 if now else 0
+    _stamp(infl, i // w, i % w, disk_r, disk_c, 1 if now else -1)
+    return 1
+
+
 @nb.njit(cache=True)
 def fuse_scan(
     logodds: np.ndarray, known: np.ndarray, occ: np.ndarray, infl: np.ndarray,
-    mark: np.ndarray, ox: float, oy: float, res: float,
-    lx: float, ly: float, ex: np.ndarray, ey: np.ndarray, is_hit: np.ndarray,
+    seen: np.ndarray, scan_id: int, ox: float, oy: float, res: float,
+    lx: float, ly: float, lth: float, ranges: np.ndarray, angle_min: float, angle_inc: float,
+    range_min: float, range_max: float, carve_m: float, carve_no_return: bool,
     l_hit: float, l_miss: float, l_min: float, l_max: float, l_thresh: float,
     disk_r: np.ndarray, disk_c: np.ndarray,
-) -> int:
-    """Fuse one scan: beams from (lx, ly) to (ex[i], ey[i]); ``is_hit[i]`` marks a return.
+):
+    """Fuse one scan taken from the laser pose (lx, ly, lth) into the grid.
 
-    Updates the log-odds, the ``known`` mask, the occupied state and the inflation counts
-    (a disk stamp added or removed whenever a cell's occupied state flips). ``mark`` is an
-    all-zero uint8 scratch array of the grid's shape; it is left all-zero. Returns the number
-    of cells updated.
+    ``logodds`` (float32), ``known``, ``occ`` (uint8) and ``seen`` (int32) are flat views of
+    the (H, W) grid; ``infl`` is the (H, W) inflation count. A beam is a return when its range
+    is finite and within [range_min, range_max]; +inf beams (no return) carve ``carve_m``
+    when ``carve_no_return``; NaN, -inf and other out-of-range beams are skipped.
+
+    Each cell gets at most one update per scan, and a hit beats a miss: the end cells of the
+    returns are updated first and stamped with ``scan_id`` in ``seen``, then every beam is
+    walked from the laser (Amanatides-Woo, no supercover, so a beam grazing a wall corner does
+    not erase it) and each cell not yet stamped gets a miss. Free space is carved to at most
+    ``carve_m`` even for farther returns: long grazing beams cost the most cells and are the
+    ones that wrongly erase wall cells near their end. A cell already at ``l_min`` is left
+    alone without stamping it (a miss would not change it), which is most of the carved cells
+    in a steady scene. The inflation count ``infl`` gets a disk added or removed whenever a
+    cell's occupied state flips.
+
+    Returns (cells changed, occupied flips, cells seen for the first time).
     """
-    h, w = logodds.shape
-    touched = np.empty(max(64, 4 * ex.shape[0] * 8), dtype=np.int64)
-    n_t = 0
+    h, w = infl.shape
+    n = ranges.shape[0]
+    lmin32 = np.float32(l_min)
     x0 = (lx - ox) / res
     y0 = (ly - oy) / res
-    for i in range(ex.shape[0]):
-        x1 = (ex[i] - ox) / res
-        y1 = (ey[i] - oy) / res
+    carve_c = carve_m / res
+    changed = 0
+    flips = 0
+    fresh = 0
+    # Pass 1: the end cells of the returns.
+    for k in range(n):
+        r_m = ranges[k]
+        if not (math.isfinite(r_m) and range_min <= r_m <= range_max):
+            continue
+        a = lth + angle_min + k * angle_inc
+        c = math.floor(x0 + r_m / res * math.cos(a))
+        r = math.floor(y0 + r_m / res * math.sin(a))
+        if c < 0 or r < 0 or c >= w or r >= h:
+            continue
+        i = r * w + c
+        if seen[i] == scan_id:
+            continue
+        seen[i] = scan_id
+        if not known[i]:
+            fresh += 1
+        l_new = min(max(logodds[i] + l_hit, l_min), l_max)
+        changed += 1
+        flips += _set_cell(logodds, known, occ, infl, w, i, l_new, l_thresh, disk_r, disk_c)
+    # Pass 2: the free cells along every beam, up to the return or the carve range.
+    for k in range(n):
+        r_m = ranges[k]
+        if math.isfinite(r_m) and range_min <= r_m <= range_max:
+            d = min(r_m / res, carve_c)
+        elif carve_no_return and r_m == math.inf:
+            d = carve_c
+        else:
+            continue
+        a = lth + angle_min + k * angle_inc
+        x1 = x0 + d * math.cos(a)
+        y1 = y0 + d * math.sin(a)
         ok, t0, t1 = _clip_to_box(x0, y0, x1, y1, float(w), float(h))
         if not ok:
             continue
-        end_inside = t1 >= 1.0
         sx = x0 + t0 * (x1 - x0)
         sy = y0 + t0 * (y1 - y0)
-        fx = x0 + t1 * (x1 - x0)
-        fy = y0 + t1 * (y1 - y0)
+        fx = x1 if t1 >= 1.0 else x0 + t1 * (x1 - x0)
+        fy = y1 if t1 >= 1.0 else y0 + t1 * (y1 - y0)
         c = int(sx)
         r = int(sy)
-        c1 = int(fx)
-        r1 = int(fy)
         dx = fx - sx
         dy = fy - sy
         step_c = 1 if dx > 0 else -1
@@ -188,45 +247,35 @@ def fuse_scan(
         t_dy = abs(1.0 / dy) if dy != 0.0 else math.inf
         t_mx = ((c + 1 - sx) if dx > 0 else (sx - c)) * t_dx if dx != 0.0 else math.inf
         t_my = ((r + 1 - sy) if dy > 0 else (sy - r)) * t_dy if dy != 0.0 else math.inf
-        remaining = abs(c1 - c) + abs(r1 - r)
+        remaining = abs(int(fx) - c) + abs(int(fy) - r)
+        i = r * w + c
+        step_i = step_r * w
         while True:
-            last = remaining <= 0
-            value = 2 if (last and end_inside and is_hit[i]) else 1
-            if mark[r, c] == 0:
-                if n_t >= touched.shape[0]:
-                    grown = np.empty(2 * touched.shape[0], dtype=np.int64)
-                    grown[:n_t] = touched[:n_t]
-                    touched = grown
-                touched[n_t] = r * w + c
-                n_t += 1
-                mark[r, c] = value
-            elif value > mark[r, c]:
-                mark[r, c] = value
-            if last:
+            v = logodds[i]
+            if v > lmin32 or not known[i]:
+                if seen[i] != scan_id:
+                    seen[i] = scan_id
+                    if not known[i]:
+                        fresh += 1
+                    changed += 1
+                    l_new = min(max(v + l_miss, l_min), l_max)
+                    flips += _set_cell(logodds, known, occ, infl, w, i, l_new, l_thresh,
+                                       disk_r, disk_c)
+            if remaining <= 0:
                 break
             if t_mx < t_my:
                 c += step_c
+                i += step_c
                 t_mx += t_dx
             else:
                 r += step_r
+                i += step_i
                 t_my += t_dy
             remaining -= 1
             # Float round-off near the clip boundary must never index off the grid.
             if c < 0 or c >= w or r < 0 or r >= h:
                 break
-    for k in range(n_t):
-        r = touched[k] // w
-        c = touched[k] % w
-        l = logodds[r, c] + (l_hit if mark[r, c] == 2 else l_miss)
-        l = min(max(l, l_min), l_max)
-        logodds[r, c] = l
-        known[r, c] = True
-        mark[r, c] = 0
-        now = l > l_thresh
-        if now != (occ[r, c] != 0):
-            occ[r, c] = 1 if now else 0
-            _stamp(infl, r, c, disk_r, disk_c, 1 if now else -1)
-    return n_t
+    return changed, flips, fresh
 
 
 def disk_offsets(radius_m: float, res: float) -> tuple[np.ndarray, np.ndarray]:

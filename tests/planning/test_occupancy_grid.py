@@ -117,3 +117,38 @@ def test_collision_map_queries_match_the_inflated_grid():
     assert cm.points_free(np.array([[-1.0, 1.0], [np.nan, 1.0]])).tolist() == [False, False]
     c = cm.clearance(np.array([[1.8, 2.025], [np.nan, 0.0]]))
     assert abs(c[0] - (2.025 - 1.8)) < 1e-9 and np.isnan(c[1])
+
+
+def test_each_cell_gets_one_update_per_scan_and_hits_beat_misses():
+    m = OccupancyGridMapper(bounds=BOUNDS)
+    cfg = m.config
+    m.update(corridor_scan(Pose2D(0.0, 0.0, 0.3)), Pose2D(0.0, 0.0, 0.3))
+    values = set(np.unique(m._logodds).tolist())
+    allowed = {0.0, float(np.float32(cfg.l_miss)), float(np.float32(cfg.l_hit))}
+    assert values == allowed, values  # a second update of any cell would give another value
+
+
+def test_far_return_marks_its_end_but_carves_only_the_carve_range():
+    cfg = GridConfig(max_carve_range_m=4.0)
+    m = OccupancyGridMapper(cfg, bounds=(-1.0, -1.0, 11.0, 1.0))
+    ranges = np.array([8.0], dtype=np.float32)
+    m.update(Scan(0.0, 0.0, 0.01, 0.05, 25.0, ranges), Pose2D(0.0, 0.0, 0.0))
+    msg = m.message(0.0)
+    cells = msg.world_to_cell(np.array([[2.0, 0.0], [6.0, 0.0], [8.0, 0.0]]))
+    near, beyond, end = (msg.data[r, c] for r, c in cells)
+    assert 0 <= near < 50  # carved
+    assert beyond == -1  # past the carve range: never seen
+    assert end > 50  # the return itself is still marked
+
+
+def test_collision_snapshot_is_kept_until_a_cell_flips():
+    m = OccupancyGridMapper(bounds=BOUNDS)
+    pose = Pose2D(0.0, 0.0, 0.0)
+    for _ in range(3):
+        m.update(corridor_scan(pose), pose)
+    first = m.collision_map()
+    m.update(corridor_scan(pose), pose)
+    assert m.collision_map() is first  # same scene: nothing flipped
+    m.update(corridor_scan(pose, box=(3.0, -0.3, 3.4, 0.3)), pose)
+    second = m.collision_map()
+    assert second is not first and not second.points_free(np.array([[3.0, 0.0]]))[0]
