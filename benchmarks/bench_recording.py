@@ -117,25 +117,59 @@ def best_of(make: Callable[[Path], Recorder], stream: list, repeats: int) -> flo
     return min(times)
 
 
+class TimedRecorder:
+    """Wraps a recorder and adds up the wall time spent inside its methods."""
+
+    def __init__(self, inner: Recorder) -> None:
+        self.inner = inner
+        self.seconds = 0.0
+
+    def __getattr__(self, name: str) -> Callable[..., None]:
+        method = getattr(self.inner, name)
+
+        def timed(*args: object) -> None:
+            t0 = time.perf_counter()
+            try:
+                method(*args)
+            finally:
+                self.seconds += time.perf_counter() - t0
+
+        return timed
+
+
 def real_run(scenario_path: str) -> None:
-    """Wall time of a real `sbamp-twin run` with and without recording."""
+    """A real `sbamp-twin run`: wall time without recording, with recording, and the time
+    spent inside the recorders during the recorded run (the precise share)."""
     try:
+        import sbamp_twin.recording.factory as factory
         from sbamp_twin.runtime.sim_runner import run_scenario
         from sbamp_twin.scenario import load_scenario
     except ImportError as exc:
         print(f"real run: runtime not importable ({exc}); skipped")
         return
     sc = load_scenario(scenario_path)
+    timed: list[TimedRecorder] = []
+    original = factory.open_recorders
+
+    def open_timed(*args: object, **kwargs: object) -> Recorder:
+        timed.append(TimedRecorder(original(*args, **kwargs)))  # type: ignore[arg-type]
+        return timed[-1]  # type: ignore[return-value]
+
     walls = {}
-    for record in (False, True):
-        with tempfile.TemporaryDirectory() as d:
-            t0 = time.perf_counter()
-            run_scenario(sc, Path(d), record=record)
-            walls[record] = time.perf_counter() - t0
-    extra = walls[True] - walls[False]
+    factory.open_recorders = open_timed  # type: ignore[assignment]
+    try:
+        for record in (False, True):
+            with tempfile.TemporaryDirectory() as d:
+                t0 = time.perf_counter()
+                run_scenario(sc, Path(d), record=record)
+                walls[record] = time.perf_counter() - t0
+    finally:
+        factory.open_recorders = original
+    inside = timed[-1].seconds if timed else float("nan")
     print(
-        f"real run {scenario_path}: {sc.duration_s:.0f} s sim, no recording {walls[False]:.2f} s"
-        f" wall, recording {walls[True]:.2f} s: +{extra:.2f} s = {extra / walls[False]:.1%}"
+        f"real run {scenario_path}: {sc.duration_s:.0f} s sim; wall without recording "
+        f"{walls[False]:.2f} s, with {walls[True]:.2f} s; time inside the recorders "
+        f"{inside:.3f} s = {inside / walls[True]:.1%} of the recorded run"
     )
 
 

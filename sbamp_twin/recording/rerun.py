@@ -22,6 +22,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -62,6 +63,16 @@ _COLOR = {
 def _xyz(xy: np.ndarray, z: float) -> np.ndarray:
     xy = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
     return np.column_stack((xy, np.full(len(xy), z, dtype=np.float32)))
+
+
+def _equal_strips(strips: np.ndarray) -> pa.Array:
+    """(S, K, 3) strips of K points each as an Arrow LineStrip3D array, built in one go
+    (rerun's own converter walks the strips in Python: ~1 us per strip)."""
+    s, k = strips.shape[:2]
+    dtype = rr.components.LineStrip3DBatch._ARROW_DATATYPE
+    inner = rr.components.Position3DBatch(strips.reshape(-1, 3)).as_arrow_array()
+    offsets = pa.array(np.arange(0, s * k + 1, k, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, inner, type=dtype)
 
 
 def _quat_z(theta: float) -> list[float]:
@@ -226,7 +237,7 @@ class RerunRecorder:
                 if ok.any():
                     z = np.full((int(ok.sum()), 2, 1), 3 * _Z_LINES)
                     strips = np.concatenate((seg[ok].reshape(-1, 2, 2), z), axis=2)
-                    cols = rr.LineStrips3D.columns(strips=list(strips))
+                    cols = rr.LineStrips3D.columns(strips=_equal_strips(strips))
                     self._send_rows("map/ds/segment", a[ok], cols)
                 att = a[:, 9:11]
                 ok = np.isfinite(att).all(axis=1)
@@ -275,7 +286,7 @@ class RerunRecorder:
     def _send_plans(self, plans: list) -> None:
         idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
         trees = [p[2] for p in plans]
-        cols = rr.LineStrips3D.columns(strips=np.concatenate(trees)).partition(
+        cols = rr.LineStrips3D.columns(strips=_equal_strips(np.concatenate(trees))).partition(
             [len(e) for e in trees]
         )
         self._send_rows("map/plan/tree", idx, cols)
