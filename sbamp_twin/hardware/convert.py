@@ -6,6 +6,8 @@ node on the car): the factory resolves a type name such as ``"sensor_msgs/msg/La
 to a class and builds array fields in the form that library wants (numpy for rosbags,
 ``array.array`` for rclpy's sequences).
 
+The factories live in ``hardware.msg_defs`` and are re-exported here.
+
 Reading (ROS -> ours) is duck-typed: any object with the ROS field names works, whether it
 was deserialized by rosbags, by mcap_ros2 or received by rclpy.
 
@@ -15,18 +17,15 @@ This module never imports rclpy or rerun; rosbags is imported only by ``ros2_typ
 
 from __future__ import annotations
 
-import array
-import functools
-import importlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.hardware.msg_defs import MessageTypes, RclpyTypes, RosbagsTypes, ros2_typestore
 from sbamp_twin.messages import (
     DriveCommand,
     OccupancyGrid,
@@ -89,114 +88,6 @@ def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
 def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     """Yaw (rotation about +z) of a quaternion; exact for planar rotations."""
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-# --------------------------------------------------------------------------- factories
-
-
-class MessageTypes(Protocol):
-    """Builds ROS messages of one Python ROS library."""
-
-    def new(self, typename: str, **fields: Any) -> Any:
-        """An instance of ``typename`` (e.g. ``"std_msgs/msg/Header"``) with ``fields``."""
-        ...
-
-    def float32_seq(self, values: ArrayLike) -> Any:
-        """A ``float32[]`` field value."""
-        ...
-
-    def int8_seq(self, values: ArrayLike) -> Any:
-        """An ``int8[]`` field value."""
-        ...
-
-    def float64_fixed(self, values: ArrayLike) -> Any:
-        """A fixed-size ``float64[N]`` field value (covariances)."""
-        ...
-
-
-@functools.cache
-def ros2_typestore() -> Any:
-    """rosbags' ROS 2 Humble typestore with ackermann_msgs registered (cached)."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    from sbamp_twin.hardware.msg_defs import EXTRA_MSG_DEFS
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    types: dict[str, Any] = {}
-    for name, text in EXTRA_MSG_DEFS.items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
-
-
-class RosbagsTypes:
-    """``MessageTypes`` over a rosbags Typestore (dataclasses; arrays are numpy)."""
-
-    def __init__(self, typestore: Any | None = None) -> None:
-        self.typestore = typestore if typestore is not None else ros2_typestore()
-        self._classes: dict[str, Any] = {}
-
-    def new(self, typename: str, **fields: Any) -> Any:
-        cls = self._classes.get(typename)
-        if cls is None:
-            try:
-                cls = self.typestore.types[typename]
-            except KeyError:
-                raise UserInputError(
-                    f"ROS message type {typename!r} is not in the rosbags typestore; "
-                    "register its .msg text with get_types_from_msg + typestore.register"
-                ) from None
-            self._classes[typename] = cls
-        return cls(**fields)
-
-    def float32_seq(self, values: ArrayLike) -> Any:
-        return np.ascontiguousarray(values, dtype=np.float32).reshape(-1)
-
-    def int8_seq(self, values: ArrayLike) -> Any:
-        return np.ascontiguousarray(values, dtype=np.int8).reshape(-1)
-
-    def float64_fixed(self, values: ArrayLike) -> Any:
-        return np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
-
-
-class RclpyTypes:
-    """``MessageTypes`` over rclpy's generated message modules, imported lazily.
-
-    rclpy's setters accept ``array.array`` of the matching typecode for sequences of
-    numbers (a numpy array is rejected), and numpy arrays for fixed-size arrays.
-    """
-
-    def __init__(self) -> None:
-        self._classes: dict[str, Any] = {}
-
-    def new(self, typename: str, **fields: Any) -> Any:
-        cls = self._classes.get(typename)
-        if cls is None:
-            package, kind, name = typename.split("/")
-            try:
-                module = importlib.import_module(f"{package}.{kind}")
-            except ImportError:
-                raise UserInputError(
-                    f"ROS 2 package {package!r} is not importable: source your ROS 2 "
-                    f"workspace (e.g. `source /opt/ros/humble/setup.bash`) and install "
-                    f"ros-<distro>-{package.replace('_', '-')}"
-                ) from None
-            cls = getattr(module, name)
-            self._classes[typename] = cls
-        return cls(**fields)
-
-    def float32_seq(self, values: ArrayLike) -> Any:
-        out = array.array("f")
-        out.frombytes(np.ascontiguousarray(values, dtype=np.float32).reshape(-1).tobytes())
-        return out
-
-    def int8_seq(self, values: ArrayLike) -> Any:
-        out = array.array("b")
-        out.frombytes(np.ascontiguousarray(values, dtype=np.int8).reshape(-1).tobytes())
-        return out
-
-    def float64_fixed(self, values: ArrayLike) -> Any:
-        return np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
 
 
 # --------------------------------------------------------------------------- building blocks
