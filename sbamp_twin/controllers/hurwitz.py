@@ -24,8 +24,36 @@ import numpy as np
 from sbamp_twin.messages import FloatArray
 
 # Tight tolerances: with a sum_squares objective Clarabel then matches the closed form
-# to ~1e-9 (a Frobenius-norm objective stalls around 4e-5, see FIELD-NOTES).
-_CLARABEL_TOL = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+# to < 1e-7 (a Frobenius-norm objective stalls around 4e-5, see FIELD-NOTES). 1e-10 is
+# not enough when both eigenvalues end on the boundary (e.g. A_hat = 7 * ones, eps = 2^-8:
+# 1.6e-6 off), 1e-12 is; but 1e-12 sometimes stalls ("insufficient progress", e.g.
+# A_hat = -2 * ones, eps = 0.5), so the solve falls back to the looser set.
+_CLARABEL_TOLS = (
+    {
+        "tol_gap_abs": 1e-12,
+        "tol_gap_rel": 1e-12,
+        "tol_feas": 1e-12,
+        "tol_ktratio": 1e-12,
+        "max_iter": 500,
+    },
+    {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+)
+
+
+def _solve_tight(prob, var) -> FloatArray:
+    """Solve with the tightest Clarabel settings that succeed; the variable's value."""
+    import cvxpy as cp
+
+    status = "not solved"
+    for tol in _CLARABEL_TOLS:
+        try:
+            prob.solve(solver=cp.CLARABEL, **tol)
+        except cp.error.SolverError:
+            continue
+        status = prob.status
+        if var.value is not None and status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            return np.array(var.value, dtype=np.float64)
+    raise RuntimeError(f"Clarabel returned no solution (status {status})")
 
 
 def _as_batch(A_hat: FloatArray) -> tuple[FloatArray, bool]:
@@ -102,10 +130,7 @@ def project_negative_definite_cvxpy(A_hat: FloatArray, eps: float) -> FloatArray
     out = np.empty_like(B)
     for k in range(B.shape[0]):
         A_par.value = B[k]
-        prob.solve(solver=cp.CLARABEL, **_CLARABEL_TOL)
-        if A_var.value is None:
-            raise RuntimeError(f"Clarabel returned no solution (status {prob.status})")
-        out[k] = A_var.value
+        out[k] = _solve_tight(prob, A_var)
     return out[0] if single else out
 
 
@@ -129,10 +154,11 @@ def estimate_shared_lyapunov(
         cons += [M == -(B[k].T @ P + P @ B[k]) - t * np.eye(2), M >> 0]
     # Cap t so the problem stays bounded when A_hat is strongly stable.
     prob = cp.Problem(cp.Maximize(cp.minimum(t, 10.0 * eps)), cons)
-    prob.solve(solver=cp.CLARABEL, **_CLARABEL_TOL)
-    if P.value is None or t.value is None:
+    try:
+        Pv = _solve_tight(prob, P)
+    except RuntimeError:
         return np.eye(2), -np.inf
-    Pv = 0.5 * (P.value + P.value.T)
+    Pv = 0.5 * (Pv + Pv.T)
     return Pv, float(t.value)
 
 
@@ -163,10 +189,7 @@ def project_shared_lyapunov(
     )
     for k in range(B.shape[0]):
         A_par.value = B[k]
-        prob.solve(solver=cp.CLARABEL, **_CLARABEL_TOL)
-        if A_var.value is None:
-            raise RuntimeError(f"Clarabel returned no solution (status {prob.status})")
-        out[k] = A_var.value
+        out[k] = _solve_tight(prob, A_var)
     return (out[0] if single else out), P
 
 

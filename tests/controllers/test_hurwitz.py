@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -49,6 +49,7 @@ def test_already_stable_matrix_is_unchanged():
 
 @settings(max_examples=15, deadline=None)
 @given(batches, eps_values)
+@example(A_hat=np.full((1, 2, 2), 7.0), eps=2.0**-8)  # both eigenvalues end on the boundary
 def test_closed_form_matches_cvxpy_clarabel_to_1e6(A_hat, eps):
     np.testing.assert_allclose(
         project_negative_definite(A_hat, eps),
