@@ -135,6 +135,7 @@ class RerunRecorder:
 
     FLUSH_ROWS = 4096  # buffered rows (all entities) per batch
     FLUSH_GRID_BYTES = 32 << 20  # bounds the memory held by buffered grids
+    TRAIL_EVERY = 10  # truth samples per trail point (10 Hz at 100 Hz truth)
 
     def __init__(
         self,
@@ -165,7 +166,10 @@ class RerunRecorder:
         self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
         self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
-        self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray]] = []
+        self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray, int]] = []
+        # The true path driven so far, 1 in TRAIL_EVERY truth samples; redrawn with each plan.
+        self._trail: list[tuple[float, float, float]] = []
+        self._n_truth = 0
         self._grid_bytes = 0
         self._rows = 0
         self._car_xy = np.zeros(2)
@@ -301,6 +305,12 @@ class RerunRecorder:
             [len(g) for g in goals]
         )
         self._send_rows("map/plan/goal", idx, cols)
+        trail = np.asarray(self._trail, dtype=np.float32).reshape(-1, 3)
+        ends = [p[5] for p in plans]
+        if ends[-1] >= 2:
+            strips = [trail[:n] for n in ends if n >= 2]
+            cols = rr.LineStrips3D.columns(strips=strips)
+            self._send_rows("map/trail", idx[[n >= 2 for n in ends]], cols)
 
     def _send_rows(self, entity: str, rows: np.ndarray, columns: object) -> None:
         """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
@@ -367,6 +377,7 @@ class RerunRecorder:
             ("map/plan/path", rr.LineStrips3D.from_fields(radii=0.03, colors=_COLOR["path"])),
             ("map/plan/goal", rr.Points3D.from_fields(radii=0.06, colors=_COLOR["path"])),
             ("map/waypoint", rr.Points3D.from_fields(radii=0.08)),
+            ("map/trail", rr.LineStrips3D.from_fields(radii=0.015, colors=_COLOR["car"])),
             (
                 "map/grid",
                 rr.GridMap.from_fields(colormap=rr.components.Colormap.RvizMap, opacity=0.8),
@@ -381,6 +392,9 @@ class RerunRecorder:
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         self._car_xy = pose.xy
+        if self._n_truth % self.TRAIL_EVERY == 0:
+            self._trail.append((pose.x, pose.y, 0.5 * _Z_LINES))
+        self._n_truth += 1
         self._truth.append((self._t, self._step, pose.x, pose.y, pose.theta, speed, steering))
         self._count()
 
@@ -426,7 +440,7 @@ class RerunRecorder:
         if result.path is not None and len(result.path) > 0:
             path = _xyz(result.path.points, 2 * _Z_LINES)
         goal = _xyz(result.goal, _Z_TOP).reshape(-1, 3)[:1]
-        self._plans.append((self._t, self._step, strips, path, goal))
+        self._plans.append((self._t, self._step, strips, path, goal, len(self._trail)))
         self._count()
         for key, value in (
             ("latency_s", result.compute_time_s),

@@ -44,6 +44,7 @@ def test_rrd_has_the_expected_entities(tmp_path: Path, frames, scene) -> None:
         "/map/grid",
         "/map/plan/tree",
         "/map/plan/path",
+        "/map/trail",
         "/map/waypoint",
         "/map/ds/segment",
         "/map/ds/attractor",
