@@ -27,7 +27,7 @@ class StackConfig:
     control_hz: float = 60.0
     planner_period_s: float = 0.25
     car: CarParams = F1TENTH
-    grid: GridConfig = field(default_factory=GridConfig)
+    grid: GridConfig = field(default_factory=lambda: GridConfig(inflation_margin=0.15))
     waypoint: WaypointConfig = field(default_factory=WaypointConfig)
     planner: RRTStarConfig = field(default_factory=RRTStarConfig)
     controller: SbampConfig = field(default_factory=SbampConfig)
@@ -50,12 +50,17 @@ def stack_config_from_scenario(scenario: object) -> StackConfig:
     src = scenario.source or "<scenario>"
     speed = scenario.nominal_speed
     sections = {
-        "grid": GridConfig(),
+        # A 0.15 m margin keeps planned paths far enough from obstacles that the
+        # controller's clearance-based slow-down (ackermann) does not stall the car.
+        "grid": GridConfig(inflation_margin=0.15),
         "waypoint": WaypointConfig(),
         "planner": RRTStarConfig(),
         "controller": _with_speed(SbampConfig(), speed),
         "pure_pursuit": _with_speed(PurePursuitConfig(), speed),
-        "ackermann": _with_speed(AckermannConfig(), speed),
+        # Slow down only within 0.2 m of an obstacle (the footprint circles are already
+        # conservative by ~2 cm), so passing an object on a planned path keeps its pace.
+        "ackermann": _with_speed(AckermannConfig(slow_clearance_m=0.2, stop_clearance_m=0.03),
+                                 speed),
         "safety": SafetyConfig(),
     }
     built = {
