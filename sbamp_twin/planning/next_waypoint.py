@@ -162,10 +162,13 @@ class NextWaypointSelector:
             p = self._frame_at(np.array([s_goal]))[0][0]
             s_pick = s_goal
         else:
-            cand, s_cand = self._candidates(s_goal)
-            ok = np.flatnonzero(free.points_free(cand))
-            # Nothing free within reach: keep the nominal goal; the planner will say so.
-            k = int(ok[0]) if ok.size else 0
-            p, s_pick = cand[k], float(s_cand[k])
+            p, s_pick = self._frame_at(np.array([s_goal]))[0][0], s_goal
+            if not free.points_free(p[None])[0]:
+                # The nominal goal (the first candidate) is blocked: walk on and sideways.
+                cand, s_cand = self._candidates(s_goal)
+                ok = np.flatnonzero(free.points_free(cand))
+                # Nothing free within reach: keep the nominal goal; the planner will say so.
+                k = int(ok[0]) if ok.size else 0
+                p, s_pick = cand[k], float(s_cand[k])
         return Waypoint(odom.stamp, float(p[0]), float(p[1]), self._index_at(s_pick),
                         ambiguous=ambiguous)

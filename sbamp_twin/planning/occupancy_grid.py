@@ -89,7 +89,8 @@ class OccupancyGridMapper:
         self._occ = np.zeros((h, w), dtype=np.uint8)
         self._infl = np.zeros((h, w), dtype=np.int32)
         # Scan stamp per cell: a cell whose stamp is the current scan's id was updated already.
-        self._seen = np.zeros(h * w, dtype=np.int32)
+        # uint8 keeps the arrays the traversal touches small (cache); cleared every 255 scans.
+        self._seen = np.zeros(h * w, dtype=np.uint8)
         self._scan_id = 0
 
     def _recount_inflation(self) -> None:
@@ -176,7 +177,7 @@ class OccupancyGridMapper:
         if self._rolling:
             self._ensure_window(laser_pose.x, laser_pose.y)
         self._scan_id += 1
-        if self._scan_id >= 2**31 - 1:  # int32 stamps wrap after ~4.5 years at 15 Hz
+        if self._scan_id > 255:
             self._seen[:] = 0
             self._scan_id = 1
         r = np.asarray(scan.ranges)

@@ -173,7 +173,7 @@ def fuse_scan(
 ):
     """Fuse one scan taken from the laser pose (lx, ly, lth) into the grid.
 
-    ``logodds`` (float32), ``known``, ``occ`` (uint8) and ``seen`` (int32) are flat views of
+    ``logodds`` (float32), ``known``, ``occ`` and ``seen`` (uint8) are flat views of
     the (H, W) grid; ``infl`` is the (H, W) inflation count. A beam is a return when its range
     is finite and within [range_min, range_max]; +inf beams (no return) carve ``carve_m``
     when ``carve_no_return``; NaN, -inf and other out-of-range beams are skipped.

@@ -36,7 +36,8 @@ class RRTStarConfig:
 
     step_size: float = 0.5  # m, longest edge grown towards a sample
     goal_bias: float = 0.1  # probability of sampling the goal itself
-    gamma: float | None = None  # rewiring constant; None: 1.1 x the RRT* bound for the free area
+    gamma: float | None = None  # rewiring constant; None: 1.1 x the RRT* bound for the area
+    # being sampled (the free area, or the informed ellipse once a path is known)
     eta: float = 1.5  # m, largest rewiring radius
     max_iterations: int | None = 300  # samples per plan() call; None: time budget only
     time_budget_s: float | None = None  # wall-clock budget per call; None: iterations only
@@ -45,6 +46,8 @@ class RRTStarConfig:
     shortcut: bool = True  # greedy shortcutting of the best path, applied as tree rewires
     informed: bool = True  # after a solution, sample the ellipse that can still improve it
     max_nodes: int = 4000  # tree capacity; when full, nodes that cannot improve are pruned
+    prune_margin_m: float = 1.0  # each cycle, drop nodes whose cost-to-come plus distance to
+    # the goal exceeds the best path's cost by more (inf: prune only when the tree is full)
     escape_radius: float = 0.5  # m, search radius for a free cell when the start is blocked
     chunk_iterations: int = 64  # iterations between time-budget checks (and RNG draws)
     report_tree_edges: bool = True  # fill PlanResult.tree_edges (visualisation only)
@@ -123,9 +126,15 @@ def _rebuild(parent, n, root, child, sib, cost, xy, stack):
 
 @nb.njit(cache=True)
 def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, res, free_cells,
-          goal, goal_tol, step, gamma, eta, goal_bias, informed, best, best_cost, stack, near,
-          near_d):
-    """Run RRT* iterations on the uniforms ``U`` (K, 4). Returns (n, iterations, best, cost)."""
+          goal, goal_tol, step, gamma, free_area, eta, goal_bias, informed, best, best_cost, stack,
+          near, near_d):
+    """Run RRT* iterations on the uniforms ``U`` (K, 4). Returns (n, iterations, best, cost).
+
+    ``gamma > 0`` fixes the rewiring constant; otherwise it is 1.1 x the RRT* bound for the
+    measure of the region being sampled: the free area, or the informed ellipse once it is
+    smaller. With a short goal the ellipse is a few square metres and the tree dense in it, so
+    the free-area constant would put most of the tree in every neighbourhood.
+    """
     cap = xy.shape[0]
     h, w = blocked.shape
     nf = free_cells.shape[0]
@@ -172,13 +181,23 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
         c, r = math.floor((px - ox) / res), math.floor((py - oy) / res)
         if c < 0 or r < 0 or c >= w or r >= h or blocked[r, c] != 0:
             continue
-        radius = min(gamma * math.sqrt(math.log(n + 1.0) / (n + 1.0)), eta)
+        g = gamma
+        if g <= 0.0:
+            area = free_area
+            if informed and best >= 0:
+                rx, ry = xy[root, 0], xy[root, 1]
+                c_min = math.hypot(gx - rx, gy - ry)
+                a = 0.5 * (best_cost + goal_tol)
+                area = min(area, math.pi * a * math.sqrt(max(a * a - 0.25 * c_min * c_min, 0.0)))
+            g = 1.1 * 2.0 * math.sqrt(1.5 * area / math.pi)
+        radius = min(g * math.sqrt(math.log(n + 1.0) / (n + 1.0)), eta)
         m = 0
+        r2 = radius * radius
         for i in range(n):
-            d = math.hypot(xy[i, 0] - px, xy[i, 1] - py)
-            if d <= radius or i == i_near:
+            d2 = (xy[i, 0] - px) ** 2 + (xy[i, 1] - py) ** 2  # sqrt only for the members
+            if d2 <= r2 or i == i_near:
                 near[m] = i
-                near_d[m] = d
+                near_d[m] = math.sqrt(d2)
                 m += 1
         # Choose the best parent: try candidates in order of cost through them.
         through = np.empty(m)
@@ -203,6 +222,7 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
         cost[new] = through[p_best]
         is_goal[new] = False
         # Rewire: route neighbours through the new node where that is shorter.
+        rewired = False
         for k in range(m):
             j = near[k]
             if k == p_best or j == root:
@@ -214,17 +234,52 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
                 _unlink(child, sib, parent, j)
                 _link(child, sib, parent, j, new)
                 _shift_subtree(child, sib, cost, j, c_via - cost[j], stack)
+                rewired = True
         d_goal = math.hypot(px - gx, py - gy)
         if d_goal <= goal_tol and segment_clear(blocked, ox, oy, res, px, py, gx, gy):
             is_goal[new] = True
-        # Rewiring may have lowered any goal node's cost (costs never rise while growing).
-        for i in range(n):
-            if is_goal[i]:
-                cg = cost[i] + math.hypot(xy[i, 0] - gx, xy[i, 1] - gy)
-                if cg < best_cost:
-                    best_cost = cg
-                    best = i
+            if cost[new] + d_goal < best_cost:
+                best_cost = cost[new] + d_goal
+                best = new
+        if rewired:
+            # Rewiring may have lowered any goal node's cost (costs never rise while growing).
+            for i in range(n):
+                if is_goal[i]:
+                    cg = cost[i] + math.hypot(xy[i, 0] - gx, xy[i, 1] - gy)
+                    if cg < best_cost:
+                        best_cost = cg
+                        best = i
     return n, U.shape[0], best, best_cost
+
+
+@nb.njit(cache=True)
+def _rewire_to_root(xy, parent, cost, child, sib, n, root, eta, blocked, ox, oy, res, stack):
+    """Hang every node within ``eta`` of the root directly on it where that is shorter.
+
+    ``cost`` is the tree's cost before any of these rewires, an upper bound afterwards (a
+    rewire only lowers costs), so most nodes are rejected without work; the others get their
+    current cost by walking up to the root. Child lists and costs are rebuilt once at the end
+    rather than shifting a subtree per rewire, which in a dense tree near the car is quadratic.
+    """
+    rx, ry = xy[root, 0], xy[root, 1]
+    changed = False
+    for j in range(n):
+        if j == root:
+            continue
+        d = math.hypot(xy[j, 0] - rx, xy[j, 1] - ry)
+        if not (0.0 < d <= eta) or d >= cost[j] - 1e-12:
+            continue
+        now = 0.0
+        k = j
+        while parent[k] >= 0:
+            p = parent[k]
+            now += math.hypot(xy[k, 0] - xy[p, 0], xy[k, 1] - xy[p, 1])
+            k = p
+        if d < now - 1e-12 and segment_clear(blocked, ox, oy, res, rx, ry, xy[j, 0], xy[j, 1]):
+            parent[j] = root
+            changed = True
+    if changed:
+        _rebuild(parent, n, root, child, sib, cost, xy, stack)
 
 
 @nb.njit(cache=True)
@@ -266,9 +321,11 @@ class RRTStar:
         if c.max_iterations is None and c.time_budget_s is None:
             raise UserInputError("RRTStarConfig needs max_iterations or time_budget_s (or both)")
         if not (c.step_size > 0 and c.eta > 0 and 0 <= c.goal_bias < 1 and c.max_nodes >= 2
-                and c.goal_tolerance >= 0 and c.chunk_iterations >= 1):
+                and c.goal_tolerance >= 0 and c.chunk_iterations >= 1
+                and c.prune_margin_m >= 0):
             raise UserInputError(f"RRTStarConfig out of range: {c}; need step_size > 0, eta > 0, "
-                                 "0 <= goal_bias < 1, max_nodes >= 2, goal_tolerance >= 0")
+                                 "0 <= goal_bias < 1, max_nodes >= 2, goal_tolerance >= 0, "
+                                 "prune_margin_m >= 0")
         if not isinstance(rng, np.random.Generator):
             raise UserInputError("RRTStar needs an explicit np.random.Generator as rng")
         self.config = config
@@ -346,14 +403,9 @@ class RRTStar:
         _rebuild(self._parent, self._n, n, self._child, self._sib, self._cost, self._xy,
                  self._stack)
         # Rewire the neighbourhood of the new root: the old tree was shortest from elsewhere.
-        d = np.linalg.norm(self._xy[: self._n] - root_xy, axis=1)
-        cand = np.flatnonzero((d <= self.config.eta) & (d > 0))
-        if cand.size:
-            ok = free.segments_free(np.repeat(root_xy[None], cand.size, 0), self._xy[cand])
-            for j in cand[ok]:
-                if d[j] < self._cost[j] - 1e-12:
-                    _reparent(self._child, self._sib, self._parent, self._cost, self._xy,
-                              int(j), self._root, self._stack)
+        _rewire_to_root(self._xy, self._parent, self._cost, self._child, self._sib, self._n,
+                        self._root, self.config.eta, free.blocked, free.origin.x, free.origin.y,
+                        free.resolution, self._stack)
         return True
 
     def _refresh_goal(self, goal: FloatArray, free: CollisionMap) -> None:
@@ -384,6 +436,24 @@ class RRTStar:
                 self._init_tree(root_xy)
         self._map = free
         self._refresh_goal(goal, free)
+        self._prune_to_margin()
+
+    def _prune_to_margin(self) -> None:
+        """Drop the nodes that cannot come within ``prune_margin_m`` of the best path's cost.
+
+        Nodes far behind the car or off to the side cannot shorten this cycle's path; keeping
+        them would only slow every neighbour search. Done after a cycle that found a path (the
+        next goal is a little further on, so the margin keeps the nodes around it) and before
+        growing when the tree already reaches the goal.
+        """
+        if self._best < 0 or not math.isfinite(self.config.prune_margin_m):
+            return
+        n = self._n
+        f = self._cost[:n] + np.linalg.norm(self._xy[:n] - self._goal, axis=1)
+        keep = f <= self._best_cost + self.config.prune_margin_m
+        if not keep.all():
+            self._keep_only(keep)
+            self._refresh_goal(self._goal, self._map)  # type: ignore[arg-type]
 
     def _bound_tree(self) -> bool:
         """When full, drop nodes that cannot lead to a better path. False if none could go."""
@@ -426,7 +496,7 @@ class RRTStar:
     def _run(self, free: CollisionMap, t0: float) -> int:
         cfg = self.config
         area = free.free_cells().size * free.resolution**2
-        gamma = cfg.gamma if cfg.gamma is not None else 1.1 * 2.0 * math.sqrt(1.5 * area / math.pi)
+        gamma = cfg.gamma if cfg.gamma is not None else -1.0  # adaptive, see _grow
         done = 0
         while True:
             k = cfg.chunk_iterations
@@ -441,7 +511,7 @@ class RRTStar:
                 self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal,
                 self._n, self._root, u, free.blocked, free.origin.x, free.origin.y,
                 free.resolution, free.free_cells(), self._goal, cfg.goal_tolerance,
-                cfg.step_size, gamma, cfg.eta, cfg.goal_bias, cfg.informed, self._best,
+                cfg.step_size, gamma, area, cfg.eta, cfg.goal_bias, cfg.informed, self._best,
                 self._best_cost, self._stack, self._near, self._near_d)
             done += it
             if it < k and not self._bound_tree():
@@ -486,6 +556,7 @@ class RRTStar:
             return result("no_path" if status == "solved" else status, None, iterations)
         if self.config.shortcut:
             self._shortcut(free)
+        self._prune_to_margin()
         pts = self._xy[self._chain()]
         if np.linalg.norm(pts[-1] - g) > 1e-9:
             pts = np.vstack((pts, g))
