@@ -128,7 +128,7 @@ def ours(cm: CollisionMap, start, goal, budget: float, seed: int) -> tuple[float
     return res.cost, t_first, res.iterations
 
 
-def ompl_cost(cm: CollisionMap, start, goal, budget: float, seed: int) -> float:
+def _ompl_setup(cm: CollisionMap, start, goal, seed: int, first_only: bool):
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -160,11 +160,29 @@ def ompl_cost(cm: CollisionMap, start, goal, budget: float, seed: int) -> float:
     planner = og.RRTstar(si)
     planner.setRange(RRTStarConfig().step_size)
     ss.setPlanner(planner)
-    ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    obj = ob.PathLengthOptimizationObjective(si)
+    if first_only:
+        # Any path satisfies an infinite threshold: RRTstar returns at its first solution.
+        obj.setCostThreshold(ob.Cost(float("inf")))
+    ss.setOptimizationObjective(obj)
+    return ss
+
+
+def ompl_cost(cm: CollisionMap, start, goal, budget: float, seed: int) -> float:
+    ss = _ompl_setup(cm, start, goal, seed, first_only=False)
     ss.solve(budget)
     if not ss.haveExactSolutionPath():
         return float("inf")
     return float(ss.getSolutionPath().length())
+
+
+def ompl_first(cm: CollisionMap, start, goal, budget: float, seed: int) -> float:
+    """Seconds OMPL's RRTstar takes to its first exact solution (inf if none in budget)."""
+    ss = _ompl_setup(cm, start, goal, seed, first_only=True)
+    t0 = time.perf_counter()
+    ss.solve(budget)
+    dt = time.perf_counter() - t0
+    return dt if ss.haveExactSolutionPath() else float("inf")
 
 
 def main() -> None:
@@ -186,9 +204,9 @@ def main() -> None:
         print(f"\n{name}: {grid.width}x{grid.height} cells, start {start.round(2)}, goal "
               f"{goal.round(2)}, straight line {np.linalg.norm(goal - start):.2f} m")
         print(f"{'budget':>7} {'ours cost':>10} {'OMPL cost':>10} {'ratio':>7} "
-              f"{'ours t_first':>13} {'ours iters':>11}")
+              f"{'ours t_first':>13} {'OMPL t_first':>13} {'ours iters':>11}")
         for budget in budgets:
-            mine, theirs, tf, iters = [], [], [], []
+            mine, theirs, tf, of, iters = [], [], [], [], []
             for seed in seeds:
                 c, t_first, it = ours(cm, start, goal, budget, seed)
                 mine.append(c)
@@ -196,9 +214,12 @@ def main() -> None:
                 iters.append(it)
                 theirs.append(ompl_cost(cm, start, goal, budget, seed) if have_ompl
                               else float("nan"))
+                of.append(ompl_first(cm, start, goal, budget, seed) if have_ompl
+                          else float("nan"))
             m, o = float(np.median(mine)), float(np.median(theirs))
             print(f"{budget:7.2f} {m:10.3f} {o:10.3f} {m / o:7.3f} {np.median(tf) * 1e3:10.1f} ms "
-                  f"{int(np.median(iters)):11d}")
+                  f"{np.median(of) * 1e3:10.1f} ms {int(np.median(iters)):11d}")
+        print("  (t_first: median seconds to a first path, stopped at the budget; inf: none)")
 
 
 if __name__ == "__main__":
