@@ -219,7 +219,7 @@ def main() -> None:
             m, o = float(np.median(mine)), float(np.median(theirs))
             print(f"{budget:7.2f} {m:10.3f} {o:10.3f} {m / o:7.3f} {np.median(tf) * 1e3:10.1f} ms "
                   f"{np.median(of) * 1e3:10.1f} ms {int(np.median(iters)):11d}")
-        print("  (t_first: median seconds to a first path, stopped at the budget; inf: none)")
+        print("  (t_first: median time to a first path, capped at the budget; inf: none)")
 
 
 if __name__ == "__main__":
