@@ -137,14 +137,16 @@ class CollisionMap:
     def clearance(self, xy: FloatArray) -> FloatArray:
         """(N, 2) -> (N,) metres from each point to the nearest occupied cell's centre.
 
-        A KD-tree over the occupied cells (built once per snapshot, on first use) gives the
-        exact Euclidean distance at a cost that grows with the number of walls, not with the
-        grid area as a full distance transform would. ``inf`` when nothing is occupied; NaN
+        A KD-tree over the occupied cells that border non-occupied space (built once per
+        snapshot, on first use) gives the exact Euclidean distance: from any point outside
+        the walls the nearest occupied cell is a border cell, and a point inside a wall
+        is at most its own cell's centre away. The cost grows with the length of the wall
+        outlines, not with wall area or grid area. ``inf`` when nothing is occupied; NaN
         points give NaN.
         """
         p = np.atleast_2d(np.asarray(xy, dtype=np.float64))
         if self._tree is None:
-            rows, cols = np.nonzero(self._occupied)
+            rows, cols = np.nonzero(_border(self._occupied))
             if rows.size == 0:
                 return np.full(p.shape[0], np.inf)
             centres = np.column_stack((self.origin.x + (cols + 0.5) * self.resolution,
@@ -153,7 +155,20 @@ class CollisionMap:
         out = np.full(p.shape[0], np.nan)
         ok = np.all(np.isfinite(p), axis=1)
         if ok.any():
-            out[ok], _ = self._tree.query(p[ok])
+            q = p[ok]
+            d, _ = self._tree.query(q)
+            # Points inside a wall: their own cell is occupied and nearer than the border.
+            r = np.floor((q[:, 1] - self.origin.y) / self.resolution).astype(np.int64)
+            c = np.floor((q[:, 0] - self.origin.x) / self.resolution).astype(np.int64)
+            h, w = self._occupied.shape
+            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+            own = np.zeros(q.shape[0], dtype=bool)
+            own[inside] = self._occupied[r[inside], c[inside]] != 0
+            if own.any():
+                cx = self.origin.x + (c[own] + 0.5) * self.resolution
+                cy = self.origin.y + (r[own] + 0.5) * self.resolution
+                d[own] = np.minimum(d[own], np.hypot(q[own, 0] - cx, q[own, 1] - cy))
+            out[ok] = d
         return out
 
     # -- sampling support ---------------------------------------------------------------
@@ -184,3 +199,11 @@ class CollisionMap:
         d = np.linalg.norm(centres - p, axis=1)
         i = int(np.argmin(d))
         return centres[i] if d[i] <= max_radius_m else None
+
+
+def _border(occupied: NDArray[np.bool_] | NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Occupied cells with at least one 4-neighbour that is not occupied (or off-grid)."""
+    occ = np.asarray(occupied) != 0
+    padded = np.pad(occ, 1, constant_values=False)
+    interior = (padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:])
+    return occ & ~interior
