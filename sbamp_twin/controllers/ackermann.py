@@ -18,6 +18,7 @@ limit, speed within +-nominal speed (and the car's limits) and its acceleration 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -46,7 +47,9 @@ class AckermannConfig:
     slow_horizon_s: float = 0.5  # s, clearance is checked this far ahead at the current speed
     reverse_speed: float = 0.5  # m/s, |speed| while reversing
     min_mode_time_s: float = 0.4  # hysteresis between forward and reverse
-    footprint_circles: int = 4  # circles covering the footprint in collision checks
+    footprint_circles: int = 4  # circles covering the footprint (footprint_mode "circles")
+    footprint_mode: str = "outline"  # "outline": points on the footprint's perimeter
+    outline_spacing_m: float = 0.08  # spacing of those points
 
     def __post_init__(self) -> None:
         if self.nominal_speed <= 0 or self.reverse_speed <= 0:
@@ -63,6 +66,24 @@ def footprint_circles(car: CarParams, n: int) -> tuple[FloatArray, float]:
     seg = car.length / n
     x = -car.rear_overhang + seg * (np.arange(n) + 0.5)
     return np.column_stack((x, np.zeros(n))), math.hypot(0.5 * seg, car.half_width)
+
+
+def footprint_outline(car: CarParams, spacing: float) -> FloatArray:
+    """(M, 2) points on the footprint's perimeter in ``base_link``, at most ``spacing`` apart.
+
+    Clearance at the outline is the footprint's clearance to walls (walls cannot lie
+    wholly inside the car); circles along the axis would stick out ~0.1 m beyond the
+    bumpers and make a car parked nose-to-wall look stuck in every direction.
+    """
+    x0, x1 = -car.rear_overhang, car.length - car.rear_overhang
+    y0, y1 = -car.half_width, car.half_width
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+    pts = []
+    for a, b in itertools.pairwise(corners):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        t = np.arange(n)[:, None] / n
+        pts.append(a + t * (b - a))
+    return np.vstack(pts)
 
 
 def arc_poses(pose: Pose2D, steer: float, distance: float, step: float, car: CarParams):
@@ -112,7 +133,10 @@ class AckermannMapper:
         self.config = config
         self.car = car
         self.limiter = CommandLimiter(config.nominal_speed, car)
-        self._circles, self._radius = footprint_circles(car, config.footprint_circles)
+        if config.footprint_mode == "outline":
+            self._circles, self._radius = footprint_outline(car, config.outline_spacing_m), 0.0
+        else:
+            self._circles, self._radius = footprint_circles(car, config.footprint_circles)
         self.reset()
 
     def reset(self) -> None:
@@ -122,16 +146,30 @@ class AckermannMapper:
         self._turn_sign = 1.0
 
     # -- collision checks ------------------------------------------------------------
-    def _arc_clearance(self, pose: Pose2D, steer: float, distance: float, free: FreeSpace):
-        """Smallest footprint clearance (m) along an arc (includes the start pose)."""
+    def _arc_clearances(self, pose: Pose2D, steer: float, distance: float,
+                        free: FreeSpace) -> FloatArray:
+        """Footprint clearance (m) at each pose along an arc, the start pose first."""
         P = arc_poses(pose, steer, distance, self.config.check_step_m, self.car)
         c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
-        cx = self._circles[:, 0]
-        pts = np.stack((P[:, :1] + c[:, None] * cx, P[:, 1:2] + s[:, None] * cx), axis=-1)
-        return float(free.clearance(pts.reshape(-1, 2)).min()) - self._radius
+        cx, cy = self._circles[:, 0], self._circles[:, 1]
+        px = P[:, :1] + c[:, None] * cx - s[:, None] * cy
+        py = P[:, 1:2] + s[:, None] * cx + c[:, None] * cy
+        d = free.clearance(np.stack((px, py), axis=-1).reshape(-1, 2)).reshape(len(P), -1)
+        return d.min(axis=1) - self._radius
+
+    def _arc_clearance(self, pose: Pose2D, steer: float, distance: float,
+                       free: FreeSpace) -> tuple[float, bool]:
+        """Smallest clearance along the arc after the start, and whether the arc moves the
+        footprint away from obstacles (never closer than where it starts)."""
+        clr = self._arc_clearances(pose, steer, distance, free)
+        ahead = float(clr[1:].min())
+        return ahead, ahead >= float(clr[0]) - 1e-9
 
     def _arc_free(self, pose: Pose2D, steer: float, distance: float, free: FreeSpace) -> bool:
-        return self._arc_clearance(pose, steer, distance, free) > self.config.stop_clearance_m
+        """An arc is drivable if it keeps the stop clearance, or if it only moves away from
+        what is already too close (so a car parked against a wall can always back out)."""
+        ahead, escaping = self._arc_clearance(pose, steer, distance, free)
+        return ahead > self.config.stop_clearance_m or escaping
 
     # -- the mapping -----------------------------------------------------------------
     def command(
@@ -177,11 +215,12 @@ class AckermannMapper:
             # still creep up to the wall while a fast one brakes early.
             v_now = abs(self.limiter.speed)
             dist = math.copysign(max(cfg.immediate_distance_m, v_now * cfg.slow_horizon_s), speed)
-            clr = self._arc_clearance(pose, steer, dist, free)
+            clr, escaping = self._arc_clearance(pose, steer, dist, free)
             span = cfg.slow_clearance_m - cfg.stop_clearance_m
             factor = min(1.0, max(0.0, (clr - cfg.stop_clearance_m) / span))
-            # Creep rather than stall while there is still room to move.
-            speed *= max(factor, 0.3 if clr > cfg.stop_clearance_m else 0.0)
+            # Creep rather than stall while there is still room to move, or while the
+            # motion only takes the car away from what is too close.
+            speed *= max(factor, 0.3 if clr > cfg.stop_clearance_m or escaping else 0.0)
         return self.limiter.apply(speed, steer, t, dt), self.reversing
 
     def _update_mode(self, pose: Pose2D, e: float, turn: float, free: FreeSpace, t: float):
