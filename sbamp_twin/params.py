@@ -6,7 +6,12 @@ the MJCF model ``models/roboracer.xml`` uses the same values and says so next to
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +46,21 @@ class CarParams:
     def rear_overhang(self) -> float:
         """Distance from base_link (rear axle) back to the rear bumper."""
         return 0.5 * self.length - self.lr
+
+    def footprint_outline(self, spacing: float = 0.08) -> NDArray[np.float64]:
+        """(M, 2) points on the footprint's perimeter in ``base_link``, <= ``spacing`` apart.
+
+        The clearance of these points is the footprint's clearance to walls (a wall cannot
+        lie wholly inside the car).
+        """
+        x0, x1 = -self.rear_overhang, self.length - self.rear_overhang
+        y0, y1 = -self.half_width, self.half_width
+        corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+        pts = []
+        for a, b in itertools.pairwise(corners):
+            n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+            pts.append(a + (np.arange(n)[:, None] / n) * (b - a))
+        return np.vstack(pts)
 
 
 F1TENTH = CarParams()

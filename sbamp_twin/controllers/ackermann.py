@@ -18,7 +18,6 @@ limit, speed within +-nominal speed (and the car's limits) and its acceleration 
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
@@ -66,24 +65,6 @@ def footprint_circles(car: CarParams, n: int) -> tuple[FloatArray, float]:
     seg = car.length / n
     x = -car.rear_overhang + seg * (np.arange(n) + 0.5)
     return np.column_stack((x, np.zeros(n))), math.hypot(0.5 * seg, car.half_width)
-
-
-def footprint_outline(car: CarParams, spacing: float) -> FloatArray:
-    """(M, 2) points on the footprint's perimeter in ``base_link``, at most ``spacing`` apart.
-
-    Clearance at the outline is the footprint's clearance to walls (walls cannot lie
-    wholly inside the car); circles along the axis would stick out ~0.1 m beyond the
-    bumpers and make a car parked nose-to-wall look stuck in every direction.
-    """
-    x0, x1 = -car.rear_overhang, car.length - car.rear_overhang
-    y0, y1 = -car.half_width, car.half_width
-    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
-    pts = []
-    for a, b in itertools.pairwise(corners):
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
-        t = np.arange(n)[:, None] / n
-        pts.append(a + t * (b - a))
-    return np.vstack(pts)
 
 
 def arc_poses(pose: Pose2D, steer: float, distance: float, step: float, car: CarParams):
@@ -134,7 +115,9 @@ class AckermannMapper:
         self.car = car
         self.limiter = CommandLimiter(config.nominal_speed, car)
         if config.footprint_mode == "outline":
-            self._circles, self._radius = footprint_outline(car, config.outline_spacing_m), 0.0
+            # Circles along the axis stick out ~0.1 m past the bumpers and would make a car
+            # parked nose-to-wall look stuck in every direction; the outline is exact.
+            self._circles, self._radius = car.footprint_outline(config.outline_spacing_m), 0.0
         else:
             self._circles, self._radius = footprint_circles(car, config.footprint_circles)
         self.reset()

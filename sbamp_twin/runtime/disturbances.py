@@ -9,6 +9,7 @@ offset is clipped to the track's free width so the car is never placed inside a 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,13 +51,41 @@ def schedule(disturbances: tuple[Disturbance, ...], campaign: Campaign | None,
     return sorted(items, key=lambda s: s.at)
 
 
+ClearanceFn = Callable[[Pose2D], float]
+
+
 def resolve_teleport(spec: Teleport | CampaignDraw, pose: Pose2D, centerline: Centerline,
-                     half_width: float, margin: float = 0.15) -> tuple[float, float, float]:
-    """The (dx, dy, dtheta) in the map frame for a teleport spec at the car's pose."""
-    if isinstance(spec, CampaignDraw):
+                     half_width: float, margin: float = 0.15,
+                     clearance: ClearanceFn | None = None,
+                     min_clearance: float = 0.25) -> tuple[float, float, float]:
+    """The (dx, dy, dtheta) in the map frame for a teleport spec at the car's pose.
+
+    A random campaign draw must disturb, not crash the car by decree: with a
+    ``clearance`` function (footprint clearance at a pose) it tries the drawn offset, the
+    mirrored one, then both at half size, and takes the first that leaves the footprint
+    ``min_clearance`` from every wall and obstacle (else the roomiest). Scripted teleports
+    are applied as written.
+    """
+    if not isinstance(spec, CampaignDraw):
+        return _scripted(spec, pose, centerline)
+    best: tuple[float, tuple[float, float, float]] | None = None
+    for scale in (spec.sign, -spec.sign, 0.5 * spec.sign, -0.5 * spec.sign):
         if spec.kind == "rotation":
-            return 0.0, 0.0, spec.sign * spec.magnitude
-        return _lateral_shift(pose, centerline, spec.sign * spec.magnitude, half_width, margin)
+            delta = (0.0, 0.0, scale * spec.magnitude)
+        else:
+            delta = _lateral_shift(pose, centerline, scale * spec.magnitude, half_width, margin)
+        if clearance is None:
+            return delta
+        room = clearance(Pose2D(pose.x + delta[0], pose.y + delta[1], pose.theta + delta[2]))
+        if room >= min_clearance:
+            return delta
+        if best is None or room > best[0]:
+            best = (room, delta)
+    assert best is not None
+    return best[1]
+
+
+def _scripted(spec: Teleport, pose: Pose2D, centerline: Centerline) -> tuple[float, float, float]:
     if spec.frame == "map":
         return spec.dx, spec.dy, spec.dtheta
     # Track frame: dx along the centerline at the car, dy to its left.

@@ -92,6 +92,7 @@ class SimRun:
         self.recorder: Recorder = recorder or NullRecorder()
         self.progress = progress
         self.dt = rates.physics_dt
+        self._outline = self.config.car.footprint_outline(0.05)
         # (t, x, y, theta, speed) of the true pose at odometry rate, for reports.
         self.trajectory: list[tuple[float, float, float, float, float]] = []
 
@@ -180,7 +181,7 @@ class SimRun:
         delta = None
         if isinstance(spec, Teleport | CampaignDraw):
             delta = resolve_teleport(spec, self.world.pose(), self.track.centerline,
-                                     self.config.car.half_width)
+                                     self.config.car.half_width, clearance=self._clearance_at)
             self.world.teleport(*delta)
             self.metrics.on_teleported(self.world.pose())
         elif kind == "push":
@@ -200,6 +201,14 @@ class SimRun:
         if kind in ("spawn_obstacle", "move_obstacle", "remove_obstacle"):
             self.recorder.log_obstacles(self.world.obstacles())
         return delta is not None
+
+    def _clearance_at(self, pose: Pose2D) -> float:
+        """Exact planar clearance of the car's footprint at a hypothetical pose."""
+        from sbamp_twin.sim.tracks import distance_to_walls
+
+        outline = pose.transform_points(self._outline)
+        return float(distance_to_walls(outline, [*self.track.walls,
+                                                 *self.world.obstacles()]).min())
 
     def _reached_end(self) -> bool:
         cl = self.track.centerline

@@ -45,3 +45,16 @@ def test_track_frame_teleport_rotates_with_the_centerline() -> None:
     dx, dy, _ = resolve_teleport(tel, Pose2D(10.0, 0.0, np.pi / 2), arc, 0.155)
     # At (10, 0) the line heads +y, so "left" is -x.
     assert dx == pytest.approx(-1.0, abs=0.05) and dy == pytest.approx(0.0, abs=0.05)
+
+
+def test_campaign_draw_avoids_poses_next_to_obstacles() -> None:
+    cl = corridor()
+    wall_left = lambda p: 1.0 - p.y  # noqa: E731 - clearance to a wall at y = 1
+    draw = CampaignDraw("translation", 0.6, 1.0)
+    _, dy, _ = resolve_teleport(draw, Pose2D(5.0, 0.0, 0.0), cl, 0.155,
+                                 clearance=wall_left, min_clearance=0.5)
+    assert dy < 0  # the drawn shift towards the wall was mirrored
+    rot = CampaignDraw("rotation", 1.0, 1.0)
+    facing = lambda p: 0.1 if p.theta > 0 else 1.0  # noqa: E731
+    assert resolve_teleport(rot, Pose2D(5.0, 0.0, 0.0), cl, 0.155,
+                            clearance=facing)[2] == pytest.approx(-1.0)
