@@ -102,23 +102,41 @@ class Centerline:
         n = len(self)
         return index % n if self.closed else int(np.clip(index, 0, n - 1))
 
-    def project(self, xy: FloatArray) -> tuple[float, float, int]:
+    def project(self, xy: FloatArray, hint: int | None = None,
+                window: int = 30) -> tuple[float, float, int]:
         """Project a point onto the polyline.
 
         Returns ``(s, lateral, segment_index)``: arc length of the foot point, signed
         lateral offset (left of the direction of travel positive) and the segment index.
+        With ``hint`` (the segment index of a previous projection) only ``window``
+        segments either side are searched first; unless the foot point lies inside that
+        window and the point within the track's width there (else the car was teleported,
+        say), the whole line is searched.
         """
         p = np.asarray(xy, dtype=np.float64).reshape(2)
-        a = self.points if self.closed else self.points[:-1]
-        seg = self._segments()
+        a_all = self.points if self.closed else self.points[:-1]
+        seg_all = self._segments()
+        n = len(a_all)
+        if hint is not None and 2 * window + 1 < n:
+            idx = np.arange(hint - window, hint + window + 1)
+            idx = idx % n if self.closed else idx[(idx >= 0) & (idx < n)]
+            s, lateral, i = self._project_on(p, a_all[idx], seg_all[idx], idx)
+            inside = i not in (idx[0], idx[-1]) or (not self.closed and i in (0, n - 1))
+            if inside and abs(lateral) <= max(self.w_left[i], self.w_right[i]):
+                return s, lateral, i
+        return self._project_on(p, a_all, seg_all, np.arange(n))
+
+    def _project_on(self, p: FloatArray, a: FloatArray, seg: FloatArray,
+                    idx: np.ndarray) -> tuple[float, float, int]:
         seg_len2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
         t = np.clip(np.einsum("ij,ij->i", p - a, seg) / seg_len2, 0.0, 1.0)
         foot = a + t[:, None] * seg
         d2 = np.einsum("ij,ij->i", p - foot, p - foot)
-        i = int(np.argmin(d2))
-        s = float(self._s[i] + t[i] * np.sqrt(seg_len2[i]))  # type: ignore[attr-defined]
-        cross = seg[i, 0] * (p[1] - a[i, 1]) - seg[i, 1] * (p[0] - a[i, 0])
-        lateral = float(np.sign(cross) * np.sqrt(d2[i]))
+        k = int(np.argmin(d2))
+        i = int(idx[k])
+        s = float(self._s[i] + t[k] * np.sqrt(seg_len2[k]))  # type: ignore[attr-defined]
+        cross = seg[k, 0] * (p[1] - a[k, 1]) - seg[k, 1] * (p[0] - a[k, 0])
+        lateral = float(np.sign(cross) * np.sqrt(d2[k]))
         return s, lateral, i
 
     def point_at(self, s: float) -> FloatArray:

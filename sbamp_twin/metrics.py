@@ -85,6 +85,7 @@ class RunMetrics:
     _last_cmd: DriveCommand | None = None
     _handoff_pending: bool = False
     _path: FloatArray | None = None
+    _seg: int | None = None  # centerline segment of the last pose (search hint)
 
     @property
     def arc_length(self) -> float | None:
@@ -94,7 +95,7 @@ class RunMetrics:
     # -- hooks ----------------------------------------------------------------------------
     def on_pose(self, t: float, pose: Pose2D) -> None:
         xy = pose.xy
-        s, lateral, _ = self.centerline.project(xy)
+        s, lateral, self._seg = self.centerline.project(xy, hint=self._seg)
         if self._last_xy is not None:
             self.distance_m += float(np.linalg.norm(xy - self._last_xy))
             self.progress_m += self.centerline.progress(self._last_s or 0.0, s)

@@ -65,3 +65,16 @@ def test_progress_takes_the_short_way_round_a_loop() -> None:
     loop = square_loop()
     assert loop.progress(15.5, 0.5) == pytest.approx(1.0)
     assert loop.progress(0.5, 15.5) == pytest.approx(-1.0)
+
+
+@given(st.floats(0.0, 15.99), st.floats(-0.9, 0.9), st.integers(0, 39))
+def test_hinted_projection_equals_the_global_one(s: float, lateral: float, hint: int) -> None:
+    loop = square_loop()
+    base = loop.point_at(s)
+    p = base + np.array([0.3 * lateral, -0.2 * lateral])
+    full = loop.project(p)
+    hinted = loop.project(p, hint=hint, window=3)
+    # Both find the nearest foot point (ties at corners may pick either segment).
+    assert abs(hinted[1]) == pytest.approx(abs(full[1]), abs=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(loop.point_at(hinted[0]) - p), abs(full[1]),
+                               atol=1e-9)

@@ -42,13 +42,13 @@ class AckermannConfig:
     forward_heading_rad: float = 0.35  # |e| below which a reverse manoeuvre ends (~20 deg)
     check_distance_m: float = 0.8  # arc length of the "can I turn forward" check
     immediate_distance_m: float = 0.12  # arc length that must be free to move at all
-    check_step_m: float = 0.04  # spacing of the poses checked along an arc
+    check_step_m: float = 0.06  # spacing of the poses checked along an arc
     slow_horizon_s: float = 0.5  # s, clearance is checked this far ahead at the current speed
     reverse_speed: float = 0.5  # m/s, |speed| while reversing
     min_mode_time_s: float = 0.4  # hysteresis between forward and reverse
     footprint_circles: int = 4  # circles covering the footprint (footprint_mode "circles")
     footprint_mode: str = "outline"  # "outline": points on the footprint's perimeter
-    outline_spacing_m: float = 0.08  # spacing of those points
+    outline_spacing_m: float = 0.1  # spacing of those points
 
     def __post_init__(self) -> None:
         if self.nominal_speed <= 0 or self.reverse_speed <= 0:
