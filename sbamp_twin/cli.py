@@ -166,24 +166,24 @@ def tracks() -> None:
 
 def main() -> None:
     try:
-        app(standalone_mode=False)
+        # Without standalone mode click returns exit codes (130 for Ctrl-C, a command's
+        # typer.Exit code) and lets our typed errors through to be printed as one line.
+        code = app(standalone_mode=False)
     except UserInputError as exc:
         _print_error(str(exc))
         sys.exit(2)
     except KeyboardInterrupt:
+        code = 130
+    except typer.TyperException as exc:  # usage errors: bad option, missing argument
+        show = getattr(exc, "show", None)
+        if show is not None:
+            show()
+        else:
+            _print_error(str(exc))
+        sys.exit(getattr(exc, "exit_code", 2))
+    if code == 130:
         console.print("interrupted: recordings were closed; finished work is kept")
-        sys.exit(130)
-    except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            sys.exit(2)
-        if isinstance(exc, click.exceptions.Abort):
-            sys.exit(130)
-        raise
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 def _print_error(message: str) -> None:

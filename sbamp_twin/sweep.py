@@ -110,7 +110,7 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
             task = progress.add_task(f"sweep {scenario.name}", total=len(planned),
                                      completed=len(results))
             if executor == "ray":
-                _run_ray(data, scenario.source, planned, todo, record, results,
+                _run_ray(data, scenario.source, planned, todo, record, workers, results,
                          lambda: progress.advance(task))
             else:
                 _run_local(data, scenario.source, planned, todo, record, workers, results,
@@ -175,15 +175,23 @@ def _ignore_sigint() -> None:
 
 
 def _run_ray(data: dict[str, Any], source: str, planned: list[Trial], todo: list[int],
-             record: bool, results: dict[int, dict[str, Any]], advance: Any) -> None:
+             record: bool, workers: int, results: dict[int, dict[str, Any]],
+             advance: Any) -> None:
+    """Trials as Ray tasks: on the cluster at $RAY_ADDRESS if set, else on a local Ray
+    instance with ``workers`` CPUs."""
     try:
         import ray
     except ImportError:
         raise UserInputError(
             "executor 'ray' needs Ray: pip install 'sbamp-twin[ray]' (or use --executor local)"
         ) from None
+    import os
+
     if not ray.is_initialized():
-        ray.init(ignore_reinit_error=True, log_to_driver=False)
+        if os.environ.get("RAY_ADDRESS"):
+            ray.init(log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(_run_trial)
     refs = {remote.remote(data, source, planned[i], record): i for i in todo}
     try:
