@@ -9,9 +9,7 @@ calls on a normal end, on an exception and on Ctrl-C.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
-
-import numpy as np
+from typing import Any, Protocol, runtime_checkable
 
 from sbamp_twin.messages import (
     ControllerState,
@@ -82,53 +80,19 @@ class MultiRecorder:
     def __init__(self, recorders: list[Recorder]) -> None:
         self.recorders = list(recorders)
 
-    def begin(self, scene: StaticScene) -> None:
-        for r in self.recorders:
-            r.begin(scene)
+    def __getattr__(self, name: str) -> Any:
+        # begin / set_time / log_*: one fan-out function per name, built on first use and
+        # cached on the instance (this is called per event, so no closure per call).
+        if name != "begin" and name != "set_time" and not name.startswith("log_"):
+            raise AttributeError(name)
+        methods = [getattr(r, name) for r in self.recorders]
 
-    def set_time(self, t: float, step: int) -> None:
-        for r in self.recorders:
-            r.set_time(t, step)
+        def fan_out(*args: Any) -> None:
+            for method in methods:
+                method(*args)
 
-    def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
-        for r in self.recorders:
-            r.log_truth(pose, speed, steering)
-
-    def log_odometry(self, odom: Odometry) -> None:
-        for r in self.recorders:
-            r.log_odometry(odom)
-
-    def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
-        for r in self.recorders:
-            r.log_scan(scan, laser_pose)
-
-    def log_grid(self, grid: OccupancyGrid) -> None:
-        for r in self.recorders:
-            r.log_grid(grid)
-
-    def log_waypoint(self, waypoint: Waypoint) -> None:
-        for r in self.recorders:
-            r.log_waypoint(waypoint)
-
-    def log_plan(self, result: PlanResult) -> None:
-        for r in self.recorders:
-            r.log_plan(result)
-
-    def log_command(self, command: DriveCommand, state: ControllerState) -> None:
-        for r in self.recorders:
-            r.log_command(command, state)
-
-    def log_obstacles(self, obstacles: list[Obstacle]) -> None:
-        for r in self.recorders:
-            r.log_obstacles(obstacles)
-
-    def log_event(self, kind: str, text: str) -> None:
-        for r in self.recorders:
-            r.log_event(kind, text)
-
-    def log_scalars(self, values: dict[str, float]) -> None:
-        for r in self.recorders:
-            r.log_scalars(values)
+        setattr(self, name, fan_out)
+        return fan_out
 
     def close(self) -> None:
         errors: list[BaseException] = []
@@ -140,6 +104,3 @@ class MultiRecorder:
         if errors:
             raise errors[0]
 
-
-def empty_points() -> FloatArray:
-    return np.zeros((0, 2))
