@@ -145,12 +145,19 @@ def replay(
     log: Annotated[Path, typer.Argument(help="A ROS 2 MCAP log with /scan and odometry.")],
     scenario: Annotated[Path, typer.Option(help="The scenario whose stack to replay.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")],
+    odom_topic: Annotated[str | None, typer.Option(
+        help="Odometry topic (default: the first of /odom, /pf/pose/odom, /ego_racecar/odom "
+             "in the log).")] = None,
 ) -> None:
-    """Feed a recorded /scan + odometry log through the stack; writes commands.csv."""
+    """Feed a recorded /scan + odometry log through the stack; writes commands.csv.
+
+    Messages are replayed in recorded time order on the simulator's tick grid, so an MCAP
+    written by `sbamp-twin run` (record.every_n: 1) reproduces that run's commands.
+    """
     from sbamp_twin.runtime.replay import replay_log
     from sbamp_twin.scenario import load_scenario
 
-    res = replay_log(log, load_scenario(scenario), out)
+    res = replay_log(log, load_scenario(scenario), out, odom_topic=odom_topic)
     console.print(f"[green]replayed[/] {res['commands']} commands -> {out / 'commands.csv'}",
                   highlight=False)
 
