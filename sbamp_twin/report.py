@@ -19,6 +19,7 @@ TABLE_METRICS: tuple[tuple[str, str], ...] = (
     ("planner_solution_rate_hz", "planner solution rate (Hz)"),
     ("valid_command_rate_hz", "valid-command rate (Hz)"),
     ("collisions", "collisions"),
+    ("safety_interventions.episodes.aeb", "emergency-braking (AEB) episodes"),
     ("recovery_rate", "recovery rate"),
     ("time_to_recover_s", "time to recover (s)"),
     ("min_clearance_m", "min clearance (m)"),
@@ -145,8 +146,11 @@ def _plots(sweep_dir: Path, summary: dict[str, Any],
                     xs.append(trials[0]["value"])
                     ms.append(m)
                     hs.append(0.0 if math.isnan(h) else h)
-                ax.errorbar(xs, ms, yerr=hs, marker="o", capsize=3, label=a)
-            ax.set_title(f"{title} in the window after the disturbance")
+                style = {"sbamp": ("o", "-"), "rrt_pure_pursuit": ("s", "--")}.get(a, ("^", ":"))
+                ax.errorbar(xs, ms, yerr=hs, marker=style[0], ls=style[1], capsize=3, label=a,
+                            markersize=7 if style[0] == "s" else 5)
+            ax.set_title(f"{title} after the disturbance", fontsize=10)
+            ax.set_ylim(bottom=0.0, top=max(1.0, ax.get_ylim()[1] * 1.15))
             if key.endswith("planner_solution_rate_hz"):
                 ax.axhline(2.0, color="grey", ls="--", lw=1, label="2 Hz threshold")
             ax.set_xlabel(summary.get("label") or summary["parameter"])
