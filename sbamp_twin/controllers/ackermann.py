@@ -120,6 +120,7 @@ class AckermannMapper:
             self._circles, self._radius = car.footprint_outline(config.outline_spacing_m), 0.0
         else:
             self._circles, self._radius = footprint_circles(car, config.footprint_circles)
+        self._reach = float(np.linalg.norm(self._circles, axis=1).max()) + self._radius
         self.reset()
 
     def reset(self) -> None:
@@ -144,6 +145,13 @@ class AckermannMapper:
                        free: FreeSpace) -> tuple[float, bool]:
         """Smallest clearance along the arc after the start, and whether the arc moves the
         footprint away from obstacles (never closer than where it starts)."""
+        # Far from everything (most of the time on open track) one query of the rear axle
+        # bounds the whole arc from below: every footprint point stays within
+        # reach + |distance| of it. Above the slow-down band that bound decides nothing,
+        # so the detailed check is skipped.
+        bound = float(free.clearance(pose.xy[None, :])[0]) - self._reach - abs(distance)
+        if bound > self.config.slow_clearance_m:
+            return bound, False
         clr = self._arc_clearances(pose, steer, distance, free)
         ahead = float(clr[1:].min())
         return ahead, ahead >= float(clr[0]) - 1e-9

@@ -57,9 +57,11 @@ def stack_config_from_scenario(scenario: object) -> StackConfig:
         "planner": RRTStarConfig(),
         "controller": _with_speed(SbampConfig(), speed),
         "pure_pursuit": _with_speed(PurePursuitConfig(), speed),
-        # Slow down only within 0.2 m of an obstacle (the footprint circles are already
-        # conservative by ~2 cm), so passing an object on a planned path keeps its pace.
-        "ackermann": _with_speed(AckermannConfig(slow_clearance_m=0.2, stop_clearance_m=0.03),
+        # Slow down within 0.25 m of an obstacle, so passing an object on a planned path
+        # keeps its pace, and stop 0.08 m short: beyond the distance at which emergency
+        # braking (iTTC 0.4 s) fires at creeping speed, so a multi-point turn in a 2 m
+        # corridor is the controller's own work, not a series of AEB stops.
+        "ackermann": _with_speed(AckermannConfig(slow_clearance_m=0.25, stop_clearance_m=0.08),
                                  speed),
         "safety": SafetyConfig(),
     }
