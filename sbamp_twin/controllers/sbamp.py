@@ -55,7 +55,8 @@ class SbampConfig:
     waypoint_passed_m: float = 1.0  # ... or past it along its segment and this close
     max_velocity_jump: float = 0.1  # m/s, bound on |change of xi'_des| per control step
     max_segments: int = 10  # segments fitted per plan (waypoints further on are dropped)
-    escape_m: float = 0.5  # m, sight lines from inside the inflation start this far out
+    los_margin_m: float = 0.05  # m, clearance beyond the half width a sight line must keep
+    los_step_m: float = 0.05  # m, spacing of the points checked along a sight line
     field_grid_n: int = 7  # the logged field is sampled on an n x n grid around the car
     field_half_extent_m: float = 1.0  # half width of that grid
     field_every_n_steps: int = 6  # sample the field every N steps (0: never)
@@ -161,23 +162,24 @@ class SbampController:
 
     # -- attractor logic -------------------------------------------------------------
     def _reachable(self, x: FloatArray, target: FloatArray, free: FreeSpace | None) -> bool:
-        """Line of sight on the inflated grid. A car pushed inside the inflation margin
-        sees nothing from where it stands, so the sight line is tested from where the
-        segment leaves the inflated zone (within ``escape_m``), as the planner's escape
-        edge does."""
+        """Line of sight for the car's body: every point of the segment keeps
+        ``car.half_width + los_margin_m`` from obstacles.
+
+        The planner's inflation is wider (half width + the grid's safety margin) and RRT*
+        paths hug its edge, so a sight line tested on the inflated grid from a car that
+        sits on that edge fails on every corner and the car creeps from one held waypoint
+        to the next. Testing the body's own clearance keeps the paper's rule (commit only
+        to what the car can reach) with the slack that the footprint checks of the
+        Ackermann mapping guard anyway.
+        """
         if free is None:
             return True
-        if bool(free.points_free(x[None, :])[0]):
-            return bool(free.segment_free(x, target))
         d = target - x
         n = float(np.hypot(d[0], d[1]))
-        if n < 1e-9:
-            return False
-        s = np.arange(1, int(min(self.config.escape_m, n) / 0.05) + 1) * 0.05
-        ok = free.points_free(x + (s / n)[:, None] * d)
-        if not ok.any():
-            return False
-        return bool(free.segment_free(x + (s[int(np.argmax(ok))] / n) * d, target))
+        k = max(2, math.ceil(n / self.config.los_step_m) + 1)
+        pts = x + np.linspace(0.0, 1.0, k)[:, None] * d
+        need = self.car.half_width + self.config.los_margin_m
+        return bool(np.all(free.clearance(pts) >= need))
 
     def _choose_index(self, plan: _ActivePlan, x: FloatArray, free: FreeSpace | None) -> int | None:
         """Index of the next reachable, not yet reached waypoint (None if none is)."""
