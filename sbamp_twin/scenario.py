@@ -48,14 +48,16 @@ class Rates(_Model):
 class Latency(_Model):
     """How long a planning cycle takes in sim time.
 
-    ``model``: deterministic, latency = fixed_s + iterations x per_iteration_s (calibrated
-    with ``benchmarks/bench_planning.py`` on a 2-core machine), so a seed always gives the
-    same run. ``wall``: the measured compute time (not reproducible; for studies of the
-    real machine).
+    ``model``: deterministic, latency = fixed_s + iterations x per_iteration_s, so a seed
+    always gives the same run. Calibrated in the closed loop on a 2-core machine
+    (exp3, 300 iterations per cycle with tree reuse): compute p50 3.5 ms, p95 5.6 ms,
+    i.e. 12-19 us per iteration; 20 us covers the p95, and ``fixed_s`` stands for taking
+    the snapshot and handing the plan over. ``wall``: the measured compute time (not
+    reproducible; for studies of the machine itself).
     """
 
     mode: Literal["model", "wall"] = "model"
-    per_iteration_s: float = Field(4.0e-5, ge=0)
+    per_iteration_s: float = Field(2.0e-5, ge=0)
     fixed_s: float = Field(0.005, ge=0)
 
 
