@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sbamp_twin.runtime.sim_runner import run_scenario
@@ -98,3 +99,30 @@ def test_same_seed_gives_identical_metrics(tmp_path: Path) -> None:
     assert a == b
     assert (tmp_path / "a" / "trajectory.csv").read_text() == \
         (tmp_path / "b" / "trajectory.csv").read_text()
+
+
+def test_every_disturbance_kind_applies_in_the_simulator(tmp_path: Path) -> None:
+    text = """\
+name: kinds
+track: straightaway
+start: {x: 1.0, y: 0.0, theta: 0.0}
+duration_s: 3.0
+record: {rerun: false, mcap: false}
+disturbances:
+  - {kind: push, at: 0.5, impulse: [0.0, 1.5]}
+  - {kind: spawn_obstacle, at: 0.6, name: b, shape: cylinder, pose: {x: 6.0, y: 1.0}}
+  - {kind: move_obstacle, at: 1.0, name: b, pose: {x: 6.0, y: -1.0}}
+  - {kind: teleport, at: 1.5, frame: track, dx: 0.5, dy: -0.3}
+  - {kind: remove_obstacle, at: 2.0, name: b}
+"""
+    path = tmp_path / "kinds.yaml"
+    path.write_text(text)
+    m = run_scenario(load_scenario(path), tmp_path / "out").metrics
+    kinds = [d["kind"] for d in m["disturbances"]]
+    assert kinds == ["push", "spawn_obstacle", "move_obstacle", "translation", "remove_obstacle"]
+    assert m["disturbances"][0]["magnitude"] == pytest.approx(1.5)
+    assert m["disturbances"][3]["magnitude"] == pytest.approx(np.hypot(0.5, 0.3), abs=0.02)
+    scene = json.loads((tmp_path / "out" / "scene.json").read_text())
+    assert scene["obstacles"] == []  # removed again before the end
+    traj = np.loadtxt(tmp_path / "out" / "trajectory.csv", delimiter=",", skiprows=1)
+    assert np.max(np.abs(traj[:, 2])) > 0.05  # the push moved the car sideways

@@ -25,7 +25,16 @@ from sbamp_twin.runtime.disturbances import (
 from sbamp_twin.runtime.driver import StackDriver
 from sbamp_twin.runtime.scheduler import Periodic
 from sbamp_twin.runtime.stack import Stack
-from sbamp_twin.scenario import Scenario, Teleport, apply_overrides
+from sbamp_twin.scenario import (
+    MoveObstacle,
+    PoseSpec,
+    Push,
+    RemoveObstacle,
+    Scenario,
+    SpawnObstacle,
+    Teleport,
+    apply_overrides,
+)
 
 ProgressFn = Callable[[float], None]
 
@@ -43,9 +52,13 @@ def named_seeds(seed: int) -> dict[str, int]:
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
 
+def _pose(spec: PoseSpec) -> Pose2D:
+    return Pose2D(spec.x, spec.y, spec.theta)
+
+
 def start_pose(scenario: Scenario, track: Any) -> Pose2D:
     if scenario.start is not None:
-        return Pose2D(scenario.start.x, scenario.start.y, scenario.start.theta)
+        return _pose(scenario.start)
     if scenario.start_s is not None:
         cl = track.centerline
         xy = cl.point_at(scenario.start_s)
@@ -177,28 +190,24 @@ class SimRun:
 
     def _apply(self, item: Scheduled, t: float) -> bool:
         spec = item.spec
-        kind = getattr(spec, "kind", "")
         delta = None
         if isinstance(spec, Teleport | CampaignDraw):
             delta = resolve_teleport(spec, self.world.pose(), self.track.centerline,
                                      self.config.car.half_width, clearance=self._clearance_at)
             self.world.teleport(*delta)
             self.metrics.on_teleported(self.world.pose())
-        elif kind == "push":
-            self.world.push(np.asarray(spec.impulse), spec.angular_impulse)  # type: ignore[union-attr]
-        elif kind == "spawn_obstacle":
-            p = spec.pose  # type: ignore[union-attr]
-            self.world.spawn_obstacle(spec.name, spec.shape, Pose2D(p.x, p.y, p.theta),  # type: ignore[union-attr]
-                                      tuple(spec.size))  # type: ignore[union-attr]
-        elif kind == "move_obstacle":
-            p = spec.pose  # type: ignore[union-attr]
-            self.world.move_obstacle(spec.name, Pose2D(p.x, p.y, p.theta))  # type: ignore[union-attr]
-        elif kind == "remove_obstacle":
-            self.world.remove_obstacle(spec.name)  # type: ignore[union-attr]
+        elif isinstance(spec, Push):
+            self.world.push(spec.impulse, spec.angular_impulse)
+        elif isinstance(spec, SpawnObstacle):
+            self.world.spawn_obstacle(spec.name, spec.shape, _pose(spec.pose), spec.size)
+        elif isinstance(spec, MoveObstacle):
+            self.world.move_obstacle(spec.name, _pose(spec.pose))
+        elif isinstance(spec, RemoveObstacle):
+            self.world.remove_obstacle(spec.name)
         name, magnitude = magnitude_and_kind(spec, delta)
         self.metrics.on_disturbance(t, name, magnitude)
         self.recorder.log_event("disturbance", f"{name} {magnitude:.3f} at t={t:.3f} s")
-        if kind in ("spawn_obstacle", "move_obstacle", "remove_obstacle"):
+        if isinstance(spec, SpawnObstacle | MoveObstacle | RemoveObstacle):
             self.recorder.log_obstacles(self.world.obstacles())
         return delta is not None
 
