@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from sbamp_twin.messages import ControllerState, DriveCommand, PlanResult
-from sbamp_twin.recording.base import Recorder
+from sbamp_twin.recording.base import NullRecorder, Recorder
 from sbamp_twin.runtime.scheduler import Periodic, latency_ticks
 from sbamp_twin.runtime.stack import Stack
 from sbamp_twin.scenario import Latency, Rates
@@ -36,6 +36,7 @@ class StackDriver:
         self.plan_clock = Periodic(rates.planner_period_s, self.dt)
         self.pending: PendingPlan | None = None
         self._on_plan = on_plan
+        self._log_grid = not isinstance(recorder, NullRecorder)
 
     def plan_starts_at(self, tick: int) -> bool:
         return self.pending is None and self.plan_clock.due(tick)
@@ -69,7 +70,8 @@ class StackDriver:
         if request is None:
             return None
         self.recorder.log_waypoint(request.waypoint)
-        self.recorder.log_grid(self.stack.grid_message(t))
+        if self._log_grid:  # building the message costs ~1 ms; skip it when nobody records
+            self.recorder.log_grid(self.stack.grid_message(t))
         result = self.stack.run_planner(request)
         if self.latency.mode == "model":
             latency = self.latency.fixed_s + result.iterations * self.latency.per_iteration_s
