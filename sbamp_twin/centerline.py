@@ -143,7 +143,8 @@ class Centerline:
         """The point at arc length ``s`` (wrapped on loops, clamped on open lines)."""
         total = self.length
         s = s % total if self.closed else float(np.clip(s, 0.0, total))
-        i = int(np.searchsorted(self._s, s, side="right") - 1)  # type: ignore[attr-defined]
+        arc: FloatArray = self._s  # type: ignore[attr-defined]
+        i = int(np.searchsorted(arc, s, side="right")) - 1
         i = min(max(i, 0), len(self._seg_len) - 1)  # type: ignore[attr-defined]
         a = self.points[i]
         b = self.points[(i + 1) % len(self)]
