@@ -11,6 +11,7 @@ Serialized messages are buffered and handed to the writer in batches under
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import IO, Any
 
@@ -30,9 +31,12 @@ from sbamp_twin.messages import (
     Twist2D,
     Waypoint,
 )
+from sbamp_twin.messages import Path as PlanPath
 from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import StaticScene
+from sbamp_twin.recording.cdr import FixedLayoutCdr
 from sbamp_twin.recording.factory import MCAP_NAME, interrupt_deferred
+from sbamp_twin.recording.mcap_writer import McapBatchWriter
 
 STRING = "std_msgs/msg/String"
 
@@ -68,56 +72,6 @@ def _qos_yaml(*, transient_local: bool, reliable: bool = True) -> str:
     return yaml.safe_dump([profile], sort_keys=False).strip()
 
 
-_SIZES = {"<f8": 8, "<f4": 4, "<i4": 4, "<u4": 4}
-
-
-def _set_path(msg: Any, path: str, value: Any) -> None:
-    *parents, leaf = path.split(".")
-    for part in parents:
-        msg = msg[int(part)] if part.isdigit() else getattr(msg, part)
-    setattr(msg, leaf, value)
-
-
-class _FixedLayoutCdr:
-    """Vectorised CDR for a message type whose layout is fixed once its strings are.
-
-    A prototype (built by ``hardware.convert``, so the layout is the real one) is
-    serialized once by rosbags with a distinct sentinel in every varying field; the byte
-    offset of each field is where its sentinel lands. Encoding N messages is then one
-    tiled copy of the template plus one strided write per field. Used for the 100 Hz
-    streams (/odom, /tf, /drive); a test checks its bytes equal rosbags' serializer.
-    """
-
-    def __init__(self, store: Any, typename: str, prototype: Any, fields: list[tuple[str, str]]):
-        for k, (path, dtype) in enumerate(fields):
-            _set_path(prototype, path, self._sentinel(k, dtype))
-        raw = bytes(store.serialize_cdr(prototype, typename))
-        self.template = np.frombuffer(raw, dtype=np.uint8)
-        self.fields: list[tuple[int, str]] = []
-        for k, (path, dtype) in enumerate(fields):
-            needle = np.array([self._sentinel(k, dtype)], dtype=dtype).tobytes()
-            if raw.count(needle) != 1:
-                raise ValueError(f"cannot locate {typename}.{path} in its CDR template")
-            self.fields.append((raw.index(needle), dtype))
-
-    @staticmethod
-    def _sentinel(k: int, dtype: str) -> float | int:
-        if dtype in ("<i4", "<u4"):
-            return 0x5A5A0000 + 17 * k
-        return (-3.0e37 if dtype == "<f4" else -7.0e300) * (1.0 + k / 64.0)
-
-    def encode(self, rows: np.ndarray) -> list[bytes]:
-        """``rows[:, j]`` holds the values of field j; one CDR payload per row."""
-        n = len(rows)
-        out = np.tile(self.template, (n, 1))
-        for j, (offset, dtype) in enumerate(self.fields):
-            size = _SIZES[dtype]
-            out[:, offset : offset + size] = (
-                rows[:, j].astype(dtype).view(np.uint8).reshape(n, size)
-            )
-        return [row.tobytes() for row in out]
-
-
 _STAMP = [("header.stamp.sec", "<i4"), ("header.stamp.nanosec", "<u4")]
 _ODOM_FIELDS = [
     *_STAMP,
@@ -146,30 +100,51 @@ _DRIVE_FIELDS = [
 ]
 
 
-def odometry_row(odom: Odometry) -> tuple[float, ...]:
-    """The values of ``_ODOM_FIELDS``, computed by the same helpers as ``odometry_to_ros``."""
-    sec, nanosec = cv.time_to_stamp(odom.stamp)
-    _, _, qz, qw = cv.yaw_to_quaternion(odom.pose.theta)
-    tw = odom.twist
-    return (sec, nanosec, odom.pose.x, odom.pose.y, qz, qw, tw.vx, tw.vy, tw.omega)
+_WAYPOINT_FIELDS = [*_STAMP, ("point.x", "<f8"), ("point.y", "<f8")]
+_SCAN_FIELDS = [
+    *_STAMP,
+    ("angle_min", "<f4"),
+    ("angle_max", "<f4"),
+    ("angle_increment", "<f4"),
+    ("time_increment", "<f4"),
+    ("scan_time", "<f4"),
+    ("range_min", "<f4"),
+    ("range_max", "<f4"),
+]
+_GRID_FIELDS = [
+    *_STAMP,
+    ("info.map_load_time.sec", "<i4"),
+    ("info.map_load_time.nanosec", "<u4"),
+    ("info.resolution", "<f4"),
+    ("info.origin.position.x", "<f8"),
+    ("info.origin.position.y", "<f8"),
+    ("info.origin.orientation.z", "<f8"),
+    ("info.origin.orientation.w", "<f8"),
+]
+_POSE_FIELDS = [
+    ("header.stamp.sec", "<i4"),
+    ("header.stamp.nanosec", "<u4"),
+    ("pose.position.x", "<f8"),
+    ("pose.position.y", "<f8"),
+    ("pose.orientation.z", "<f8"),
+    ("pose.orientation.w", "<f8"),
+]
+_NS = 1_000_000_000
 
 
-def drive_row(command: DriveCommand) -> tuple[float, ...]:
-    """The values of ``_DRIVE_FIELDS`` (as ``drive_to_ros`` sets them)."""
-    sec, nanosec = cv.time_to_stamp(command.stamp)
-    c = command
-    return (sec, nanosec, c.steering_angle, c.steering_angle_velocity, c.speed, c.acceleration)
+def _stamp_columns(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised ``convert.time_to_stamp`` (same rounding: half to even on t * 1e9)."""
+    ns = np.rint(np.asarray(stamps, dtype=np.float64) * 1e9).astype(np.int64)
+    return ns // _NS, ns % _NS
 
 
 class McapRecorder:
     """Writes ``run.mcap`` (``path`` may be the file or its directory)."""
 
-    FLUSH_MESSAGES = 512  # pending messages handed to the writer per batch
-    FLUSH_BYTES = 4 << 20
+    FLUSH_MESSAGES = 2048  # buffered messages (all topics) per batch
+    FLUSH_BYTES = 8 << 20
 
     def __init__(self, path: Path, *, every_n: int = 1, chunk_size: int = 1 << 20) -> None:
-        from mcap.writer import CompressionType, Writer
-
         path = Path(path)
         if path.is_dir():
             path = path / MCAP_NAME
@@ -179,27 +154,26 @@ class McapRecorder:
         self.types = cv.RosbagsTypes()
         self._store = self.types.typestore
         self._file: IO[bytes] | None = path.open("wb")
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.LZ4)
-        self._writer.start(profile="ros2", library="sbamp-twin")
+        self._writer = McapBatchWriter(
+            self._file, profile="ros2", library="sbamp-twin", chunk_size=chunk_size
+        )
         self._channels: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
         for topic, typename in TOPICS.items():
             if typename not in schema_ids:
                 text, _ = self._store.generate_msgdef(typename, ros_version=2)
-                schema_ids[typename] = self._writer.register_schema(
-                    typename, "ros2msg", text.encode()
-                )
+                schema_ids[typename] = self._writer.add_schema(typename, "ros2msg", text.encode())
             qos = _qos_yaml(transient_local=topic == "/tf_static")
-            self._channels[topic] = self._writer.register_channel(
+            self._channels[topic] = self._writer.add_channel(
                 topic, "cdr", schema_ids[typename], {"offered_qos_profiles": qos}
             )
-        self._pending: list[tuple[int, int, bytes]] = []
-        # High-rate streams: rows of field values per (topic, frame ids), encoded at flush.
+        # Encoded messages (channel, log time s, payload), and rows of the fixed-layout
+        # streams per (topic, frame ids): (log time s, stamp s, field values...).
+        self._pending: list[tuple[int, float, bytes]] = []
         self._rows: dict[tuple[str, str, str], list[tuple[float, ...]]] = {}
-        self._encoders: dict[tuple[str, str, str], _FixedLayoutCdr] = {}
+        self._encoders: dict[tuple[str, ...], FixedLayoutCdr] = {}
+        self._n_buffered = 0
         self._pending_bytes = 0
-        self._seq: dict[int, int] = dict.fromkeys(self._channels.values(), 0)
-        self._t_ns = 0
         self._t = 0.0
         self._lidar_x = F1TENTH.lidar_x
         self._lidar_z = F1TENTH.lidar_z
@@ -209,14 +183,21 @@ class McapRecorder:
 
     # ------------------------------------------------------------------ plumbing
 
+    def _count(self, nbytes: int = 0) -> None:
+        self._n_buffered += 1
+        self._pending_bytes += nbytes
+        if self._n_buffered >= self.FLUSH_MESSAGES or self._pending_bytes >= self.FLUSH_BYTES:
+            self.flush()
+
     def _put(self, topic: str, msg: Any) -> None:
+        """A message serialized by rosbags (rare topics: /events, /tf_static)."""
         if self.closed:
             return
-        data = bytes(self._store.serialize_cdr(msg, TOPICS[topic]))
-        self._pending.append((self._channels[topic], self._t_ns, data))
-        self._pending_bytes += len(data)
-        if len(self._pending) >= self.FLUSH_MESSAGES or self._pending_bytes >= self.FLUSH_BYTES:
-            self.flush()
+        self._put_bytes(topic, bytes(self._store.serialize_cdr(msg, TOPICS[topic])))
+
+    def _put_bytes(self, topic: str, data: bytes) -> None:
+        self._pending.append((self._channels[topic], self._t, data))
+        self._count(len(data))
 
     def _put_row(self, key: tuple[str, str, str], row: tuple[float, ...]) -> None:
         if self.closed:
@@ -224,49 +205,72 @@ class McapRecorder:
         rows = self._rows.get(key)
         if rows is None:
             rows = self._rows[key] = []
-        rows.append((self._t_ns, *row))
-        if len(rows) >= self.FLUSH_MESSAGES:
-            self.flush()
+        rows.append(row)
+        self._count()
 
-    def _encoder(self, key: tuple[str, str, str]) -> _FixedLayoutCdr:
+    def _encoder(self, key: tuple[str, ...]) -> FixedLayoutCdr:
         enc = self._encoders.get(key)
         if enc is None:
-            topic, frame, child = key
-            if topic == "/odom":
-                proto = cv.odometry_to_ros(
-                    self.types, Odometry(0.0, Pose2D(0, 0, 0), Twist2D(), frame, child)
-                )
-                enc = _FixedLayoutCdr(self._store, TOPICS[topic], proto, _ODOM_FIELDS)
-            elif topic == "/tf":
-                tf = cv.FrameTransform(0.0, frame, child, Pose2D(0.0, 0.0, 0.0))
-                proto = cv.tf_message_to_ros(self.types, [tf])
-                enc = _FixedLayoutCdr(self._store, TOPICS[topic], proto, _TF_FIELDS)
-            else:
-                proto = cv.drive_to_ros(self.types, DriveCommand(0.0, 0.0, 0.0), frame)
-                enc = _FixedLayoutCdr(self._store, TOPICS[topic], proto, _DRIVE_FIELDS)
-            self._encoders[key] = enc
+            enc = self._encoders[key] = self._build_encoder(key)
         return enc
 
+    def _build_encoder(self, key: tuple[str, ...]) -> FixedLayoutCdr:
+        topic, frame, child = key[:3]
+        t, store = self.types, self._store
+        if topic == "/odom":
+            proto = cv.odometry_to_ros(t, Odometry(0.0, Pose2D(0, 0, 0), Twist2D(), frame, child))
+            return FixedLayoutCdr(store, TOPICS[topic], proto, _ODOM_FIELDS)
+        if topic == "/tf":
+            proto = cv.tf_message_to_ros(t, [cv.FrameTransform(0.0, frame, child, Pose2D(0, 0, 0))])
+            return FixedLayoutCdr(store, TOPICS[topic], proto, _TF_FIELDS)
+        if topic == "/drive":
+            proto = cv.drive_to_ros(t, DriveCommand(0.0, 0.0, 0.0), frame)
+            return FixedLayoutCdr(store, TOPICS[topic], proto, _DRIVE_FIELDS)
+        if topic == "/next_waypoint":
+            proto = cv.waypoint_to_ros(t, Waypoint(0.0, 0.0, 0.0, 0, frame_id=frame))
+            return FixedLayoutCdr(store, TOPICS[topic], proto, _WAYPOINT_FIELDS)
+        n = int(key[3])
+        if topic == "/scan":
+            ranges = np.zeros(n, dtype=np.float32)
+            proto = cv.scan_to_ros(t, Scan(0.0, 0.0, 0.0, 0.0, 1.0, ranges, frame_id=frame))
+            return FixedLayoutCdr(store, TOPICS[topic], proto, _SCAN_FIELDS, [("ranges", "<f4", n)])
+        if topic == "/occupancy_grid":
+            h, w = int(key[3]), int(key[4])
+            grid = OccupancyGrid(0.0, 1.0, Pose2D(0, 0, 0), np.zeros((h, w), np.int8), frame)
+            proto = cv.grid_to_ros(t, grid)
+            return FixedLayoutCdr(
+                store, TOPICS[topic], proto, _GRID_FIELDS, [("data", "i1", h * w)]
+            )
+        # /rrt_path with n poses
+        path = PlanPath(0.0, np.zeros((n, 2)), frame_id=frame)
+        proto = cv.path_to_ros(t, path)
+        fields = list(_STAMP)
+        for k in range(n):
+            fields += [(f"poses.{k}.{p}", d) for p, d in _POSE_FIELDS]
+        return FixedLayoutCdr(store, TOPICS[topic], proto, fields)
+
     def flush(self) -> None:
-        """Hand the pending messages to the MCAP writer (chunks go to disk as they fill)."""
+        """Encode the buffered messages and hand them to the writer as one batch."""
         if not (self._pending or self._rows) or self._file is None:
             return
         with interrupt_deferred():
-            pending, self._pending, self._pending_bytes = self._pending, [], 0
+            pending, self._pending = self._pending, []
             rows, self._rows = self._rows, {}
+            self._n_buffered = self._pending_bytes = 0
+            channels = [np.array([c for c, _, _ in pending], dtype=np.int64)]
+            times = [np.array([t for _, t, _ in pending], dtype=np.float64)]
+            payloads: list[bytes] = [p for _, _, p in pending]
             for key, values in rows.items():
                 a = np.asarray(values, dtype=np.float64)
-                channel = self._channels[key[0]]
-                payloads = self._encoder(key).encode(a[:, 1:])
-                pending.extend(
-                    zip(
-                        [channel] * len(a), a[:, 0].astype(np.int64).tolist(), payloads, strict=True
-                    )
-                )
-            for channel, t_ns, data in pending:
-                seq = self._seq[channel]
-                self._seq[channel] = seq + 1
-                self._writer.add_message(channel, t_ns, data, t_ns, seq)
+                sec, nanosec = _stamp_columns(a[:, 1])
+                fields = np.column_stack((sec, nanosec, a[:, 2:]))
+                payloads.extend(self._encoder(key).encode(fields))
+                channels.append(np.full(len(a), self._channels[key[0]], dtype=np.int64))
+                times.append(a[:, 0])
+            ch = np.concatenate(channels)
+            t_ns = np.maximum(np.rint(np.concatenate(times) * 1e9), 0).astype(np.uint64)
+            order = np.argsort(t_ns, kind="stable")
+            self._writer.write_batch(ch[order], t_ns[order], [payloads[i] for i in order])
 
     # ------------------------------------------------------------------ Recorder
 
@@ -284,38 +288,82 @@ class McapRecorder:
         self._put("/tf_static", cv.tf_message_to_ros(self.types, [laser]))
 
     def set_time(self, t: float, step: int) -> None:
-        self._t = float(t)
-        self._t_ns = max(0, cv.time_to_ns(t))
+        self._t = t
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         """Ground truth has no topic on the car; /tf comes from odometry as it would there."""
 
     def log_odometry(self, odom: Odometry) -> None:
-        # Equivalent to _put(odometry_to_ros(odom)) and _put(tf_message_to_ros([map ->
-        # base_link])), batched: see _FixedLayoutCdr.
-        row = odometry_row(odom)
-        self._put_row(("/odom", odom.frame_id, odom.child_frame_id), row)
-        self._put_row(("/tf", odom.frame_id, odom.child_frame_id), row[:6])
+        # What odometry_to_ros and tf_message_to_ros([map -> base_link]) would give, as
+        # rows for FixedLayoutCdr; the quaternion by the same math as yaw_to_quaternion.
+        p, tw, h = odom.pose, odom.twist, 0.5 * odom.pose.theta
+        qz, qw = math.sin(h), math.cos(h)
+        t = self._t
+        self._put_row(
+            ("/odom", odom.frame_id, odom.child_frame_id),
+            (t, odom.stamp, p.x, p.y, qz, qw, tw.vx, tw.vy, tw.omega),
+        )
+        self._put_row(
+            ("/tf", odom.frame_id, odom.child_frame_id), (t, odom.stamp, p.x, p.y, qz, qw)
+        )
 
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
         self._n_scans += 1
-        if (self._n_scans - 1) % self.every_n == 0:
-            self._put("/scan", cv.scan_to_ros(self.types, scan))
+        if self.closed or (self._n_scans - 1) % self.every_n:
+            return
+        r = np.asarray(scan.ranges, dtype=np.float32).reshape(-1)
+        enc = self._encoder(("/scan", scan.frame_id, "", str(r.size)))
+        sec, nanosec = cv.time_to_stamp(scan.stamp)
+        values = (
+            sec, nanosec, scan.angle_min, scan.angle_max, scan.angle_increment,
+            scan.time_increment, scan.scan_time, scan.range_min, scan.range_max,
+        )  # fmt: skip
+        self._put_bytes("/scan", enc.encode_one(values, [r]))
 
     def log_grid(self, grid: OccupancyGrid) -> None:
         self._n_grids += 1
-        if (self._n_grids - 1) % self.every_n == 0:
-            self._put("/occupancy_grid", cv.grid_to_ros(self.types, grid))
+        if self.closed or (self._n_grids - 1) % self.every_n:
+            return
+        h, w = grid.data.shape
+        enc = self._encoder(("/occupancy_grid", grid.frame_id, "", str(h), str(w)))
+        sec, nanosec = cv.time_to_stamp(grid.stamp)
+        _, _, qz, qw = cv.yaw_to_quaternion(grid.origin.theta)
+        o = grid.origin
+        values = (sec, nanosec, sec, nanosec, grid.resolution, o.x, o.y, qz, qw)
+        self._put_bytes("/occupancy_grid", enc.encode_one(values, [grid.data]))
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
-        self._put("/next_waypoint", cv.waypoint_to_ros(self.types, waypoint))
+        row = (self._t, waypoint.stamp, waypoint.x, waypoint.y)
+        self._put_row(("/next_waypoint", waypoint.frame_id, ""), row)
 
     def log_plan(self, result: PlanResult) -> None:
-        if result.path is not None:
-            self._put("/rrt_path", cv.path_to_ros(self.types, result.path))
+        path = result.path
+        if path is None or self.closed:
+            return
+        pts = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
+        enc = self._encoder(("/rrt_path", path.frame_id, "", str(len(pts))))
+        sec, nanosec = cv.time_to_stamp(path.stamp)
+        values = np.empty((len(pts), 6))
+        values[:, 0], values[:, 1], values[:, 2:4] = sec, nanosec, pts
+        # the quaternions by the same math as path_to_ros (yaw_to_quaternion per pose)
+        half = [0.5 * y for y in cv._path_headings(pts).tolist()]
+        values[:, 4] = [math.sin(h) for h in half]
+        values[:, 5] = [math.cos(h) for h in half]
+        self._put_bytes(
+            "/rrt_path", enc.encode_one(np.concatenate(([sec, nanosec], values.ravel())))
+        )
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
-        self._put_row(("/drive", "base_link", ""), drive_row(command))
+        c = command
+        row = (
+            self._t,
+            c.stamp,
+            c.steering_angle,
+            c.steering_angle_velocity,
+            c.speed,
+            c.acceleration,
+        )
+        self._put_row(("/drive", "base_link", ""), row)
 
     def log_obstacles(self, obstacles: list[Obstacle]) -> None:
         """Run-time obstacles have no topic of the paper's nodes; the .rrd shows them."""

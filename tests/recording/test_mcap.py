@@ -176,54 +176,106 @@ def test_close_in_keyboard_interrupt_handler_leaves_readable_file(
     assert len(msgs["/odom"]) == counts["odom"] == 80
 
 
+class _Reference:
+    """Serializes what the recorder is given with convert + rosbags, message by message."""
+
+    def __init__(self) -> None:
+        from sbamp_twin.hardware import convert as cv
+
+        self.cv = cv
+        self.types = cv.RosbagsTypes()
+        self.out: dict[str, list[bytes]] = defaultdict(list)
+
+    def put(self, topic: str, msg) -> None:
+        data = self.types.typestore.serialize_cdr(msg, EXPECTED_TYPES[topic])
+        self.out[topic].append(bytes(data))
+
+
 @pytest.mark.parametrize("seed", [0, 1])
-def test_batched_odometry_tf_and_drive_bytes_equal_rosbags_serializer(seed: int) -> None:
-    from sbamp_twin.hardware import convert as cv
-    from sbamp_twin.messages import DriveCommand, Odometry, Twist2D
-    from sbamp_twin.recording import mcap as m
+def test_every_recorded_message_has_the_bytes_of_rosbags_serializer(
+    tmp_path: Path, scene, seed: int
+) -> None:
+    from mcap.reader import make_reader
+
+    from sbamp_twin.messages import (
+        ControllerState,
+        DriveCommand,
+        OccupancyGrid,
+        Odometry,
+        PlanResult,
+        Scan,
+        Twist2D,
+        Waypoint,
+    )
+    from sbamp_twin.messages import Path as PlanPath
 
     rng = np.random.default_rng(seed)
-    types = cv.RosbagsTypes()
-    store = types.typestore
-    odoms = [
-        Odometry(
-            float(t),
-            Pose2D(*rng.normal(0, 50, 2), rng.uniform(-3.14, 3.14)),
-            Twist2D(*rng.normal(0, 3, 3)),
-        )
-        for t in rng.uniform(0, 1e4, 20)
-    ]
-    cmds = [
-        DriveCommand(float(t), *rng.normal(0, 2, 2), *rng.normal(0, 1, 2))
-        for t in rng.uniform(0, 1e4, 20)
-    ]
-    proto = cv.odometry_to_ros(types, odoms[0])
-    enc = m._FixedLayoutCdr(store, cv.ODOMETRY, proto, m._ODOM_FIELDS)
-    got = enc.encode(np.array([m.odometry_row(o) for o in odoms], dtype=np.float64))
-    want = [bytes(store.serialize_cdr(cv.odometry_to_ros(types, o), cv.ODOMETRY)) for o in odoms]
-    assert got == want
-    tf_proto = cv.tf_message_to_ros(
-        types, [cv.FrameTransform(0, "map", "base_link", odoms[0].pose)]
-    )
-    enc = m._FixedLayoutCdr(store, cv.TF_MESSAGE, tf_proto, m._TF_FIELDS)
-    got = enc.encode(np.array([m.odometry_row(o)[:6] for o in odoms], dtype=np.float64))
-    want = [
-        bytes(
-            store.serialize_cdr(
-                cv.tf_message_to_ros(
-                    types, [cv.FrameTransform(o.stamp, "map", "base_link", o.pose)]
-                ),
-                cv.TF_MESSAGE,
-            )
-        )
-        for o in odoms
-    ]
-    assert got == want
-    proto = cv.drive_to_ros(types, cmds[0])
-    enc = m._FixedLayoutCdr(store, cv.ACKERMANN_DRIVE_STAMPED, proto, m._DRIVE_FIELDS)
-    got = enc.encode(np.array([m.drive_row(c) for c in cmds], dtype=np.float64))
-    want = [
-        bytes(store.serialize_cdr(cv.drive_to_ros(types, c), cv.ACKERMANN_DRIVE_STAMPED))
-        for c in cmds
-    ]
-    assert got == want
+    ref = _Reference()
+    cv, types = ref.cv, ref.types
+    rec = McapRecorder(tmp_path)
+    rec.FLUSH_MESSAGES = 37  # several batches and several chunks
+    rec.begin(scene)
+    t = 0.0
+    for k in range(300):
+        t += float(rng.uniform(0.001, 40.0))  # large stamps: sec and nanosec both vary
+        rec.set_time(t, k)
+        pose = Pose2D(*rng.normal(0, 50, 2), rng.uniform(-3.14, 3.14))
+        odom = Odometry(t, pose, Twist2D(*rng.normal(0, 3, 3)))
+        rec.log_odometry(odom)
+        ref.put("/odom", cv.odometry_to_ros(types, odom))
+        tf = cv.FrameTransform(t, "map", "base_link", pose)
+        ref.put("/tf", cv.tf_message_to_ros(types, [tf]))
+        cmd = DriveCommand(t, *rng.normal(0, 2, 2), *rng.normal(0, 1, 2))
+        rec.log_command(cmd, ControllerState(t, "sbamp", True))
+        ref.put("/drive", cv.drive_to_ros(types, cmd))
+        if k % 3 == 0:
+            n = int(rng.choice([5, 812]))
+            ranges = rng.uniform(0.1, 20, n).astype(np.float32)
+            ranges[rng.random(n) < 0.2] = np.inf
+            scan = Scan(t, *rng.normal(0, 1, 2), 0.05, 25.0, ranges, 1e-5, 1 / 15)
+            rec.log_scan(scan, pose)
+            ref.put("/scan", cv.scan_to_ros(types, scan))
+        if k % 7 == 0:
+            w, h = (int(v) for v in rng.integers(1, 40, 2))
+            data = rng.integers(-1, 101, (h, w)).astype(np.int8)
+            grid = OccupancyGrid(t, float(rng.uniform(0.01, 1)), Pose2D(*rng.normal(0, 9, 3)), data)
+            rec.log_grid(grid)
+            ref.put("/occupancy_grid", cv.grid_to_ros(types, grid))
+            wp = Waypoint(t, *rng.normal(0, 20, 2), k)
+            rec.log_waypoint(wp)
+            ref.put("/next_waypoint", cv.waypoint_to_ros(types, wp))
+            path = PlanPath(t, rng.normal(0, 10, (int(rng.integers(1, 30)), 2)))
+            rec.log_plan(PlanResult(t, "solved", path, path.points[-1], 1, 1, 0.0, 1.0))
+            ref.put("/rrt_path", cv.path_to_ros(types, path))
+    rec.close()
+    got: dict[str, list[bytes]] = defaultdict(list)
+    with (tmp_path / "run.mcap").open("rb") as f:
+        for _, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+            got[channel.topic].append(bytes(message.data))
+    for topic, want in ref.out.items():
+        assert got[topic] == want, topic
+
+
+def test_summary_indexes_every_chunk_and_counts_every_message(tmp_path: Path, frames, scene):
+    from mcap.reader import NonSeekingReader, make_reader
+
+    rec = McapRecorder(tmp_path, chunk_size=20_000)  # many chunks
+    rec.FLUSH_MESSAGES = 50
+    rec.begin(scene)
+    counts = frames(rec, 200, np.random.default_rng(1))
+    rec.close()
+    with (tmp_path / "run.mcap").open("rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    assert summary is not None and summary.statistics is not None
+    stats = summary.statistics
+    assert len(summary.chunk_indexes) == stats.chunk_count > 3
+    topics = {c.id: c.topic for c in summary.channels.values()}
+    per_topic = {topics[c]: n for c, n in stats.channel_message_counts.items()}
+    assert per_topic["/odom"] == per_topic["/tf"] == counts["odom"]
+    assert per_topic["/scan"] == counts["scan"]
+    assert stats.message_count == sum(stats.channel_message_counts.values())
+    starts = [c.message_start_time for c in summary.chunk_indexes]
+    assert starts == sorted(starts)
+    with (tmp_path / "run.mcap").open("rb") as f:  # streaming: checks the data-section CRC
+        streamed = list(NonSeekingReader(f, validate_crcs=True).iter_messages())
+    assert len(streamed) == stats.message_count

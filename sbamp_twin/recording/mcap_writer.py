@@ -1,0 +1,279 @@
+"""A small MCAP file writer that takes messages in batches, with chunk bytes built by numpy.
+
+The ``mcap`` library's ``Writer.add_message`` costs ~6 us per message in pure Python (a
+record object, a dozen small stream writes, an index entry), which made it the largest
+part of the MCAP recorder. Here a batch of N messages becomes one packed numpy array of
+31-byte Message record headers interleaved with the payloads in a single join, and the
+per-channel Message Index records of a chunk are built from arrays of times and offsets.
+The few other records (header, schemas, channels, metadata, chunk, chunk index,
+statistics, summary offsets, footer) are serialized by the ``mcap`` library's own record
+classes, so their layout is the library's, not a copy of the spec.
+
+File layout (as the ``mcap`` writer lays it out, so seeking readers find everything):
+magic, Header, Schemas, Channels, Metadata, then per chunk a Chunk (LZ4) followed by its
+Message Index records; Data End (with the data-section CRC); a summary of repeated
+Schemas and Channels, Statistics, Chunk Indexes and Metadata Indexes with one Summary
+Offset per group; Footer (with the summary CRC); magic.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Sequence
+from typing import IO
+
+import lz4.frame
+import numpy as np
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+
+# Message record: opcode, record length, then channel id, sequence, log and publish time.
+_MSG_HEADER = np.dtype(
+    [("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("log", "<u8"), ("pub", "<u8")]
+)
+_MSG_HEADER_SIZE = _MSG_HEADER.itemsize  # 31 (numpy packs structured dtypes by default)
+_MSG_FIXED = _MSG_HEADER_SIZE - 9  # record content before the payload
+
+
+class McapBatchWriter:
+    """Writes one MCAP file; messages arrive in time-ordered batches (``write_batch``).
+
+    ``chunk_size`` is the uncompressed size at which a chunk is closed; compression is
+    LZ4 (frame format, as the ``mcap`` library writes it).
+    """
+
+    def __init__(
+        self, stream: IO[bytes], *, profile: str, library: str, chunk_size: int = 1 << 20
+    ) -> None:
+        self._stream = stream
+        self._chunk_size = int(chunk_size)
+        self._pos = 0
+        self._crc = 0
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._seq: dict[int, int] = {}
+        self._counts: dict[int, int] = {}
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._n_metadata = 0
+        self._n_messages = 0
+        self._t_min: int | None = None
+        self._t_max = 0
+        # the open chunk: record bytes, and per batch (channels, log times, offsets)
+        self._chunk_parts: list[bytes] = []
+        self._chunk_len = 0
+        self._chunk_index: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._write(MAGIC)
+        self._write_record(Header(profile=profile, library=library))
+
+    # ------------------------------------------------------------------ low level
+
+    def _write(self, data: bytes) -> None:
+        self._stream.write(data)
+        self._crc = zlib.crc32(data, self._crc)
+        self._pos += len(data)
+
+    def _write_record(self, record: object) -> int:
+        """Serialize one small record with the mcap library; returns its length."""
+        builder = RecordBuilder()
+        record.write(builder)  # type: ignore[attr-defined]
+        data = builder.end()
+        self._write(data)
+        return len(data)
+
+    # ------------------------------------------------------------------ definitions
+
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        self._write_record(schema)
+        return schema.id
+
+    def add_channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str]
+    ) -> int:
+        channel = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            message_encoding=message_encoding,
+            metadata=dict(metadata),
+            schema_id=schema_id,
+        )
+        self._channels.append(channel)
+        self._seq[channel.id] = 0
+        self._counts[channel.id] = 0
+        self._write_record(channel)
+        return channel.id
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._finish_chunk()  # metadata lives outside chunks
+        offset = self._pos
+        length = self._write_record(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+        self._n_metadata += 1
+
+    # ------------------------------------------------------------------ messages
+
+    def write_batch(
+        self, channels: np.ndarray, log_times: np.ndarray, payloads: Sequence[bytes]
+    ) -> None:
+        """Append N messages (log time = publish time; sequence numbers per channel).
+
+        ``channels`` and ``log_times`` (ns) are length-N arrays; the batch should be sorted
+        by log time and start no earlier than the previous batch ended.
+        """
+        n = len(payloads)
+        if n == 0:
+            return
+        channels = np.asarray(channels, dtype=np.uint16)
+        log_times = np.asarray(log_times, dtype=np.uint64)
+        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
+        hdr = np.empty(n, dtype=_MSG_HEADER)
+        hdr["op"] = Opcode.MESSAGE
+        hdr["len"] = sizes + _MSG_FIXED
+        hdr["ch"] = channels
+        hdr["log"] = log_times
+        hdr["pub"] = log_times
+        # per-channel sequence numbers continue across batches
+        seq = np.empty(n, dtype=np.uint32)
+        for ch in np.unique(channels).tolist():
+            mask = channels == ch
+            k = int(mask.sum())
+            start = self._seq[ch]
+            seq[mask] = np.arange(start, start + k, dtype=np.uint32)
+            self._seq[ch] = start + k
+            self._counts[ch] += k
+        hdr["seq"] = seq
+        record_sizes = sizes + _MSG_HEADER_SIZE
+        offsets = self._chunk_len + np.concatenate(([0], np.cumsum(record_sizes)[:-1]))
+        raw = hdr.tobytes()
+        parts: list[bytes] = [b""] * (2 * n)
+        parts[0::2] = [raw[i : i + _MSG_HEADER_SIZE] for i in range(0, n * _MSG_HEADER_SIZE, 31)]
+        parts[1::2] = payloads
+        data = b"".join(parts)
+        self._chunk_parts.append(data)
+        self._chunk_len += len(data)
+        self._chunk_index.append((channels, log_times, offsets.astype(np.uint64)))
+        self._n_messages += n
+        t0, t1 = int(log_times.min()), int(log_times.max())
+        self._t_min = t0 if self._t_min is None else min(self._t_min, t0)
+        self._t_max = max(self._t_max, t1)
+        if self._chunk_len >= self._chunk_size:
+            self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        if not self._chunk_parts:
+            return
+        records = b"".join(self._chunk_parts)
+        channels = np.concatenate([c for c, _, _ in self._chunk_index])
+        times = np.concatenate([t for _, t, _ in self._chunk_index])
+        offsets = np.concatenate([o for _, _, o in self._chunk_index])
+        self._chunk_parts, self._chunk_len, self._chunk_index = [], 0, []
+        compressed = lz4.frame.compress(records)
+        chunk = Chunk(
+            compression="lz4",
+            data=compressed,
+            message_start_time=int(times.min()),
+            message_end_time=int(times.max()),
+            uncompressed_crc=zlib.crc32(records),
+            uncompressed_size=len(records),
+        )
+        chunk_start = self._pos
+        chunk_length = self._write_record(chunk)
+        index_start = self._pos
+        index_offsets: dict[int, int] = {}
+        index_parts: list[bytes] = []
+        at = index_start
+        for ch in np.unique(channels).tolist():
+            mask = channels == ch
+            order = np.argsort(times[mask], kind="stable")
+            pairs = np.column_stack((times[mask][order], offsets[mask][order])).astype("<u8")
+            body = pairs.tobytes()
+            rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), ch, len(body))
+            index_offsets[ch] = at
+            index_parts.append(rec + body)
+            at += len(rec) + len(body)
+        self._write(b"".join(index_parts))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=chunk.message_start_time,
+                message_end_time=chunk.message_end_time,
+                chunk_start_offset=chunk_start,
+                chunk_length=chunk_length,
+                message_index_offsets=index_offsets,
+                message_index_length=at - index_start,
+                compression=chunk.compression,
+                compressed_size=len(compressed),
+                uncompressed_size=chunk.uncompressed_size,
+            )
+        )
+
+    # ------------------------------------------------------------------ end
+
+    def finish(self) -> None:
+        """Close the open chunk and write Data End, the summary and the footer."""
+        self._finish_chunk()
+        builder = RecordBuilder()
+        DataEnd(data_section_crc=self._crc).write(builder)
+        self._write(builder.end())
+        summary_start = self._pos
+        summary = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+        stats = Statistics(
+            message_count=self._n_messages,
+            schema_count=len(self._schemas),
+            channel_count=len(self._channels),
+            attachment_count=0,
+            metadata_count=self._n_metadata,
+            chunk_count=len(self._chunk_indexes),
+            message_start_time=self._t_min or 0,
+            message_end_time=self._t_max,
+            channel_message_counts={c: k for c, k in self._counts.items() if k},
+        )
+        for opcode, records in (
+            (Opcode.SCHEMA, self._schemas),
+            (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, [stats]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ):
+            if not records:
+                continue
+            start = summary.count
+            for record in records:
+                record.write(summary)
+            offsets.append(SummaryOffset(opcode, summary_start + start, summary.count - start))
+        summary_offset_start = summary_start + summary.count
+        for offset in offsets:
+            offset.write(summary)
+        data = summary.end()
+        crc = zlib.crc32(data)
+        crc = zlib.crc32(
+            struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc
+        )
+        self._stream.write(data)
+        builder = RecordBuilder()
+        Footer(
+            summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc
+        ).write(builder)
+        self._stream.write(builder.end())
+        self._stream.write(MAGIC)
+
+
+__all__ = ["MAGIC", "McapBatchWriter"]
