@@ -10,11 +10,22 @@ Out-of-range readings follow REP 117, as documented in ``messages.Scan``: ``+inf
 nothing is hit within ``range_max``, ``-inf`` for a return closer than ``range_min``.
 All beams of a sweep are cast at the same instant (``time_increment = 0``): the motion
 distortion of a spinning mirror is not modelled.
+
+Two casting modes (``LidarConfig.mode``). ``exact``: one ``mj_multiRay`` against group 0,
+exact to float rounding; its cost grows with the number of geoms (~0.14 ms on a corridor,
+~10 ms on an imported curved map of ~4,000 boxes). ``hybrid``: the static walls are
+ray-marched on a distance field built once per world (``wall_field``: exact on imported
+maps, whose boxes lie on the map's lattice, else within one cell), and ``mj_multiRay``
+runs only against the run-time obstacles in a shadow model (``obstacle_rays``); each beam
+takes the nearer hit. ``auto`` (default) picks ``hybrid`` only when the track has more
+than ``hybrid_above_walls`` static wall geoms, so the project's own tracks (a few dozen)
+keep the exact cast, bit for bit.
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import mujoco
@@ -23,7 +34,11 @@ from numpy.typing import NDArray
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import Scan
+from sbamp_twin.sensors.obstacle_rays import ObstacleRays
+from sbamp_twin.sensors.wall_field import WallField, build_wall_field, wall_footprints
 from sbamp_twin.sim.world import World
+
+MODES = ("auto", "exact", "hybrid")
 
 
 @dataclass(frozen=True)
@@ -38,8 +53,18 @@ class LidarConfig:
     range_max: float = 25.0  # m, no return within this reads +inf
     noise_std: float = 0.02  # m, Gaussian range noise (0 for exact tests)
     frame_id: str = "laser"
+    mode: str = "auto"  # "exact" (mj_multiRay), "hybrid" (distance field + obstacles), "auto"
+    hybrid_above_walls: int = 64  # auto: hybrid when the track has more static wall geoms
+    # m, grid pitch of the hybrid's wall field; None = the walls' own lattice (exact on
+    # imported maps), else 0.05 m
+    field_resolution: float | None = None
 
     def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise UserInputError(f"lidar mode must be one of {MODES}, got {self.mode!r}")
+        if self.field_resolution is not None and not self.field_resolution > 0.0:
+            raise UserInputError(
+                f"lidar field_resolution must be > 0 m or None, got {self.field_resolution}")
         if self.num_beams < 2:
             raise UserInputError(f"lidar num_beams must be >= 2, got {self.num_beams}")
         if not (0.0 < self.fov <= 2.0 * math.pi):
@@ -71,6 +96,27 @@ class LidarConfig:
 # Cast only against group 0 (walls + obstacles): never the floor (1) or the car (2, 3).
 GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
 
+# One wall field per (world, resolution): built once, shared by every lidar on the world.
+_FIELDS: weakref.WeakKeyDictionary[World, dict[float | None, WallField]] = (
+    weakref.WeakKeyDictionary())
+
+
+def wall_field(world: World, resolution: float | None = None) -> WallField:
+    """The distance field of ``world``'s static walls in its lidar plane (cached)."""
+    cache = _FIELDS.setdefault(world, {})
+    if resolution not in cache:
+        height = float(world.laser_frame()[0][2])
+        cache[resolution] = build_wall_field(
+            wall_footprints(world.model, world.data, world.wall_geom_ids, height), resolution)
+    return cache[resolution]
+
+
+def choose_mode(world: World, config: LidarConfig) -> str:
+    """``exact`` or ``hybrid``: the configured mode, or for ``auto`` by the wall count."""
+    if config.mode != "auto":
+        return config.mode
+    return "hybrid" if len(world.wall_geom_ids) > config.hybrid_above_walls else "exact"
+
 
 class Lidar:
     """Scans the world from its ``lidar`` site."""
@@ -91,6 +137,12 @@ class Lidar:
         self._vec = np.empty(3 * n)
         self._geomid = np.empty(n, dtype=np.int32)
         self._dist = np.empty(n)
+        self.mode = choose_mode(world, self.config)
+        if self.mode == "hybrid":
+            self._field = wall_field(world, self.config.field_resolution)
+            self._obstacles = ObstacleRays(world)
+            self._obs_geomid = np.empty(n, dtype=np.int32)
+            self._obs_dist = np.empty(n)
 
     @property
     def period(self) -> float:
@@ -105,12 +157,24 @@ class Lidar:
         """Exact hit distances (m) of every beam, ``-1`` where nothing is hit within range."""
         cfg = self.config
         pos, dirs = self.world_rays()
+        if self.mode == "hybrid":
+            return self._cast_hybrid(pos, dirs)
         self._vec[:] = dirs.ravel()
         mujoco.mj_multiRay(
             self.world.model, self.world.data, pos, self._vec, GEOMGROUP, True, -1,
             self._geomid, self._dist, None, cfg.num_beams, cfg.range_max,
         )
         return self._dist.copy()
+
+    def _cast_hybrid(self, pos: NDArray[np.float64], dirs: NDArray[np.float64]
+                     ) -> NDArray[np.float64]:
+        cfg = self.config
+        walls = self._field.cast(pos, dirs, cfg.range_max, self._dist)
+        self._vec[:] = dirs.ravel()
+        obs = self._obstacles.cast(pos, self._vec, cfg.num_beams, cfg.range_max,
+                                   self._obs_geomid, self._obs_dist)
+        nearer = (obs >= 0.0) & ((walls < 0.0) | (obs < walls))
+        return np.where(nearer, obs, walls)
 
     def scan(self, stamp: float) -> Scan:
         """One sweep at sim time ``stamp`` (REP 117 out-of-range values)."""

@@ -368,6 +368,11 @@ class World:
         return Pose2D(float(pos[0]), float(pos[1]), math.atan2(rot[1, 0], rot[0, 0]))
 
     # -- geometry queries ----------------------------------------------------------------
+    @property
+    def wall_geom_ids(self) -> np.ndarray:
+        """Ids of the track's static wall geoms (group 0, world body, not the floor)."""
+        return self._walls.copy()
+
     def static_walls(self) -> list[Obstacle]:
         """The track's static box/cylinder geoms (group 0, in the world body) seen from above."""
         m, d = self.model, self.data

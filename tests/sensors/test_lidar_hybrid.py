@@ -1,0 +1,156 @@
+"""The hybrid lidar (wall distance field + exact rays against obstacles) on imported maps."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import Pose2D
+from sbamp_twin.sensors.lidar import Lidar, LidarConfig, choose_mode, wall_field
+from sbamp_twin.sim.map_import import import_map
+from sbamp_twin.sim.world import World
+
+CORRIDOR = Path(__file__).resolve().parents[1] / "fixtures" / "corridor_5x2.xml"
+RES = 0.05  # m per map cell
+R_MID, HALF_WIDTH, WALL = 4.0, 0.8, 0.15  # ring hallway: centre radius, half width, wall
+
+
+def ring_map(directory: Path, yaw: float = 0.0) -> Path:
+    """A ring-shaped hallway rasterised into a map_server pgm + yaml (curved walls)."""
+    size = 2.0 * (R_MID + HALF_WIDTH + WALL + 0.5)
+    n = round(size / RES)
+    c = (np.arange(n) + 0.5) * RES - 0.5 * size
+    x, y = np.meshgrid(c, c[::-1])  # image row 0 is the top of the map
+    r = np.hypot(x, y)
+    inner = (r > R_MID - HALF_WIDTH - WALL) & (r < R_MID - HALF_WIDTH)
+    outer = (r > R_MID + HALF_WIDTH) & (r < R_MID + HALF_WIDTH + WALL)
+    img = np.where(inner | outer, 0, 254).astype(np.uint8)
+    (directory / "ring.pgm").write_bytes(b"P5\n%d %d\n255\n" % (n, n) + img.tobytes())
+    (directory / "ring.yaml").write_text(
+        f"image: ring.pgm\nresolution: {RES}\norigin: [{-0.5 * size}, {-0.5 * size}, {yaw}]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    return directory / "ring.yaml"
+
+
+@pytest.fixture(scope="module")
+def ring_xml(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("ring")
+    report = import_map(ring_map(d), d / "ring.xml")
+    assert report.rectangles > 64  # curved walls: many boxes, the case the hybrid is for
+    return d / "ring.xml"
+
+
+@pytest.fixture(scope="module")
+def ring_world(ring_xml: Path) -> World:
+    world = World(ring_xml, start=Pose2D(R_MID, 0.0, 0.5 * math.pi))
+    world.step(200)  # settled on the tyres
+    return world
+
+
+def exact_and_hybrid(world: World, **cfg: object) -> tuple[np.ndarray, np.ndarray]:
+    exact = Lidar(world, LidarConfig(noise_std=0.0, mode="exact"))
+    hybrid = Lidar(world, LidarConfig(noise_std=0.0, mode="hybrid", **cfg))
+    return exact.cast(), hybrid.cast()
+
+
+def test_auto_mode_is_exact_on_few_walls_and_hybrid_on_an_imported_curved_map(
+    ring_world: World
+):
+    corridor = World(CORRIDOR)
+    assert Lidar(corridor, LidarConfig(noise_std=0.0)).mode == "exact"
+    assert Lidar(ring_world, LidarConfig(noise_std=0.0)).mode == "hybrid"
+    walls = len(ring_world.wall_geom_ids)
+    assert choose_mode(ring_world, LidarConfig(hybrid_above_walls=walls)) == "exact"
+    assert choose_mode(ring_world, LidarConfig(hybrid_above_walls=walls - 1)) == "hybrid"
+    assert choose_mode(corridor, LidarConfig(mode="hybrid")) == "hybrid"  # forced
+    assert choose_mode(ring_world, LidarConfig(mode="exact")) == "exact"  # forced
+
+
+def test_unknown_mode_is_refused():
+    with pytest.raises(UserInputError, match="mode"):
+        LidarConfig(mode="fast")
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3], ids=["map_yaw_0", "map_yaw_0.3"])
+def test_hybrid_scan_matches_the_exact_cast_on_an_imported_ring_within_one_cell(
+    tmp_path: Path, yaw: float
+):
+    report = import_map(ring_map(tmp_path, yaw), tmp_path / "ring.xml")
+    c, s = math.cos(yaw), math.sin(yaw)
+    for theta in (0.5 * math.pi, 2.0):  # along the hallway, and across it
+        start = Pose2D(R_MID * c, R_MID * s, theta + yaw)
+        world = World(report.out_xml, start=start)
+        world.step(200)
+        exact, hybrid = exact_and_hybrid(world)
+        assert wall_field(world).exact  # the boxes lie on the map's lattice
+        assert np.array_equal(exact >= 0.0, hybrid >= 0.0)
+        assert np.max(np.abs(exact - hybrid)) < RES + 1e-3
+        # On the lattice the field is the walls themselves: far better than one cell.
+        assert np.max(np.abs(exact - hybrid)) < 1e-4
+
+
+def test_off_lattice_field_hits_within_one_cell_and_never_beyond_the_wall(ring_world: World):
+    # A 3 cm grid does not carry the map's 5 cm lattice: the conservative raster stops
+    # beams up to one cell early, never late.
+    exact, hybrid = exact_and_hybrid(ring_world, field_resolution=0.03)
+    assert not wall_field(ring_world, 0.03).exact
+    hit = exact >= 0.0
+    assert np.array_equal(hit, hybrid >= 0.0)
+    assert np.all(hybrid[hit] <= exact[hit] + 1e-9)
+    # The hybrid's hit point lies within one cell (diagonal) of the exact walls.
+    pos, dirs = Lidar(ring_world, LidarConfig(noise_std=0.0, mode="exact")).world_rays()
+    pts = pos[:2] + hybrid[hit, None] * dirs[hit, :2]
+    exact_field = wall_field(ring_world)
+    occ = np.argwhere(exact_field.occupied)  # (row j, col i) of the walls' cells
+    g = exact_field.to_grid(pts)
+    gap = np.empty(len(g))
+    for k, (gx, gy) in enumerate(g):  # distance (cells) from each hit point to a wall cell
+        dx = np.maximum(np.abs(gx - (occ[:, 1] + 0.5)) - 0.5, 0.0)
+        dy = np.maximum(np.abs(gy - (occ[:, 0] + 0.5)) - 0.5, 0.0)
+        gap[k] = np.sqrt(dx * dx + dy * dy).min()
+    assert np.max(gap * exact_field.resolution) <= math.sqrt(2.0) * 0.03 + 1e-6
+
+
+def test_spawned_obstacle_shows_in_the_next_hybrid_scan_and_goes_when_removed(
+    ring_xml: Path
+):
+    world = World(ring_xml, start=Pose2D(R_MID, 0.0, 0.5 * math.pi))
+    world.step(100)
+    lidar = Lidar(world, LidarConfig(noise_std=0.0))
+    assert lidar.mode == "hybrid"
+    ahead = lidar.scan(world.time).ranges[406]  # the beam straight ahead
+    for shape in ("box", "cylinder"):
+        world.spawn_obstacle("crate", shape, Pose2D(R_MID, 1.5, 0.4), (0.15, 0.15))
+        scan = lidar.scan(world.time)
+        exact = Lidar(world, LidarConfig(noise_std=0.0, mode="exact")).cast()
+        assert scan.ranges[406] < ahead - 0.5
+        assert np.max(np.abs(lidar.cast() - exact)) < 1e-6  # obstacles are cast exactly
+        world.remove_obstacle("crate")
+        assert lidar.scan(world.time).ranges[406] == pytest.approx(ahead)
+
+
+def test_car_body_never_shows_in_the_hybrid_scan(ring_world: World):
+    # The car's chassis is ~0.3 m long behind the sensor: no beam may stop that close.
+    scan = Lidar(ring_world, LidarConfig(noise_std=0.0, mode="hybrid")).scan(ring_world.time)
+    assert np.all(scan.ranges[np.isfinite(scan.ranges)] > 0.3)
+    assert not np.any(np.isneginf(scan.ranges))
+
+
+def test_forced_hybrid_on_a_track_with_an_unrepresentable_wall_says_what_to_do(
+    tmp_path: Path
+):
+    xml = tmp_path / "ball.xml"
+    xml.write_text(
+        '<mujoco model="ball"><compiler angle="radian"/><worldbody>'
+        '<geom name="floor" type="plane" size="10 10 0.1" group="1"/>'
+        '<geom name="wall_ball" type="sphere" size="0.5" pos="3 0 0.12" group="0"/>'
+        "</worldbody></mujoco>"
+    )
+    world = World(xml)
+    with pytest.raises(UserInputError, match="mode = 'exact'"):
+        Lidar(world, LidarConfig(noise_std=0.0, mode="hybrid"))
