@@ -43,6 +43,9 @@ from sbamp_twin.recording.factory import RRD_NAME, interrupt_deferred
 
 _Z_GRID, _Z_LINES, _Z_TOP = -0.02, 0.01, 0.03  # keep overlays above the grid texture
 
+_NAN2 = (math.nan,) * 2
+_NAN4 = (math.nan,) * 4
+
 _COLOR = {
     "wall": (120, 120, 130),
     "centerline": (90, 160, 255),
@@ -161,8 +164,11 @@ class RerunRecorder:
         self._truth: list[tuple[float, ...]] = []  # t, step, x, y, theta, speed, steering
         self._odom: list[tuple[float, ...]] = []  # t, step, x, y, vx
         self._cmd: list[tuple[float, ...]] = []  # t, step, speed, steer, V, seg(4), attr(2)
-        self._scans: list[tuple[float, int, np.ndarray]] = []
-        self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []
+        # t, step, laser x, y, theta, angle_min, angle_increment, range_min, range_max
+        self._scan_rows: list[tuple[float, ...]] = []
+        self._scan_ranges: list[np.ndarray] = []
+        self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []  # (K, 2) each
+        self._scalar_names: dict[str, str] = {}
         self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
         self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
@@ -198,9 +204,11 @@ class RerunRecorder:
             return
         with interrupt_deferred():
             truth, odom, cmd = self._truth, self._odom, self._cmd
-            scans, fields, scalars = self._scans, self._fields, self._scalars
+            scans, ranges = self._scan_rows, self._scan_ranges
+            fields, scalars = self._fields, self._scalars
             grids, waypoints, plans = self._grids, self._waypoints, self._plans
-            self._truth, self._odom, self._cmd, self._scans, self._fields = [], [], [], [], []
+            self._truth, self._odom, self._cmd, self._fields = [], [], [], []
+            self._scan_rows, self._scan_ranges = [], []
             self._grids, self._waypoints, self._plans = [], [], []
             self._scalars, self._rows, self._grid_bytes = defaultdict(list), 0, 0
             if grids:
@@ -249,23 +257,41 @@ class RerunRecorder:
                     xyz = np.column_stack((att[ok], np.full(int(ok.sum()), _Z_TOP)))
                     self._send_rows("map/ds/attractor", a[ok], rr.Points3D.columns(positions=xyz))
             if scans:
-                idx = np.array([(t, st) for t, st, _ in scans], dtype=np.float64)
-                pts = [p for _, _, p in scans]
-                cols = rr.Points3D.columns(positions=np.concatenate(pts)).partition(
-                    [len(p) for p in pts]
-                )
-                self._send_rows("map/scan", idx, cols)
+                self._send_scans(np.asarray(scans, dtype=np.float64), ranges)
             if fields:
                 idx = np.array([(t, st) for t, st, _, _ in fields], dtype=np.float64)
-                origins = [o for _, _, o, _ in fields]
+                origins = np.concatenate([o for _, _, o, _ in fields])
+                vectors = np.concatenate([v for _, _, _, v in fields])
                 cols = rr.Arrows3D.columns(
-                    origins=np.concatenate(origins),
-                    vectors=np.concatenate([v for _, _, _, v in fields]),
-                ).partition([len(o) for o in origins])
+                    origins=_xyz(origins, _Z_TOP), vectors=_xyz(vectors, 0.0)
+                ).partition([len(o) for _, _, o, _ in fields])
                 self._send_rows("map/ds/field", idx, cols)
             for entity, rows in scalars.items():
                 a = np.asarray(rows, dtype=np.float64)
                 self._send_scalars(entity, a, a[:, 2])
+
+    def _send_scans(self, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
+        """All scans of a batch at once: hits in ``map`` = laser pose + r * (cos, sin) of the
+        beam angle in ``map`` (what ``laser_pose.transform_points(scan.points())`` gives)."""
+        lengths = {len(r) for r in ranges}
+        if len(lengths) == 1:
+            r = np.stack(ranges).astype(np.float64)  # (S, B)
+        else:  # beam counts differ: pad with NaN (not a hit)
+            r = np.full((len(ranges), max(lengths)), np.nan)
+            for i, ri in enumerate(ranges):
+                r[i, : len(ri)] = ri
+        beam = np.arange(r.shape[1], dtype=np.float64)
+        angle = rows[:, 4:5] + rows[:, 5:6] + rows[:, 6:7] * beam  # theta + amin + i * inc
+        with np.errstate(invalid="ignore"):
+            hit = np.isfinite(r) & (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
+        rh, ah = r[hit], angle[hit]
+        rows_of_hit = np.nonzero(hit)[0]
+        xyz = np.empty((len(rh), 3), dtype=np.float32)
+        xyz[:, 0] = rows[rows_of_hit, 2] + rh * np.cos(ah)
+        xyz[:, 1] = rows[rows_of_hit, 3] + rh * np.sin(ah)
+        xyz[:, 2] = _Z_TOP
+        cols = rr.Points3D.columns(positions=xyz).partition(hit.sum(axis=1).tolist())
+        self._send_rows("map/scan", rows, cols)
 
     def _send_grids(self, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
         idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
@@ -327,7 +353,7 @@ class RerunRecorder:
 
     def _scalar(self, entity: str, value: float) -> None:
         self._scalars[entity].append((self._t, self._step, value))
-        self._count()
+        self._rows += 1
 
     # ------------------------------------------------------------------ Recorder
 
@@ -406,8 +432,21 @@ class RerunRecorder:
         self._n_scans += 1
         if (self._n_scans - 1) % self.every_n:
             return
-        hits = laser_pose.transform_points(scan.points())
-        self._scans.append((self._t, self._step, _xyz(hits, _Z_TOP)))
+        lp = laser_pose
+        self._scan_rows.append(
+            (
+                self._t,
+                self._step,
+                lp.x,
+                lp.y,
+                lp.theta,
+                scan.angle_min,
+                scan.angle_increment,
+                scan.range_min,
+                scan.range_max,
+            )
+        )
+        self._scan_ranges.append(np.array(scan.ranges, dtype=np.float32))  # a copy
         self._count()
 
     def log_grid(self, grid: OccupancyGrid) -> None:
@@ -450,30 +489,21 @@ class RerunRecorder:
             ("cost", result.cost),
         ):
             self._scalar(f"series/scalars/planner/{key}", float(value))
+        self._count()
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
-        nan = math.nan
-        seg = (nan,) * 4
-        if state.segment is not None:
-            seg = tuple(np.asarray(state.segment, dtype=np.float64).reshape(4).tolist())
-        att = (nan, nan)
-        if state.attractor is not None:
-            att = tuple(np.asarray(state.attractor, dtype=np.float64).reshape(2).tolist())
+        seg = _NAN4 if state.segment is None else tuple(np.ravel(state.segment).tolist())
+        att = _NAN2 if state.attractor is None else tuple(np.ravel(state.attractor).tolist())
         self._cmd.append(
             (self._t, self._step, command.speed, command.steering_angle, state.lyapunov, *seg, *att)
         )
-        self._count()
         self._n_fields += 1
         if len(state.field_points) and (self._n_fields - 1) % self.every_n == 0:
-            self._fields.append(
-                (
-                    self._t,
-                    self._step,
-                    _xyz(state.field_points, _Z_TOP),
-                    _xyz(state.field_vectors, 0.0),
-                )
-            )
-            self._count()
+            points = np.array(state.field_points, dtype=np.float64).reshape(-1, 2)  # copies
+            vectors = np.array(state.field_vectors, dtype=np.float64).reshape(-1, 2)
+            self._fields.append((self._t, self._step, points, vectors))
+            self._rows += 1
+        self._count()
 
     def log_obstacles(self, obstacles: list[Obstacle]) -> None:
         boxes, cyls = _obstacle_archetypes(obstacles, _COLOR["obstacle"], 0.3)
@@ -494,9 +524,14 @@ class RerunRecorder:
         )
 
     def log_scalars(self, values: dict[str, float]) -> None:
+        names = self._scalar_names
         for key, value in values.items():
-            name = "/".join(rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
-            self._scalar(f"series/scalars/{name}", float(value))
+            entity = names.get(key)
+            if entity is None:
+                parts = (rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
+                entity = names[key] = "series/scalars/" + "/".join(parts)
+            self._scalar(entity, float(value))
+        self._count()
 
     def close(self) -> None:
         """Send what is buffered, then flush and finish the file (footer included).
