@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import convolve
-from scipy.spatial import cKDTree
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
+from sbamp_twin.planning.border_index import BorderIndex
 from sbamp_twin.planning.raycast import disk_offsets, segment_clear, segments_clear
 
 if TYPE_CHECKING:
@@ -57,7 +57,7 @@ class CollisionMap:
         self._occupied.setflags(write=False)
         self.resolution = float(resolution)
         self.origin = origin
-        self._tree: cKDTree | None = None
+        self._index: BorderIndex | None = None
         self._free_cells: NDArray[np.int64] | None = None
 
     # -- construction -------------------------------------------------------------------
@@ -137,39 +137,23 @@ class CollisionMap:
     def clearance(self, xy: FloatArray) -> FloatArray:
         """(N, 2) -> (N,) metres from each point to the nearest occupied cell's centre.
 
-        A KD-tree over the occupied cells that border non-occupied space (built once per
-        snapshot, on first use) gives the exact Euclidean distance: from any point outside
-        the walls the nearest occupied cell is a border cell, and a point inside a wall
-        is at most its own cell's centre away. The cost grows with the length of the wall
-        outlines, not with wall area or grid area. ``inf`` when nothing is occupied; NaN
-        points give NaN.
+        An index of the occupied cells that border non-occupied space (built once per
+        snapshot, on first use; see ``border_index``) gives the exact Euclidean distance:
+        from any point outside the walls the nearest occupied cell is a border cell, and a
+        point inside a wall is at most its own cell's centre away. The cost grows with the
+        length of the wall outlines, not with wall area or grid area. ``inf`` when nothing
+        is occupied; NaN points give NaN.
         """
-        p = np.atleast_2d(np.asarray(xy, dtype=np.float64))
-        if self._tree is None:
+        p = np.ascontiguousarray(np.atleast_2d(xy), dtype=np.float64)
+        if self._index is None:
             rows, cols = np.nonzero(_border(self._occupied))
             if rows.size == 0:
                 return np.full(p.shape[0], np.inf)
             centres = np.column_stack((self.origin.x + (cols + 0.5) * self.resolution,
                                        self.origin.y + (rows + 0.5) * self.resolution))
-            self._tree = cKDTree(centres)
-        out = np.full(p.shape[0], np.nan)
-        ok = np.all(np.isfinite(p), axis=1)
-        if ok.any():
-            q = p[ok]
-            d, _ = self._tree.query(q)
-            # Points inside a wall: their own cell is occupied and nearer than the border.
-            r = np.floor((q[:, 1] - self.origin.y) / self.resolution).astype(np.int64)
-            c = np.floor((q[:, 0] - self.origin.x) / self.resolution).astype(np.int64)
-            h, w = self._occupied.shape
-            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-            own = np.zeros(q.shape[0], dtype=bool)
-            own[inside] = self._occupied[r[inside], c[inside]] != 0
-            if own.any():
-                cx = self.origin.x + (c[own] + 0.5) * self.resolution
-                cy = self.origin.y + (r[own] + 0.5) * self.resolution
-                d[own] = np.minimum(d[own], np.hypot(q[own, 0] - cx, q[own, 1] - cy))
-            out[ok] = d
-        return out
+            self._index = BorderIndex(rows, cols, centres, self.shape)
+        return self._index.distances(p, self._occupied, self.origin.x, self.origin.y,
+                                     self.resolution)
 
     # -- sampling support ---------------------------------------------------------------
     def free_cells(self) -> NDArray[np.int64]:

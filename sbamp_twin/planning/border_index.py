@@ -1,0 +1,121 @@
+"""Exact nearest-wall distances on a grid: wall-border cell centres bucketed into tiles.
+
+``CollisionMap.clearance`` is asked a few hundred points per control step (the car's
+outline along short arcs), mostly one point at a time. A KD-tree answers exactly but spends
+most of its time in Python and numpy call overhead on such small queries. This index gives
+bit-identical distances from one compiled call: the border cell centres (the same float64
+coordinates the tree held) are sorted into square tiles of ``tile`` x ``tile`` cells, and a
+query visits rings of tiles around its own until no unvisited tile can hold a nearer centre.
+
+Bit-identical because in 2-D the squared distance ``dx*dx + dy*dy`` is the same whatever
+the order of the two terms, the square root is correctly rounded, and the minimum of the
+squared distances is taken before it, just as the tree does. Points inside a wall are
+compared against their own cell's centre with ``hypot``, exactly as before.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from sbamp_twin.messages import FloatArray
+
+_TILE = 8  # cells per tile side: ~0.4 m at 5 cm, a few dozen border cells per wall tile
+_FAR = 1e9  # |cell coordinate| beyond which a query scans every centre (no ring walk)
+
+
+class BorderIndex:
+    """Tile buckets of border cell centres, for ``CollisionMap.clearance``."""
+
+    def __init__(self, rows: NDArray[np.int64], cols: NDArray[np.int64],
+                 centres: FloatArray, shape: tuple[int, int], tile: int = _TILE) -> None:
+        h, w = shape
+        self.tile = int(tile)
+        self.tiles_r = -(-h // self.tile)
+        self.tiles_c = -(-w // self.tile)
+        key = (rows // self.tile) * self.tiles_c + cols // self.tile
+        order = np.argsort(key, kind="stable")
+        self.xs = np.ascontiguousarray(centres[order, 0])
+        self.ys = np.ascontiguousarray(centres[order, 1])
+        counts = np.bincount(key, minlength=self.tiles_r * self.tiles_c)
+        self.start = np.zeros(counts.size + 1, dtype=np.int64)
+        np.cumsum(counts, out=self.start[1:])
+
+    def distances(self, q: FloatArray, occupied: NDArray[np.bool_], ox: float, oy: float,
+                  res: float) -> FloatArray:
+        """(N, 2) float64 -> (N,) distances; NaN for non-finite points."""
+        out = np.empty(q.shape[0])
+        _clearance(q, self.xs, self.ys, self.start, self.tiles_r, self.tiles_c, self.tile,
+                   occupied, ox, oy, res, out)
+        return out
+
+
+@nb.njit(cache=True)
+def _scan_tile(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
+               t: int, best: float) -> float:
+    for p in range(start[t], start[t + 1]):
+        dx = qx - xs[p]
+        dy = qy - ys[p]
+        sq = dx * dx + dy * dy
+        if sq < best:
+            best = sq
+    return best
+
+
+@nb.njit(cache=True)
+def _nearest_sq(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
+                tiles_r: int, tiles_c: int, tile: int, ox: float, oy: float,
+                res: float) -> float:
+    """Smallest squared distance from (qx, qy) to any centre."""
+    fc = (qx - ox) / res
+    fr = (qy - oy) / res
+    best = math.inf
+    if abs(fc) > _FAR or abs(fr) > _FAR:
+        for t in range(tiles_r * tiles_c):
+            best = _scan_tile(qx, qy, xs, ys, start, t, best)
+        return best
+    i0 = math.floor(fr / tile)
+    j0 = math.floor(fc / tile)
+    kmax = max(abs(i0), abs(i0 - (tiles_r - 1)), abs(j0), abs(j0 - (tiles_c - 1)))
+    for k in range(kmax + 1):
+        for i in range(max(i0 - k, 0), min(i0 + k, tiles_r - 1) + 1):
+            if i == i0 - k or i == i0 + k:
+                for j in range(max(j0 - k, 0), min(j0 + k, tiles_c - 1) + 1):
+                    best = _scan_tile(qx, qy, xs, ys, start, i * tiles_c + j, best)
+            else:
+                if j0 - k >= 0 and j0 - k < tiles_c:
+                    best = _scan_tile(qx, qy, xs, ys, start, i * tiles_c + j0 - k, best)
+                if k > 0 and j0 + k >= 0 and j0 + k < tiles_c:
+                    best = _scan_tile(qx, qy, xs, ys, start, i * tiles_c + j0 + k, best)
+        # Every centre in ring k + 1 or beyond is more than (k * tile + 0.5) cells away.
+        lb = k * tile * res
+        if best <= lb * lb:
+            break
+    return best
+
+
+@nb.njit(cache=True)
+def _clearance(q: np.ndarray, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
+               tiles_r: int, tiles_c: int, tile: int, occupied: np.ndarray, ox: float,
+               oy: float, res: float, out: np.ndarray) -> None:
+    h, w = occupied.shape
+    for n in range(q.shape[0]):
+        qx = q[n, 0]
+        qy = q[n, 1]
+        if not (math.isfinite(qx) and math.isfinite(qy)):
+            out[n] = math.nan
+            continue
+        d = math.sqrt(_nearest_sq(qx, qy, xs, ys, start, tiles_r, tiles_c, tile, ox, oy, res))
+        # Points inside a wall: their own cell is occupied and may be nearer than the border.
+        r = math.floor((qy - oy) / res)
+        c = math.floor((qx - ox) / res)
+        if r >= 0 and r < h and c >= 0 and c < w and occupied[r, c]:
+            cx = ox + (c + 0.5) * res
+            cy = oy + (r + 0.5) * res
+            own = math.hypot(qx - cx, qy - cy)
+            if own < d:
+                d = own
+        out[n] = d
