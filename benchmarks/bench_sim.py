@@ -7,13 +7,19 @@ Prints, all measured in this run on this machine (one core, best of a few repeat
 2. lidar microseconds per 812-beam scan: one ``mj_multiRay`` call against a Python loop
    of ``mj_ray`` (asserts identical distances);
 3. the real-time factor of a 20 s drive on the straightaway with the lidar at 15 Hz,
-   odometry at 100 Hz and a proportional lane keeper at 50 Hz.
+   odometry at 100 Hz and a proportional lane keeper at 50 Hz;
+4. on an imported map with curved walls (a ring hallway of radius 40 m rasterised at 5 cm,
+   ~3,900 boxes, like Spielberg's ~4,150): microseconds per scan of the exact
+   ``mj_multiRay`` cast against the hybrid (wall distance field + obstacles), with one
+   obstacle spawned (asserts the two agree), the field's one-off build time, and where a
+   physics step's time goes (``mj_kinematics`` poses every geom, static or not).
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -21,8 +27,9 @@ import mujoco
 import numpy as np
 
 from sbamp_twin.messages import DriveCommand, Pose2D
-from sbamp_twin.sensors.lidar import GEOMGROUP, Lidar, LidarConfig
+from sbamp_twin.sensors.lidar import GEOMGROUP, Lidar, LidarConfig, wall_field
 from sbamp_twin.sensors.odometry import OdometrySensor
+from sbamp_twin.sim.map_import import import_map
 from sbamp_twin.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -142,6 +149,62 @@ def bench_drive(xml: Path, seconds: float = 20.0) -> tuple[float, float, int, in
     return seconds / wall, world.pose().x, scans, world.collision_count
 
 
+def ring_map(directory: Path, r_mid: float = 40.0, half_width: float = 1.0,
+             wall: float = 0.15, res: float = 0.05) -> Path:
+    """A ring hallway as a map_server pgm + yaml, imported into a track world."""
+    size = 2.0 * (r_mid + half_width + wall + 1.0)
+    n = round(size / res)
+    c = (np.arange(n) + 0.5) * res - 0.5 * size
+    x, y = np.meshgrid(c, c[::-1])
+    r = np.hypot(x, y)
+    occ = (((r > r_mid - half_width - wall) & (r < r_mid - half_width))
+           | ((r > r_mid + half_width) & (r < r_mid + half_width + wall)))
+    img = np.where(occ, 0, 254).astype(np.uint8)
+    (directory / "ring.pgm").write_bytes(b"P5\n%d %d\n255\n" % (n, n) + img.tobytes())
+    (directory / "ring.yaml").write_text(
+        f"image: ring.pgm\nresolution: {res}\norigin: [{-0.5 * size}, {-0.5 * size}, 0.0]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return import_map(directory / "ring.yaml", directory / "ring.xml").out_xml
+
+
+def bench_imported_map(r_mid: float = 40.0, repeats: int = 20) -> dict[str, float]:
+    """Exact vs hybrid lidar and the physics step on an imported curved map."""
+    with tempfile.TemporaryDirectory() as tmp:
+        xml = ring_map(Path(tmp), r_mid=r_mid)
+        world = World(xml, start=Pose2D(r_mid, 0.0, 0.5 * math.pi))
+    world.apply(DriveCommand(0.0, 1.0, 0.0))
+    world.step(300)
+    world.spawn_obstacle("crate", "box", Pose2D(r_mid, 2.0, 0.3), (0.2, 0.2))
+    t = time.perf_counter()
+    wall_field(world)
+    build = time.perf_counter() - t
+    exact = Lidar(world, LidarConfig(noise_std=0.0, mode="exact"))
+    hybrid = Lidar(world, LidarConfig(noise_std=0.0))  # auto: hybrid above 64 wall geoms
+    assert hybrid.mode == "hybrid"
+    a, b = exact.cast(), hybrid.cast()
+    if not (np.array_equal(a >= 0, b >= 0) and np.max(np.abs(a - b)) < 1e-4):
+        raise AssertionError(f"hybrid and exact casts disagree by {np.max(np.abs(a - b)):.3e} m")
+
+    def time_it(fn, k: int) -> float:
+        t = time.perf_counter()
+        for _ in range(k):
+            fn()
+        return (time.perf_counter() - t) / k
+
+    m, d = world.model, world.data
+    out = {
+        "walls": float(len(world.wall_geom_ids)),
+        "max_diff_m": float(np.max(np.abs(a - b))),
+        "build_s": build,
+        "exact_s": best_of(lambda: time_it(exact.cast, repeats), 3),
+        "hybrid_s": best_of(lambda: time_it(hybrid.cast, 10 * repeats), 3),
+    }
+    for name, fn in (("mj_step", mujoco.mj_step), ("mj_kinematics", mujoco.mj_kinematics),
+                     ("mj_collision", mujoco.mj_collision)):
+        out[name] = best_of(lambda fn=fn: time_it(lambda: fn(m, d), 2000), 3)
+    return out
+
+
 def main() -> int:
     corridor, straight = track("corridor_5x2"), track("straightaway")
     indoor = TRACKS / "indoor_loop.xml"
@@ -177,6 +240,19 @@ def main() -> int:
             start = Pose2D(pts[0, 0], pts[0, 1], math.atan2(*(pts[1] - pts[0])[::-1]))
         sec, value, walls = bench_clearance(xml, start)
         print(f"| {xml.stem:<12} | {walls:5d} | {sec * 1e6:7.1f} | {value:11.3f} |")
+
+    res = bench_imported_map()
+    ex_us, hy_us = res["exact_s"] * 1e6, res["hybrid_s"] * 1e6
+    title = f"imported ring map, {res['walls']:.0f} boxes, 812 beams, 1 obstacle"
+    print(f"\n| {title:<55} | us/scan |")
+    print("|---------------------------------------------------------|---------|")
+    print(f"| exact: one mj_multiRay over every geom                  | {ex_us:7.0f} |")
+    print(f"| hybrid: wall distance field + mj_multiRay on obstacles  | {hy_us:7.0f} |")
+    print(f"hybrid is {res['exact_s'] / res['hybrid_s']:.1f}x faster than exact; max difference "
+          f"{res['max_diff_m']:.1e} m; field built once in {res['build_s']:.2f} s")
+    print(f"physics on this map (us): mj_step {res['mj_step'] * 1e6:.1f}, of which "
+          f"mj_kinematics {res['mj_kinematics'] * 1e6:.1f} (poses every geom) and "
+          f"mj_collision {res['mj_collision'] * 1e6:.1f}")
 
     rtf, x, scans, collisions = bench_drive(straight)
     print(f"\n20 s drive on {straight.stem} at 1.5 m/s, lidar 15 Hz + odometry 100 Hz + "
