@@ -1,8 +1,8 @@
 """Track centerlines in the f1tenth_racetracks CSV format.
 
 ``# x_m, y_m, w_tr_right_m, w_tr_left_m``: one row per centerline point, with the free
-width to the right and to the left of the line. Pure numpy: the simulator, the planner,
-the metrics and the car all share this one reader.
+width to the right and to the left of the line. The simulator, the planner, the metrics and
+the car all share this one reader (projection runs in a compiled kernel, loaded on first use).
 """
 
 from __future__ import annotations
@@ -39,6 +39,10 @@ class Centerline:
         lengths = np.linalg.norm(seg, axis=1)
         object.__setattr__(self, "_seg_len", lengths)
         object.__setattr__(self, "_s", np.concatenate(([0.0], np.cumsum(lengths))))
+        # Projection inputs, computed once (project() runs at odometry rate).
+        object.__setattr__(self, "_a", np.ascontiguousarray(pts if self.closed else pts[:-1]))
+        object.__setattr__(self, "_seg", np.ascontiguousarray(seg))
+        object.__setattr__(self, "_all", np.arange(len(self._a)))
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -113,31 +117,24 @@ class Centerline:
         window and the point within the track's width there (else the car was teleported,
         say), the whole line is searched.
         """
+        # The compiled kernel does the numpy arithmetic of the original expressions
+        # (bit-identical); imported here so that reading a centerline needs no numba.
+        from sbamp_twin.planning.polyline_kernels import project_on
+
         p = np.asarray(xy, dtype=np.float64).reshape(2)
-        a_all = self.points if self.closed else self.points[:-1]
-        seg_all = self._segments()
+        px, py = float(p[0]), float(p[1])
+        a_all, seg_all, arc = self._a, self._seg, self._s  # type: ignore[attr-defined]
         n = len(a_all)
         if hint is not None and 2 * window + 1 < n:
             idx = np.arange(hint - window, hint + window + 1)
             idx = idx % n if self.closed else idx[(idx >= 0) & (idx < n)]
-            s, lateral, i = self._project_on(p, a_all[idx], seg_all[idx], idx)
+            if idx.size == 0:
+                raise ValueError(f"projection hint {hint} is off the centerline ({n} segments)")
+            s, lateral, i = project_on(px, py, a_all, seg_all, arc, idx)
             inside = i not in (idx[0], idx[-1]) or (not self.closed and i in (0, n - 1))
             if inside and abs(lateral) <= max(self.w_left[i], self.w_right[i]):
                 return s, lateral, i
-        return self._project_on(p, a_all, seg_all, np.arange(n))
-
-    def _project_on(self, p: FloatArray, a: FloatArray, seg: FloatArray,
-                    idx: np.ndarray) -> tuple[float, float, int]:
-        seg_len2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
-        t = np.clip(np.einsum("ij,ij->i", p - a, seg) / seg_len2, 0.0, 1.0)
-        foot = a + t[:, None] * seg
-        d2 = np.einsum("ij,ij->i", p - foot, p - foot)
-        k = int(np.argmin(d2))
-        i = int(idx[k])
-        s = float(self._s[i] + t[k] * np.sqrt(seg_len2[k]))  # type: ignore[attr-defined]
-        cross = seg[k, 0] * (p[1] - a[k, 1]) - seg[k, 1] * (p[0] - a[k, 0])
-        lateral = float(np.sign(cross) * np.sqrt(d2[k]))
-        return s, lateral, i
+        return project_on(px, py, a_all, seg_all, arc, self._all)  # type: ignore[attr-defined]
 
     def point_at(self, s: float) -> FloatArray:
         """The point at arc length ``s`` (wrapped on loops, clamped on open lines)."""

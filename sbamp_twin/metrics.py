@@ -25,12 +25,10 @@ def point_to_polyline_distance(p: FloatArray, line: FloatArray) -> float:
     """Distance from a point to a polyline of (N, 2) vertices."""
     if len(line) == 1:
         return float(np.linalg.norm(p - line[0]))
-    a, b = line[:-1], line[1:]
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
-                                                                 1e-12), 0.0, 1.0)
-    foot = a + t[:, None] * ab
-    return float(np.sqrt(np.min(np.einsum("ij,ij->i", p - foot, p - foot))))
+    from sbamp_twin.planning.polyline_kernels import distance_to_polyline
+
+    line = np.ascontiguousarray(line, dtype=np.float64)
+    return float(distance_to_polyline(float(p[0]), float(p[1]), line))
 
 
 @dataclass

@@ -1,0 +1,65 @@
+"""Compiled nearest-point-on-polyline kernels for the centerline and the metrics.
+
+The odometer projects the car onto the centerline and the metrics measure the distance to
+the active path at every odometry and control step, on a few dozen segments each time:
+numpy spends most of that in call overhead. These kernels do the same float64 arithmetic
+in the same order (``a + t * seg``, ``dx * sx + dy * sy``, clip, first minimum), so the
+results are bit-identical to the numpy expressions they replace.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True)
+def project_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarray,
+               idx: np.ndarray) -> tuple[float, float, int]:
+    """Foot of (px, py) on the segments ``a[j] -> a[j] + seg[j]`` for j in ``idx``.
+
+    Returns (arc length of the foot, signed lateral offset, segment index); ``s`` holds
+    the arc length at each vertex. The first of equally near segments wins.
+    """
+    best = math.inf
+    kb = 0
+    tb = 0.0
+    l2b = 0.0
+    for k in range(idx.shape[0]):
+        j = idx[k]
+        sx = seg[j, 0]
+        sy = seg[j, 1]
+        l2 = max(sx * sx + sy * sy, 1e-12)
+        t = ((px - a[j, 0]) * sx + (py - a[j, 1]) * sy) / l2
+        t = min(max(t, 0.0), 1.0)
+        ex = px - (a[j, 0] + t * sx)
+        ey = py - (a[j, 1] + t * sy)
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best, kb, tb, l2b = d2, k, t, l2
+    i = idx[kb]
+    arc = s[i] + tb * math.sqrt(l2b)
+    cross = seg[i, 0] * (py - a[i, 1]) - seg[i, 1] * (px - a[i, 0])
+    sign = 1.0 if cross > 0.0 else (-1.0 if cross < 0.0 else 0.0)
+    return arc, sign * math.sqrt(best), i
+
+
+@nb.njit(cache=True)
+def distance_to_polyline(px: float, py: float, line: np.ndarray) -> float:
+    """Distance from (px, py) to a polyline of (N >= 2, 2) vertices."""
+    best = math.inf
+    for j in range(line.shape[0] - 1):
+        ax = line[j, 0]
+        ay = line[j, 1]
+        abx = line[j + 1, 0] - ax
+        aby = line[j + 1, 1] - ay
+        t = ((px - ax) * abx + (py - ay) * aby) / max(abx * abx + aby * aby, 1e-12)
+        t = min(max(t, 0.0), 1.0)
+        ex = px - (ax + t * abx)
+        ey = py - (ay + t * aby)
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best = d2
+    return math.sqrt(best)
