@@ -1,4 +1,4 @@
-"""What the recorders cost on a synthetic 20 s run stream (and on a real run if available).
+"""What the recorders cost on a synthetic 20 s run stream and inside a real run.
 
 Stream: truth and odometry at 100 Hz, 812-beam scans at 15 Hz, commands (with a 25-arrow
 DS field) at 60 Hz, 600x200 grids and plans with 500-edge trees at 4 Hz. Messages are
@@ -7,13 +7,20 @@ as wall time, as a multiple of the same loop with a NullRecorder, and as a fract
 20 s run at 20x real time (1 s of wall time: the budget is 10% of that).
 
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--real SCENARIO]
+                                         [--real-duration 20]
+
+The real-run line is the measurement that matters: scenarios/straightaway.yaml for 20 s
+of sim, recorders off and on in the same process (best of ``--repeats`` each).
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import tempfile
 import time
+import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -34,6 +41,8 @@ from sbamp_twin.messages import (
 from sbamp_twin.messages import Path as PlanPath
 from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def scene() -> StaticScene:
@@ -137,75 +146,148 @@ class TimedRecorder:
         return timed
 
 
-def real_run(scenario_path: str) -> None:
-    """A real `sbamp-twin run`: wall time without recording, with recording, and the time
-    spent inside the recorders during the recorded run (the precise share)."""
-    try:
-        import sbamp_twin.recording.factory as factory
-        from sbamp_twin.runtime.sim_runner import run_scenario
-        from sbamp_twin.scenario import load_scenario
-    except ImportError as exc:
-        print(f"real run: runtime not importable ({exc}); skipped")
-        return
-    sc = load_scenario(scenario_path)
-    timed: list[TimedRecorder] = []
+RecorderSet = Callable[[Path], Recorder]
+
+
+def recorder_sets(rev: str) -> dict[str, dict[str, RecorderSet]]:
+    """{"current": ..., "baseline": ...}: each maps rerun/mcap/both to a factory of
+    recorders writing into a directory. The baseline's recorder modules are read from git
+    revision ``rev`` and loaded next to the current ones (same process, same inputs)."""
+    from sbamp_twin.recording.base import MultiRecorder
+    from sbamp_twin.recording.mcap import McapRecorder
+    from sbamp_twin.recording.rerun import RerunRecorder
+
+    def sets(rerun_cls: type, mcap_cls: type) -> dict[str, RecorderSet]:
+        return {
+            "rerun": lambda d: rerun_cls(d / "recording.rrd"),
+            "mcap": lambda d: mcap_cls(d / "run.mcap"),
+            "both": lambda d: MultiRecorder(
+                [rerun_cls(d / "recording.rrd"), mcap_cls(d / "run.mcap")]
+            ),
+        }
+
+    out = {"current": sets(RerunRecorder, McapRecorder)}
+    if rev:
+        classes = []
+        for name, cls in (("rerun", "RerunRecorder"), ("mcap", "McapRecorder")):
+            src = subprocess.run(
+                ["git", "-C", str(ROOT), "show", f"{rev}:sbamp_twin/recording/{name}.py"],
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+            module = types.ModuleType(f"_baseline_{name}")
+            sys.modules[module.__name__] = module  # dataclasses look their module up
+            exec(compile(src, f"{rev}:{name}.py", "exec"), module.__dict__)
+            classes.append(getattr(module, cls))
+        out["baseline"] = sets(*classes)
+    return out
+
+
+def real_run(scenario_path: str, duration: float, repeats: int, both: dict[str, RecorderSet]):
+    """The same scenario run with recorders off and on (each recorder set), alternately,
+    in this process. Returns {label: (best wall s, time inside the recorders in that run)}.
+    """
+    import sbamp_twin.recording.factory as factory
+    from sbamp_twin.runtime.sim_runner import run_scenario
+    from sbamp_twin.scenario import load_scenario
+
+    sc = load_scenario(scenario_path).with_overrides(duration_s=duration, stop_at_end=False)
     original = factory.open_recorders
-
-    def open_timed(*args: object, **kwargs: object) -> Recorder:
-        timed.append(TimedRecorder(original(*args, **kwargs)))  # type: ignore[arg-type]
-        return timed[-1]  # type: ignore[return-value]
-
-    walls = {}
-    factory.open_recorders = open_timed  # type: ignore[assignment]
+    results: dict[str, list[tuple[float, float]]] = {"off": [], **{k: [] for k in both}}
     try:
-        for record in (False, True):
-            with tempfile.TemporaryDirectory() as d:
-                t0 = time.perf_counter()
-                run_scenario(sc, Path(d), record=record)
-                walls[record] = time.perf_counter() - t0
+        for _ in range(repeats):
+            for label in results:
+                timed: list[TimedRecorder] = []
+                if label != "off":
+                    make = both[label]
+
+                    def open_timed(out_dir: Path, *, _make=make, _timed=timed, **_: object):
+                        _timed.append(TimedRecorder(_make(Path(out_dir))))
+                        return _timed[-1]
+
+                    factory.open_recorders = open_timed  # type: ignore[assignment]
+                with tempfile.TemporaryDirectory() as d:
+                    t0 = time.perf_counter()
+                    run_scenario(sc, Path(d), record=label != "off")
+                    wall = time.perf_counter() - t0
+                factory.open_recorders = original
+                results[label].append((wall, timed[0].seconds if timed else 0.0))
     finally:
         factory.open_recorders = original
-    inside = timed[-1].seconds if timed else float("nan")
-    print(
-        f"real run {scenario_path}: {sc.duration_s:.0f} s sim; wall without recording "
-        f"{walls[False]:.2f} s, with {walls[True]:.2f} s; time inside the recorders "
-        f"{inside:.3f} s = {inside / walls[True]:.1%} of the recorded run"
-    )
+    return {k: min(v) for k, v in results.items()}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--real", default="", help="also time a real run of this scenario")
+    ap.add_argument(
+        "--real",
+        default=str(ROOT / "scenarios" / "straightaway.yaml"),
+        help="scenario of the real-run measurement ('' to skip)",
+    )
+    ap.add_argument("--real-duration", type=float, default=20.0)
+    ap.add_argument(
+        "--baseline",
+        default="00128e3",
+        help="git revision whose recorders are measured alongside ('' for none)",
+    )
     args = ap.parse_args()
 
-    # Import the libraries (about 1 s for rerun) before timing: once per process, not per run.
+    # Import the libraries (~0.3 s for rerun) before timing: once per process, not per run.
+    t0 = time.perf_counter()
     from sbamp_twin.hardware.convert import ros2_typestore
-    from sbamp_twin.recording.mcap import McapRecorder
-    from sbamp_twin.recording.rerun import RerunRecorder
 
+    sets = recorder_sets(args.baseline)
     ros2_typestore()
+    print(f"one-off per process: imports and typestore {time.perf_counter() - t0:.2f} s")
     stream = build_stream(args.duration, np.random.default_rng(0))
     n_calls = sum(len(c) for _, _, c in stream)
     print(f"synthetic stream: {args.duration:.0f} s sim, {n_calls} recorder calls")
     base = best_of(lambda d: NullRecorder(), stream, args.repeats)
     budget = args.duration / 20.0  # wall time of this run at 20x real time
-    print(f"{'recorder':<10}{'wall s':>9}{'x null':>9}{'cost s':>9}{'of 20x run':>12}")
-    print(f"{'null':<10}{base:9.3f}{1.0:9.1f}{0.0:9.3f}{0.0:12.1%}")
-    for name, make in (
-        ("rerun", lambda d: RerunRecorder(d / "recording.rrd")),
-        ("mcap", lambda d: McapRecorder(d / "run.mcap")),
-        (
-            "both",
-            lambda d: __import__("sbamp_twin.recording.factory", fromlist=["x"]).open_recorders(d),
-        ),
-    ):
-        wall = best_of(make, stream, args.repeats)
-        cost = wall - base
-        print(f"{name:<10}{wall:9.3f}{wall / base:9.1f}{cost:9.3f}{cost / budget:12.1%}")
-    if args.real:
-        real_run(args.real)
+    print(
+        f"{'recorder':<20}{'wall s':>9}{'x null':>9}{'cost s':>9}{'of 20x run':>12}{'speed-up':>10}"
+    )
+    print(f"{'null':<20}{base:9.3f}{1.0:9.1f}{0.0:9.3f}{0.0:12.1%}")
+    costs: dict[tuple[str, str], float] = {}
+    for which in ("rerun", "mcap", "both"):
+        for version, makers in sets.items():
+            wall = best_of(makers[which], stream, args.repeats)
+            cost = costs[version, which] = wall - base
+            gain = ""
+            if version == "current" and ("baseline", which) in costs:
+                gain = f"{costs['baseline', which] / cost:9.1f}x"
+            print(
+                f"{which + ' ' + version:<20}{wall:9.3f}{wall / base:9.1f}{cost:9.3f}"
+                f"{cost / budget:12.1%}{gain:>10}"
+            )
+    if not args.real:
+        return
+    res = real_run(
+        args.real, args.real_duration, args.repeats, {k: v["both"] for k, v in sets.items()}
+    )
+    off = res["off"][0]
+    print(
+        f"\nreal run {Path(args.real).name}, {args.real_duration:.0f} s sim, both recorders, "
+        f"best of {args.repeats}: wall with recorders off {off:.2f} s"
+    )
+    print(
+        f"{'recorders':<12}{'wall s':>8}{'on-off s':>10}{'inside s':>10}{'ms/sim s':>10}"
+        f"{'share of wall':>15}"
+    )
+    for version in sets:
+        wall, inside = res[version]
+        print(
+            f"{version:<12}{wall:8.2f}{wall - off:10.3f}{inside:10.3f}"
+            f"{inside / args.real_duration * 1e3:10.1f}{inside / wall:15.1%}"
+        )
+    if "baseline" in res:
+        print(
+            f"time inside the recorders: {res['baseline'][1] / res['current'][1]:.1f}x less "
+            "than the baseline's"
+        )
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 and sequence lengths are.
 
 A prototype message (built by ``hardware.convert``, so the layout is the real one) is
-serialized once by rosbags with a distinct sentinel in every varying scalar field and a
+serialized once (``serialize_cdr``) with a distinct sentinel in every varying scalar field and a
 distinct pattern in every varying array; the byte offset of each field is where its
 sentinel lands. Encoding is then a copy of the template plus one fancy-indexed write per
 dtype (and one slice write per array). rosbags' serializer costs ~60 us for a LaserScan
@@ -11,11 +11,98 @@ and ~0.7 ms for a 20-pose Path; this costs a few us. Tests check the bytes equal
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
 
 _SIZES = {"<f8": 8, "<f4": 4, "<i4": 4, "<u4": 4, "i1": 1}
+
+# ROS base type -> struct code (little endian); sizes are also the CDR alignments.
+_BASE = {
+    "bool": "?",
+    "byte": "B",
+    "char": "B",
+    "int8": "b",
+    "uint8": "B",
+    "int16": "h",
+    "uint16": "H",
+    "int32": "i",
+    "uint32": "I",
+    "int64": "q",
+    "uint64": "Q",
+    "float32": "f",
+    "float64": "d",
+}
+_CDR_LE_HEADER = b"\x00\x01\x00\x00"
+_BASE_NODE, _NAME_NODE, _ARRAY_NODE, _SEQUENCE_NODE = 1, 2, 3, 4  # rosbags' Nodetype values
+
+
+def serialize_cdr(store: Any, msg: Any, typename: str) -> bytes:
+    """``msg`` as little-endian CDR, walking the type's field definitions in ``store``.
+
+    The same bytes as rosbags' ``store.serialize_cdr`` (a test checks every topic), but
+    interpreted: rosbags generates and compiles a serializer on the first use of each
+    type (~5-15 ms apiece, ~70 ms per run for the recorder's types), which is more than
+    the recorder spends on the prototypes and rare messages this is used for.
+    """
+    out = bytearray(_CDR_LE_HEADER)
+    _write_message(store, out, msg, typename)
+    return bytes(out)
+
+
+def _pad(out: bytearray, size: int) -> None:
+    rem = (len(out) - 4) % size  # alignment counts from the end of the 4-byte header
+    if rem:
+        out.extend(bytes(size - rem))
+
+
+def _write_base(out: bytearray, typ: str, value: Any) -> None:
+    if typ == "string":
+        data = str(value).encode()
+        _pad(out, 4)
+        out.extend(struct.pack("<I", len(data) + 1))
+        out.extend(data)
+        out.append(0)
+        return
+    code = _BASE[typ]
+    size = struct.calcsize(code)
+    _pad(out, size)
+    out.extend(struct.pack("<" + code, value))
+
+
+def _write_many(store: Any, out: bytearray, node: tuple, values: Any) -> None:
+    kind, detail = node
+    if kind == _BASE_NODE and detail[0] != "string":
+        arr = np.asarray(values, dtype="<" + _BASE[detail[0]]).reshape(-1)
+        if arr.size:
+            _pad(out, arr.itemsize)
+            out.extend(arr.tobytes())
+        return
+    for value in values:
+        _write_field(store, out, node, value)
+
+
+def _write_field(store: Any, out: bytearray, node: tuple, value: Any) -> None:
+    kind, detail = node
+    if kind == _BASE_NODE:
+        _write_base(out, detail[0], value)
+    elif kind == _NAME_NODE:
+        _write_message(store, out, value, detail)
+    elif kind == _ARRAY_NODE:
+        _write_many(store, out, detail[0], value)
+    elif kind == _SEQUENCE_NODE:
+        _pad(out, 4)
+        out.extend(struct.pack("<I", len(value)))
+        _write_many(store, out, detail[0], value)
+    else:
+        raise ValueError(f"unknown field node {node!r}")
+
+
+def _write_message(store: Any, out: bytearray, msg: Any, typename: str) -> None:
+    _, fields = store.fielddefs[typename]
+    for name, node in fields:
+        _write_field(store, out, node, getattr(msg, name))
 
 
 def _set_path(msg: Any, path: str, value: Any) -> None:
@@ -59,7 +146,7 @@ class FixedLayoutCdr:
             _set_path(prototype, path, _sentinel(k, dtype))
         for path, dtype, n in arrays:
             _set_path(prototype, path, _pattern(n, dtype))
-        raw = bytes(store.serialize_cdr(prototype, typename))
+        raw = serialize_cdr(store, prototype, typename)
         self.template = np.frombuffer(raw, dtype=np.uint8)
         self.size = len(raw)
         offsets: list[int] = []
@@ -112,4 +199,4 @@ class FixedLayoutCdr:
         return out.tobytes()
 
 
-__all__ = ["FixedLayoutCdr"]
+__all__ = ["FixedLayoutCdr", "serialize_cdr"]

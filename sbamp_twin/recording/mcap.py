@@ -1,16 +1,21 @@
 """``run.mcap``: a run as ROS 2 topics (ros2msg schemas, CDR), for Foxglove and ROS 2 tools.
 
-Messages are converted by ``hardware.convert`` (the same code the ROS 2 node uses),
-serialized to CDR by rosbags' typestore and written into one plain MCAP file with the
-``mcap`` library's writer. Log time = publish time = the sim time of ``set_time``; header
-stamps are the messages' own stamps. Frames: ``map`` -> ``base_link`` -> ``laser``.
+Message layouts come from ``hardware.convert`` (the same code the ROS 2 node uses): each
+topic's CDR bytes are a template built from a converted prototype (``recording.cdr``), so
+a message costs a few array writes, and the high-rate streams (/odom, /tf, /drive,
+/next_waypoint) are buffered as rows of numbers and encoded per batch. Batches go to
+``McapBatchWriter`` (one plain MCAP file, LZ4 chunks, full summary and indexes). A test
+checks every recorded message against rosbags' serializer of ``convert``'s message.
+Log time = publish time = the sim time of ``set_time``; header stamps are the messages'
+own stamps. Frames: ``map`` -> ``base_link`` -> ``laser``.
 
-Serialized messages are buffered and handed to the writer in batches under
-``interrupt_deferred``, so a Ctrl-C can never land in the middle of a record.
+Batches are written under ``interrupt_deferred``, so a Ctrl-C can never land in the
+middle of a record.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 from typing import IO, Any
@@ -34,7 +39,7 @@ from sbamp_twin.messages import (
 from sbamp_twin.messages import Path as PlanPath
 from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import StaticScene
-from sbamp_twin.recording.cdr import FixedLayoutCdr
+from sbamp_twin.recording.cdr import FixedLayoutCdr, serialize_cdr
 from sbamp_twin.recording.factory import MCAP_NAME, interrupt_deferred
 from sbamp_twin.recording.mcap_writer import McapBatchWriter
 
@@ -54,6 +59,7 @@ TOPICS: dict[str, str] = {
 }
 
 
+@functools.cache
 def _qos_yaml(*, transient_local: bool, reliable: bool = True) -> str:
     """rosbag2's ``offered_qos_profiles`` channel metadata (Humble's numeric YAML form)."""
     forever = {"sec": 2147483647, "nsec": 4294967295}
@@ -190,10 +196,10 @@ class McapRecorder:
             self.flush()
 
     def _put(self, topic: str, msg: Any) -> None:
-        """A message serialized by rosbags (rare topics: /events, /tf_static)."""
+        """A message serialized field by field (rare topics: /events, /tf_static)."""
         if self.closed:
             return
-        self._put_bytes(topic, bytes(self._store.serialize_cdr(msg, TOPICS[topic])))
+        self._put_bytes(topic, serialize_cdr(self._store, msg, TOPICS[topic]))
 
     def _put_bytes(self, topic: str, data: bytes) -> None:
         self._pending.append((self._channels[topic], self._t, data))
