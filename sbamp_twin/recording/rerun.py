@@ -9,7 +9,8 @@ row 0 at the bottom, ROS colour map).
 Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) are buffered
 as columns and sent with ``send_columns`` in batches (one Arrow conversion per batch, not
 per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
-grids and DS fields; an unchanged grid is not logged again.
+grids and DS fields; an unchanged grid is not logged again, and grids are sent at most
+once per ``grid_period_s`` of sim time (the last one at close).
 """
 
 from __future__ import annotations
@@ -145,9 +146,14 @@ class RerunRecorder:
         path: Path,
         *,
         every_n: int = 1,
+        grid_period_s: float = 1.0,
         application_id: str = "sbamp-twin",
         recording_name: str | None = None,
     ) -> None:
+        """``every_n`` thins scans, grids and DS fields (1 = all); ``grid_period_s`` is the
+        least sim time between two grids in the map view (a changed grid is held back
+        until then, the last one is sent at close): a grid is ~100 kB and the planner
+        updates it at 4 Hz, which made grids 2/3 of the recording's bytes and cost."""
         path = Path(path)
         if path.is_dir():
             path = path / RRD_NAME
@@ -181,6 +187,9 @@ class RerunRecorder:
         self._car_xy = np.zeros(2)
         self._n_scans = self._n_grids = self._n_fields = 0
         self._last_grid: OccupancyGrid | None = None
+        self._last_grid_t = -math.inf
+        self._held_grid: tuple[float, int, OccupancyGrid] | None = None
+        self.grid_period_s = float(grid_period_s)
         self.closed = False
 
     # ------------------------------------------------------------------ plumbing
@@ -271,24 +280,31 @@ class RerunRecorder:
                 self._send_scalars(entity, a, a[:, 2])
 
     def _send_scans(self, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
-        """All scans of a batch at once: hits in ``map`` = laser pose + r * (cos, sin) of the
-        beam angle in ``map`` (what ``laser_pose.transform_points(scan.points())`` gives)."""
+        """All scans of a batch at once: the hits in ``map`` (what
+        ``laser_pose.transform_points(scan.points())`` gives, in float32), as beam unit
+        vectors rotated by each laser pose; no trigonometry per beam when the scans share
+        their beam angles."""
         lengths = {len(r) for r in ranges}
         if len(lengths) == 1:
-            r = np.stack(ranges).astype(np.float64)  # (S, B)
+            r = np.stack(ranges)  # (S, B) float32
         else:  # beam counts differ: pad with NaN (not a hit)
-            r = np.full((len(ranges), max(lengths)), np.nan)
+            r = np.full((len(ranges), max(lengths)), np.nan, dtype=np.float32)
             for i, ri in enumerate(ranges):
                 r[i, : len(ri)] = ri
         beam = np.arange(r.shape[1], dtype=np.float64)
-        angle = rows[:, 4:5] + rows[:, 5:6] + rows[:, 6:7] * beam  # theta + amin + i * inc
+        if (rows[:, 5] == rows[0, 5]).all() and (rows[:, 6] == rows[0, 6]).all():
+            angle = rows[0, 5] + rows[0, 6] * beam  # (B,): one set of beams
+        else:
+            angle = rows[:, 5:6] + rows[:, 6:7] * beam  # (S, B)
+        cb, sb = np.cos(angle), np.sin(angle)
+        ct, st = np.cos(rows[:, 4:5]), np.sin(rows[:, 4:5])
         with np.errstate(invalid="ignore"):
             hit = np.isfinite(r) & (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
-        rh, ah = r[hit], angle[hit]
-        rows_of_hit = np.nonzero(hit)[0]
-        xyz = np.empty((len(rh), 3), dtype=np.float32)
-        xyz[:, 0] = rows[rows_of_hit, 2] + rh * np.cos(ah)
-        xyz[:, 1] = rows[rows_of_hit, 3] + rh * np.sin(ah)
+        xyz = np.empty((int(hit.sum()), 3), dtype=np.float32)
+        ux = (cb * ct - sb * st).astype(np.float32)
+        xyz[:, 0] = (rows[:, 2:3].astype(np.float32) + r * ux)[hit]
+        uy = (sb * ct + cb * st).astype(np.float32)
+        xyz[:, 1] = (rows[:, 3:4].astype(np.float32) + r * uy)[hit]
         xyz[:, 2] = _Z_TOP
         cols = rr.Points3D.columns(positions=xyz).partition(hit.sum(axis=1).tolist())
         self._send_rows("map/scan", rows, cols)
@@ -460,9 +476,16 @@ class RerunRecorder:
             and last.origin == grid.origin
             and np.array_equal(last.data, grid.data)
         ):
-            return  # the viewer keeps showing the last one
-        self._last_grid = grid
-        self._grids.append((self._t, self._step, grid))
+            self._held_grid = None  # the viewer keeps showing the last one, still current
+            return
+        if self._t - self._last_grid_t < self.grid_period_s:
+            self._held_grid = (self._t, self._step, grid)  # sent at close if still the latest
+            return
+        self._add_grid(self._t, self._step, grid)
+
+    def _add_grid(self, t: float, step: int, grid: OccupancyGrid) -> None:
+        self._last_grid, self._last_grid_t, self._held_grid = grid, t, None
+        self._grids.append((t, step, grid))
         self._grid_bytes += grid.data.nbytes
         self._count()
 
@@ -542,6 +565,8 @@ class RerunRecorder:
             return
         with interrupt_deferred():
             try:
+                if self._held_grid is not None:  # the final map, not one up to a period old
+                    self._add_grid(*self._held_grid)
                 self.flush()
                 self.rec.flush()
                 self.rec.disconnect()  # drops the file sink: writes the footer

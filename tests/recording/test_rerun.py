@@ -123,3 +123,55 @@ def test_close_in_keyboard_interrupt_handler_leaves_readable_file(
 def test_open_viewer_without_recording_names_the_missing_file(tmp_path: Path) -> None:
     with pytest.raises(UserInputError, match=r"recording\.rrd"):
         open_viewer(tmp_path)
+
+
+def test_changing_grids_are_sent_once_per_period_and_the_last_at_close(
+    tmp_path: Path, scene
+) -> None:
+    from rerun.chunk import RrdReader
+
+    from sbamp_twin.messages import OccupancyGrid, Pose2D
+
+    rec = RerunRecorder(tmp_path, grid_period_s=1.0)
+    rec.begin(scene)
+    for k in range(10):  # 4 Hz for 2.25 s, every grid different
+        rec.set_time(0.25 * k, k)
+        data = np.full((10, 20), k, dtype=np.int8)
+        rec.log_grid(OccupancyGrid(0.25 * k, 0.1, Pose2D(0.0, 0.0, 0.0), data))
+    rec.close()
+    steps = []
+    for chunk in RrdReader(tmp_path / "recording.rrd").stream().to_chunks():
+        if chunk.entity_path == "/map/grid" and not chunk.is_static:
+            steps += chunk.to_record_batch().column("step").to_pylist()
+    assert sorted(steps) == [0, 4, 8, 9]  # t = 0, 1, 2 s and the final grid
+
+
+def test_scan_hits_are_the_valid_beams_in_the_map_frame(tmp_path: Path, scene) -> None:
+    from rerun.chunk import RrdReader
+
+    from sbamp_twin.messages import Pose2D, Scan
+
+    rng = np.random.default_rng(4)
+    rec = RerunRecorder(tmp_path)
+    rec.begin(scene)
+    want = []
+    for k in range(6):
+        n = 50 if k < 3 else 70  # two beam counts and two beam layouts in one batch
+        ranges = rng.uniform(0.0, 12.0, n).astype(np.float32)
+        ranges[::7] = np.inf
+        ranges[1::11] = np.nan
+        scan = Scan(0.1 * k, -1.0 - 0.1 * (k % 2), 0.03, 0.05, 10.0, ranges)
+        pose = Pose2D(*rng.normal(0, 20, 2), rng.uniform(-3.1, 3.1))
+        rec.set_time(0.1 * k, k)
+        rec.log_scan(scan, pose)
+        want.append(pose.transform_points(scan.points()))
+    rec.close()
+    got = []
+    for chunk in RrdReader(tmp_path / "recording.rrd").stream().to_chunks():
+        if chunk.entity_path == "/map/scan" and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            col = next(c for c in batch.column_names if c.endswith("positions"))
+            got += [np.array(p).reshape(-1, 3) for p in batch.column(col).to_pylist()]
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g[:, :2], w, atol=1e-4)
