@@ -128,6 +128,8 @@ class AckermannMapper:
         self.reversing = False
         self._mode_since = -math.inf
         self._turn_sign = 1.0
+        self._axle_key: tuple[FreeSpace, Pose2D] | None = None
+        self._axle_clearance = math.nan
 
     # -- collision checks ------------------------------------------------------------
     def _arc_clearances(self, pose: Pose2D, steer: float, distance: float,
@@ -149,7 +151,11 @@ class AckermannMapper:
         # bounds the whole arc from below: every footprint point stays within
         # reach + |distance| of it. Above the slow-down band that bound decides nothing,
         # so the detailed check is skipped.
-        bound = float(free.clearance(pose.xy[None, :])[0]) - self._reach - abs(distance)
+        if self._axle_key is None or self._axle_key[0] is not free or self._axle_key[1] is not pose:
+            # Up to five arcs are checked from one pose per step: measure the axle once.
+            self._axle_clearance = float(free.clearance(pose.xy[None, :])[0])
+            self._axle_key = (free, pose)
+        bound = self._axle_clearance - self._reach - abs(distance)
         if bound > self.config.slow_clearance_m:
             return bound, False
         clr = self._arc_clearances(pose, steer, distance, free)
@@ -174,6 +180,7 @@ class AckermannMapper:
         """One limited command and whether the car is reversing."""
         cfg, car = self.config, self.car
         pose = odom.pose
+        self._axle_key = None  # the axle clearance is reused within this step only
         vx, vy = float(desired_velocity[0]), float(desired_velocity[1])
         vmag = math.hypot(vx, vy)
         if vmag < 1e-6:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -117,11 +118,25 @@ def min_ttc(
     beams (negative range rate) count, so beams behind when moving forward and beams in
     front when reversing are ignored. Returns +inf when nothing approaches.
     """
-    closing = speed * cos_angles
-    approaching = closing > _TINY_CLOSING
-    if not approaching.any():
-        return math.inf
-    return float(np.min(ranges_to_contact[approaching] / closing[approaching]))
+    cos_angles = np.ascontiguousarray(cos_angles, dtype=np.float64)
+    ranges_to_contact = np.ascontiguousarray(ranges_to_contact, dtype=np.float64)
+    return float(_min_ttc(cos_angles, ranges_to_contact, float(speed), _TINY_CLOSING))
+
+
+@nb.njit(cache=True)
+def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, speed: float, tiny: float) -> float:
+    # The numpy expression min(r[a] / c[a]) for a = (c = speed * cos) > tiny, in one pass
+    # (twice per control step on 800 beams); NaN propagates as in np.min.
+    best = math.inf
+    for k in range(cos_angles.shape[0]):
+        c = speed * cos_angles[k]
+        if c > tiny:
+            v = ranges[k] / c
+            if math.isnan(v):
+                return math.nan
+            if v < best:
+                best = v
+    return best
 
 
 class SafetyLayer:

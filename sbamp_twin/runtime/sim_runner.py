@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -93,7 +94,12 @@ class SimRun:
         self.lidar = Lidar(self.world, lidar_cfg, rng=np.random.default_rng(seeds["lidar"]))
         self.odometry = OdometrySensor(self.world, odom_cfg,
                                        rng=np.random.default_rng(seeds["odometry"]))
-        self.stack = Stack(self.config, self.track.centerline, bounds=self.track.bounds,
+        stack_cfg = self.config
+        if recorder is None and stack_cfg.controller.field_every_n_steps:
+            # The sampled vector field only feeds the recorders; without one, skip sampling.
+            stack_cfg = dataclasses.replace(stack_cfg, controller=dataclasses.replace(
+                stack_cfg.controller, field_every_n_steps=0))
+        self.stack = Stack(stack_cfg, self.track.centerline, bounds=self.track.bounds,
                            seed=seeds["stack"])
         self.schedule: list[Scheduled] = schedule(scenario.disturbances, scenario.campaign,
                                                   np.random.default_rng(seeds["campaign"]))

@@ -269,3 +269,18 @@ def test_interventions_count_steps_and_episodes_separately() -> None:
     report = layer.report()
     assert report["steps"]["clamp"] == 4
     assert report["episodes"]["clamp"] == 2
+
+
+def test_min_ttc_equals_the_masked_numpy_minimum_bit_for_bit():
+    from sbamp_twin.controllers.safety import _TINY_CLOSING
+
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        n = int(rng.integers(0, 900))
+        cos_a = np.cos(rng.uniform(-2.4, 2.4, n))
+        r = rng.uniform(0.0, 10.0, n)
+        v = float(rng.choice([0.0, 1e-9, -1.0, 0.3, 2.0])) * float(rng.random())
+        closing = v * cos_a
+        app = closing > _TINY_CLOSING
+        ref = math.inf if not app.any() else float(np.min(r[app] / closing[app]))
+        assert min_ttc(cos_a, r, v) == ref
