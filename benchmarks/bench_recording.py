@@ -9,13 +9,19 @@ as wall time, as a multiple of the same loop with a NullRecorder, and as a fract
     python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--real SCENARIO]
                                          [--real-duration 20]
 
-The real-run line is the measurement that matters: scenarios/straightaway.yaml for 20 s
-of sim, recorders off and on in the same process (best of ``--repeats`` each).
+The real-run table is the measurement that matters: scenarios/straightaway.yaml for 20 s
+of sim, recorders off and on in the same process (best of ``--repeats`` each), with the
+time spent inside the recorders (opening them included). ``--baseline REV`` (default: the
+commit before the recorders were reworked) loads that revision's recorders from git and
+measures them alongside, so the speed-up is measured on the same machine at the same time.
+The on-off wall difference also holds the runtime's own work for recording (building grid
+messages) and is noisy on a shared machine; the time inside is the recorders' own cost.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import subprocess
 import sys
 import tempfile
@@ -108,6 +114,7 @@ def build_stream(duration: float, rng: np.random.Generator) -> list[tuple[float,
 
 
 def replay(rec: Recorder, stream: list[tuple[float, int, list]]) -> float:
+    gc.collect()  # start every repeat with the same garbage-collector state
     t0 = time.perf_counter()
     rec.begin(scene())
     for t, step, calls in stream:
@@ -203,11 +210,15 @@ def real_run(scenario_path: str, duration: float, repeats: int, both: dict[str, 
                     make = both[label]
 
                     def open_timed(out_dir: Path, *, _make=make, _timed=timed, **_: object):
-                        _timed.append(TimedRecorder(_make(Path(out_dir))))
-                        return _timed[-1]
+                        t_open = time.perf_counter()
+                        rec = TimedRecorder(_make(Path(out_dir)))
+                        rec.seconds = time.perf_counter() - t_open  # opening files counts
+                        _timed.append(rec)
+                        return rec
 
                     factory.open_recorders = open_timed  # type: ignore[assignment]
                 with tempfile.TemporaryDirectory() as d:
+                    gc.collect()
                     t0 = time.perf_counter()
                     run_scenario(sc, Path(d), record=label != "off")
                     wall = time.perf_counter() - t0
@@ -253,8 +264,8 @@ def main() -> None:
     print(f"{'null':<20}{base:9.3f}{1.0:9.1f}{0.0:9.3f}{0.0:12.1%}")
     costs: dict[tuple[str, str], float] = {}
     for which in ("rerun", "mcap", "both"):
-        for version, makers in sets.items():
-            wall = best_of(makers[which], stream, args.repeats)
+        for version in sorted(sets, key=lambda v: v != "baseline"):
+            wall = best_of(sets[version][which], stream, args.repeats)
             cost = costs[version, which] = wall - base
             gain = ""
             if version == "current" and ("baseline", which) in costs:
