@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from sbamp_twin.errors import UserInputError
@@ -82,6 +83,39 @@ def arc_poses(pose: Pose2D, steer: float, distance: float, step: float, car: Car
     return np.column_stack((x, y, th))
 
 
+@nb.njit(cache=True)
+def _footprint_along_arc(x0: float, y0: float, th0: float, k: float, distance: float, n: int,
+                         cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+    """(n * m, 2) footprint points (base_link offsets cx, cy) at the n poses of
+    ``arc_poses``; pose-major. The arithmetic of ``arc_poses`` (``np.linspace`` included)
+    and of the rigid transform, in one compiled call: bit-identical to the numpy version."""
+    m = cx.shape[0]
+    out = np.empty((n * m, 2))
+    step = distance / (n - 1)
+    sin0 = math.sin(th0)
+    cos0 = math.cos(th0)
+    for i in range(n):
+        if i == n - 1:
+            s = distance
+        elif step == 0.0:
+            s = i / (n - 1) * distance + 0.0
+        else:
+            s = i * step + 0.0
+        th = th0 + k * s
+        if abs(k) < 1e-9:
+            x = x0 + s * cos0
+            y = y0 + s * sin0
+        else:
+            x = x0 + (math.sin(th) - sin0) / k
+            y = y0 - (math.cos(th) - cos0) / k
+        c = math.cos(th)
+        sn = math.sin(th)
+        for j in range(m):
+            out[i * m + j, 0] = x + c * cx[j] - sn * cy[j]
+            out[i * m + j, 1] = y + sn * cx[j] + c * cy[j]
+    return out
+
+
 class CommandLimiter:
     """Clamps and rate-limits commands: steering, steering rate, speed, acceleration."""
 
@@ -121,6 +155,8 @@ class AckermannMapper:
         else:
             self._circles, self._radius = footprint_circles(car, config.footprint_circles)
         self._reach = float(np.linalg.norm(self._circles, axis=1).max()) + self._radius
+        self._cx = np.ascontiguousarray(self._circles[:, 0], dtype=np.float64)
+        self._cy = np.ascontiguousarray(self._circles[:, 1], dtype=np.float64)
         self.reset()
 
     def reset(self) -> None:
@@ -135,12 +171,11 @@ class AckermannMapper:
     def _arc_clearances(self, pose: Pose2D, steer: float, distance: float,
                         free: FreeSpace) -> FloatArray:
         """Footprint clearance (m) at each pose along an arc, the start pose first."""
-        P = arc_poses(pose, steer, distance, self.config.check_step_m, self.car)
-        c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
-        cx, cy = self._circles[:, 0], self._circles[:, 1]
-        px = P[:, :1] + c[:, None] * cx - s[:, None] * cy
-        py = P[:, 1:2] + s[:, None] * cx + c[:, None] * cy
-        d = free.clearance(np.stack((px, py), axis=-1).reshape(-1, 2)).reshape(len(P), -1)
+        n = max(2, math.ceil(abs(distance) / self.config.check_step_m) + 1)
+        k = math.tan(steer) / self.car.wheelbase
+        pts = _footprint_along_arc(pose.x, pose.y, pose.theta, k, float(distance), n,
+                                   self._cx, self._cy)
+        d = free.clearance(pts).reshape(n, -1)
         return d.min(axis=1) - self._radius
 
     def _arc_clearance(self, pose: Pose2D, steer: float, distance: float,

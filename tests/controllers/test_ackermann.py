@@ -77,3 +77,24 @@ def test_arc_poses_follow_the_bicycle_model():
     R = F1TENTH.wheelbase / math.tan(F1TENTH.max_steer)
     np.testing.assert_allclose(np.hypot(P[:, 0], P[:, 1] - R), R, atol=1e-9)
     np.testing.assert_allclose(P[-1, 2], math.pi * 0.7 / R)
+
+
+def test_compiled_footprint_arc_equals_arc_poses_and_the_numpy_transform_exactly():
+    from sbamp_twin.controllers.ackermann import _footprint_along_arc
+
+    m = AckermannMapper(AckermannConfig(), F1TENTH)
+    cx, cy = m._circles[:, 0], m._circles[:, 1]
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        pose = Pose2D(*(rng.normal(size=2) * 10.0), float(rng.uniform(-7.0, 7.0)))
+        steer = float(rng.choice([0.0, 1e-12, rng.uniform(-0.42, 0.42), F1TENTH.max_steer]))
+        dist = float(rng.choice([0.12, -0.12, 0.8, -0.8, rng.uniform(-1.0, 1.0)]))
+        P = arc_poses(pose, steer, dist, 0.06, F1TENTH)
+        c, s = np.cos(P[:, 2]), np.sin(P[:, 2])
+        px = P[:, :1] + c[:, None] * cx - s[:, None] * cy
+        py = P[:, 1:2] + s[:, None] * cx + c[:, None] * cy
+        ref = np.stack((px, py), axis=-1).reshape(-1, 2)
+        n = max(2, math.ceil(abs(dist) / 0.06) + 1)
+        got = _footprint_along_arc(pose.x, pose.y, pose.theta,
+                                   math.tan(steer) / F1TENTH.wheelbase, dist, n, m._cx, m._cy)
+        assert np.array_equal(got, ref)
