@@ -185,6 +185,19 @@ class FixedLayoutCdr:
         """One CDR payload per row of ``rows`` (see ``encode_rows``)."""
         return [r.tobytes() for r in self.encode_rows(rows)]
 
+    def encode_with_tail(self, values: Any, tail: np.ndarray) -> bytes:
+        """One message whose only array is its last field (e.g. OccupancyGrid.data):
+        the scalar part from the template, then the array's bytes (one copy fewer)."""
+        ((at, dtype, n),) = self._arrays
+        a = np.ascontiguousarray(tail, dtype=dtype).reshape(-1)
+        if a.size != n or at + n * _SIZES[dtype] != self.size:
+            raise ValueError(f"array of {a.size} values for a template of {n} at its end")
+        head = self.template[:at].copy()
+        vals = np.asarray(values, dtype=np.float64)
+        for dtype_, cols, idx in self._groups:
+            head[idx] = vals[cols].astype(dtype_).view(np.uint8)
+        return head.tobytes() + a.tobytes()
+
     def encode_one(self, values: Any, arrays: list[np.ndarray] = ()) -> bytes:  # type: ignore[assignment]
         """One message: scalar field values in ``fields`` order, arrays in ``arrays`` order."""
         out = self.template.copy()

@@ -336,7 +336,7 @@ class McapRecorder:
         _, _, qz, qw = cv.yaw_to_quaternion(grid.origin.theta)
         o = grid.origin
         values = (sec, nanosec, sec, nanosec, grid.resolution, o.x, o.y, qz, qw)
-        self._put_bytes("/occupancy_grid", enc.encode_one(values, [grid.data]))
+        self._put_bytes("/occupancy_grid", enc.encode_with_tail(values, grid.data))
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
         row = (self._t, waypoint.stamp, waypoint.x, waypoint.y)

@@ -180,19 +180,27 @@ class McapBatchWriter:
     def _finish_chunk(self) -> None:
         if not self._chunk_parts:
             return
-        records = b"".join(self._chunk_parts)
+        # batch by batch into one LZ4 frame: no copy of the whole chunk
+        compressor = lz4.frame.LZ4FrameCompressor()
+        pieces = [compressor.begin()]
+        crc = 0
+        for part in self._chunk_parts:
+            crc = zlib.crc32(part, crc)
+            pieces.append(compressor.compress(part))
+        pieces.append(compressor.flush())
+        compressed = b"".join(pieces)
+        size = self._chunk_len
         channels = np.concatenate([c for c, _, _ in self._chunk_index])
         times = np.concatenate([t for _, t, _ in self._chunk_index])
         offsets = np.concatenate([o for _, _, o in self._chunk_index])
         self._chunk_parts, self._chunk_len, self._chunk_index = [], 0, []
-        compressed = lz4.frame.compress(records)
         chunk = Chunk(
             compression="lz4",
             data=compressed,
             message_start_time=int(times.min()),
             message_end_time=int(times.max()),
-            uncompressed_crc=zlib.crc32(records),
-            uncompressed_size=len(records),
+            uncompressed_crc=crc,
+            uncompressed_size=size,
         )
         chunk_start = self._pos
         chunk_length = self._write_record(chunk)
