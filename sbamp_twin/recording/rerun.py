@@ -137,8 +137,11 @@ def default_blueprint(scene: StaticScene | None = None) -> rrb.Blueprint:
 class RerunRecorder:
     """Writes ``recording.rrd`` headless (``path`` may be the file or its directory)."""
 
-    FLUSH_ROWS = 4096  # buffered rows (all entities) per batch
-    FLUSH_GRID_BYTES = 32 << 20  # bounds the memory held by buffered grids
+    # Buffered rows (all entities) per batch: a 20 s run is one batch, so each entity costs
+    # one send_columns call (~0.4 ms each, ~25 entities); the bytes of buffered grids,
+    # scans and trees bound the memory held meanwhile.
+    FLUSH_ROWS = 16384
+    FLUSH_BYTES = 32 << 20
     TRAIL_EVERY = 10  # truth samples per trail point (10 Hz at 100 Hz truth)
 
     def __init__(
@@ -182,7 +185,7 @@ class RerunRecorder:
         # The true path driven so far, 1 in TRAIL_EVERY truth samples; redrawn with each plan.
         self._trail: list[tuple[float, float, float]] = []
         self._n_truth = 0
-        self._grid_bytes = 0
+        self._bytes = 0
         self._rows = 0
         self._car_xy = np.zeros(2)
         self._n_scans = self._n_grids = self._n_fields = 0
@@ -196,7 +199,7 @@ class RerunRecorder:
 
     def _count(self) -> None:
         self._rows += 1
-        if self._rows >= self.FLUSH_ROWS or self._grid_bytes >= self.FLUSH_GRID_BYTES:
+        if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
 
     def _log(self, entity: str, *archetypes: object, static: bool = False) -> None:
@@ -219,7 +222,7 @@ class RerunRecorder:
             self._truth, self._odom, self._cmd, self._fields = [], [], [], []
             self._scan_rows, self._scan_ranges = [], []
             self._grids, self._waypoints, self._plans = [], [], []
-            self._scalars, self._rows, self._grid_bytes = defaultdict(list), 0, 0
+            self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
             if grids:
                 self._send_grids(grids)
             if waypoints:
@@ -462,7 +465,9 @@ class RerunRecorder:
                 scan.range_max,
             )
         )
-        self._scan_ranges.append(np.array(scan.ranges, dtype=np.float32))  # a copy
+        ranges = np.array(scan.ranges, dtype=np.float32)  # a copy
+        self._scan_ranges.append(ranges)
+        self._bytes += 3 * ranges.nbytes  # ~ the hits it becomes
         self._count()
 
     def log_grid(self, grid: OccupancyGrid) -> None:
@@ -486,7 +491,7 @@ class RerunRecorder:
     def _add_grid(self, t: float, step: int, grid: OccupancyGrid) -> None:
         self._last_grid, self._last_grid_t, self._held_grid = grid, t, None
         self._grids.append((t, step, grid))
-        self._grid_bytes += grid.data.nbytes
+        self._bytes += grid.data.nbytes
         self._count()
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
@@ -503,6 +508,7 @@ class RerunRecorder:
             path = _xyz(result.path.points, 2 * _Z_LINES)
         goal = _xyz(result.goal, _Z_TOP).reshape(-1, 3)[:1]
         self._plans.append((self._t, self._step, strips, path, goal, len(self._trail)))
+        self._bytes += strips.nbytes
         self._count()
         for key, value in (
             ("latency_s", result.compute_time_s),

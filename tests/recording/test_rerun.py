@@ -175,3 +175,15 @@ def test_scan_hits_are_the_valid_beams_in_the_map_frame(tmp_path: Path, scene) -
     assert len(got) == len(want)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g[:, :2], w, atol=1e-4)
+
+
+def test_small_batches_record_the_same_rows_as_one_batch(tmp_path: Path, frames, scene) -> None:
+    (tmp_path / "one").mkdir()
+    (tmp_path / "many").mkdir()
+    one, _ = _record(tmp_path / "one", frames, scene)
+    rec = RerunRecorder(tmp_path / "many")
+    rec.FLUSH_ROWS = 40  # many flushes in the middle of the run
+    rec.begin(scene)
+    frames(rec, 100, np.random.default_rng(3))
+    rec.close()
+    assert _rows(tmp_path / "many" / "recording.rrd") == _rows(one)
