@@ -54,6 +54,30 @@ class BorderIndex:
 
 
 @nb.njit(cache=True)
+def border_cells(occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) in row-major order of the occupied cells with at least one 4-neighbour
+    that is not occupied or off the grid: ``np.nonzero`` of ``collision_map._border``."""
+    h, w = occupied.shape
+    flat = np.empty(h * w, dtype=np.int64)
+    m = 0
+    for r in range(h):
+        for c in range(w):
+            if not occupied[r, c]:
+                continue
+            if (r == 0 or c == 0 or r == h - 1 or c == w - 1 or not occupied[r - 1, c]
+                    or not occupied[r + 1, c] or not occupied[r, c - 1]
+                    or not occupied[r, c + 1]):
+                flat[m] = r * w + c
+                m += 1
+    rows = np.empty(m, dtype=np.int64)
+    cols = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        rows[k] = flat[k] // w
+        cols[k] = flat[k] % w
+    return rows, cols
+
+
+@nb.njit(cache=True)
 def _scan_tile(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
                t: int, best: float) -> float:
     for p in range(start[t], start[t + 1]):

@@ -16,7 +16,7 @@ from scipy.ndimage import convolve
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
-from sbamp_twin.planning.border_index import BorderIndex
+from sbamp_twin.planning.border_index import BorderIndex, border_cells
 from sbamp_twin.planning.raycast import disk_offsets, segment_clear, segments_clear
 
 if TYPE_CHECKING:
@@ -146,7 +146,7 @@ class CollisionMap:
         """
         p = np.ascontiguousarray(np.atleast_2d(xy), dtype=np.float64)
         if self._index is None:
-            rows, cols = np.nonzero(_border(self._occupied))
+            rows, cols = border_cells(self._occupied)  # np.nonzero(_border(occupied))
             if rows.size == 0:
                 return np.full(p.shape[0], np.inf)
             centres = np.column_stack((self.origin.x + (cols + 0.5) * self.resolution,

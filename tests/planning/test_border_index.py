@@ -60,3 +60,15 @@ def test_points_inside_a_wall_measure_to_their_own_cell_centre():
     d = cm.clearance(np.array([[1.01, 1.02], [0.2, 0.2]]))
     assert abs(d[0] - np.hypot(0.04, 0.03)) < 1e-12
     assert abs(d[1] - np.hypot(0.35, 0.35)) < 1e-12  # outside: to the corner cell's centre
+
+
+def test_border_cells_equal_nonzero_of_the_border_mask():
+    from sbamp_twin.planning.border_index import border_cells
+
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        h, w = (int(v) for v in rng.integers(1, 50, 2))
+        occ = rng.random((h, w)) < rng.random()
+        rows, cols = border_cells(occ)
+        ref_rows, ref_cols = np.nonzero(_border(occ))
+        assert np.array_equal(rows, ref_rows) and np.array_equal(cols, ref_cols)
