@@ -164,7 +164,7 @@ class RerunRecorder:
         self.path = path
         self.every_n = max(1, int(every_n))
         self.rec = rr.RecordingStream(application_id)
-        self.rec.save(path, default_blueprint=default_blueprint())
+        self.rec.save(path)  # the blueprint (with the scene's camera) is sent by begin()
         if recording_name:
             self.rec.send_recording_name(recording_name)
         self._t = 0.0
