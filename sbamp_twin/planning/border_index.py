@@ -89,14 +89,39 @@ def _scan_tile(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.n
     return best
 
 
+@nb.njit(cache=True, inline="always")
+def _visit(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray, i: int,
+           j: int, tiles_c: int, ox: float, oy: float, span: float, best: float) -> float:
+    """Scan tile (i, j) unless its whole extent is farther than the best so far.
+
+    The skip test has a 1e-9 m^2 slack, far above the rounding of the box corners, so a
+    tile is only skipped when none of its centres could be as near as ``best``: the
+    minimum, and so the result, is the same as scanning every tile.
+    """
+    t = i * tiles_c + j
+    if start[t] == start[t + 1]:
+        return best
+    x0 = ox + j * span
+    y0 = oy + i * span
+    dx = max(x0 - qx, qx - (x0 + span), 0.0)
+    dy = max(y0 - qy, qy - (y0 + span), 0.0)
+    if dx * dx + dy * dy > best + 1e-9:
+        return best
+    return _scan_tile(qx, qy, xs, ys, start, t, best)
+
+
 @nb.njit(cache=True)
 def _nearest_sq(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
                 tiles_r: int, tiles_c: int, tile: int, ox: float, oy: float,
-                res: float) -> float:
-    """Smallest squared distance from (qx, qy) to any centre."""
+                res: float, bound: float) -> float:
+    """Smallest squared distance from (qx, qy) to any centre.
+
+    ``bound`` must exceed that distance (``inf`` if unknown): it only prunes the search.
+    If no centre comes below it, the result is ``bound`` itself and the caller retries.
+    """
     fc = (qx - ox) / res
     fr = (qy - oy) / res
-    best = math.inf
+    best = bound
     if abs(fc) > _FAR or abs(fr) > _FAR:
         for t in range(tiles_r * tiles_c):
             best = _scan_tile(qx, qy, xs, ys, start, t, best)
@@ -104,16 +129,17 @@ def _nearest_sq(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.
     i0 = math.floor(fr / tile)
     j0 = math.floor(fc / tile)
     kmax = max(abs(i0), abs(i0 - (tiles_r - 1)), abs(j0), abs(j0 - (tiles_c - 1)))
+    span = tile * res
     for k in range(kmax + 1):
         for i in range(max(i0 - k, 0), min(i0 + k, tiles_r - 1) + 1):
             if i == i0 - k or i == i0 + k:
                 for j in range(max(j0 - k, 0), min(j0 + k, tiles_c - 1) + 1):
-                    best = _scan_tile(qx, qy, xs, ys, start, i * tiles_c + j, best)
+                    best = _visit(qx, qy, xs, ys, start, i, j, tiles_c, ox, oy, span, best)
             else:
                 if j0 - k >= 0 and j0 - k < tiles_c:
-                    best = _scan_tile(qx, qy, xs, ys, start, i * tiles_c + j0 - k, best)
+                    best = _visit(qx, qy, xs, ys, start, i, j0 - k, tiles_c, ox, oy, span, best)
                 if k > 0 and j0 + k >= 0 and j0 + k < tiles_c:
-                    best = _scan_tile(qx, qy, xs, ys, start, i * tiles_c + j0 + k, best)
+                    best = _visit(qx, qy, xs, ys, start, i, j0 + k, tiles_c, ox, oy, span, best)
         # Every centre in ring k + 1 or beyond is more than (k * tile + 0.5) cells away.
         lb = k * tile * res
         if best <= lb * lb:
@@ -126,13 +152,31 @@ def _clearance(q: np.ndarray, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
                tiles_r: int, tiles_c: int, tile: int, occupied: np.ndarray, ox: float,
                oy: float, res: float, out: np.ndarray) -> None:
     h, w = occupied.shape
+    px = math.nan
+    py = math.nan
+    pd = math.inf  # the previous point's distance to the border
     for n in range(q.shape[0]):
         qx = q[n, 0]
         qy = q[n, 1]
         if not (math.isfinite(qx) and math.isfinite(qy)):
             out[n] = math.nan
             continue
-        d = math.sqrt(_nearest_sq(qx, qy, xs, ys, start, tiles_r, tiles_c, tile, ox, oy, res))
+        # Consecutive points lie close together (outline points along an arc): the previous
+        # distance plus the step bounds this one (triangle inequality). Any bound gives the
+        # same minimum: if a centre comes below it, so does the nearest one, and tiles are
+        # only pruned against values above the minimum; if none does, search again.
+        bound = math.inf
+        if math.isfinite(pd):
+            ub = pd + math.hypot(qx - px, qy - py)
+            bound = ub * ub * (1.0 + 1e-9) + 1e-9
+        sq = _nearest_sq(qx, qy, xs, ys, start, tiles_r, tiles_c, tile, ox, oy, res, bound)
+        if sq >= bound:  # nothing below the bound (cannot happen): search without it
+            sq = _nearest_sq(qx, qy, xs, ys, start, tiles_r, tiles_c, tile, ox, oy, res,
+                             math.inf)
+        d = math.sqrt(sq)
+        px = qx
+        py = qy
+        pd = d
         # Points inside a wall: their own cell is occupied and may be nearer than the border.
         r = math.floor((qy - oy) / res)
         c = math.floor((qx - ox) / res)

@@ -48,6 +48,9 @@ def test_clearance_equals_the_kd_tree_distances_exactly():
         # On, around and far off the grid (the ring walk must reach walls from outside).
         q = np.array([o.x, o.y]) + rng.uniform(-1.0, 2.0, (2000, 2)) * extent
         q[:4] = [[o.x + 300.0, o.y - 500.0], [1e13, 2.0], [np.nan, 0.0], [0.0, np.inf]]
+        # Runs of nearby points, like outline points along an arc (the bound from the
+        # previous point is in play there).
+        q[1000:] = q[1000] + np.cumsum(rng.normal(0.0, 0.03, (1000, 2)), axis=0)
         got, ref = cm.clearance(q), _reference(occ, res, o, q)
         same = (got == ref) | (np.isnan(got) & np.isnan(ref))
         assert same.all(), (got[~same], ref[~same])
