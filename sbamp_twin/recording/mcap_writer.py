@@ -9,11 +9,13 @@ The few other records (header, schemas, channels, metadata, chunk, chunk index,
 statistics, summary offsets, footer) are serialized by the ``mcap`` library's own record
 classes, so their layout is the library's, not a copy of the spec.
 
-File layout (as the ``mcap`` writer lays it out, so seeking readers find everything):
-magic, Header, Schemas, Channels, Metadata, then per chunk a Chunk (LZ4) followed by its
-Message Index records; Data End (with the data-section CRC); a summary of repeated
-Schemas and Channels, Statistics, Chunk Indexes and Metadata Indexes with one Summary
-Offset per group; Footer (with the summary CRC); magic.
+File layout (the spec's indexed layout, so seeking and streaming readers both work):
+magic, Header, Schemas and Channels (in the data section, before any chunk), Metadata,
+then per chunk a Chunk (LZ4 frame, CRC of its records) followed by its Message Index
+records; Data End (with the data-section CRC); a summary of repeated Schemas and
+Channels, Statistics, Chunk Indexes and Metadata Indexes with one Summary Offset per
+group; Footer (with the summary CRC); magic. Tests read the files with rosbags, with
+mcap_ros2 and with the ``mcap`` library's seeking and streaming readers, CRCs checked.
 """
 
 from __future__ import annotations
