@@ -103,4 +103,3 @@ class MultiRecorder:
                 errors.append(exc)
         if errors:
             raise errors[0]
-
