@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 RCLPY_MISSING = (
     "ROS 2 (rclpy) not found: source your ROS 2 installation first, "
-    "e.g. `source /opt/ros/humble/setup.bash`"
+    "e.g. `source /opt/ros/jazzy/setup.bash`"
 )
 
 # While RRT* runs in Python it holds the GIL; a 1 ms switch interval (default 5 ms) lets

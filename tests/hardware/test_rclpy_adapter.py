@@ -47,7 +47,7 @@ def test_missing_rclpy_gives_one_line_and_exit_code_2(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert lines == [f"error: {RCLPY_MISSING}"]
-    assert "source /opt/ros/humble/setup.bash" in lines[0]
+    assert "source /opt/ros/jazzy/setup.bash" in lines[0]
 
 
 def test_missing_scenario_file_is_reported_before_ros(tmp_path: Path) -> None:

@@ -122,7 +122,7 @@ class RclpyTypes:
             except ImportError:
                 raise UserInputError(
                     f"ROS 2 package {package!r} is not importable: source your ROS 2 "
-                    f"workspace (e.g. `source /opt/ros/humble/setup.bash`) and install "
+                    f"workspace (e.g. `source /opt/ros/jazzy/setup.bash`) and install "
                     f"ros-<distro>-{package.replace('_', '-')}"
                 ) from None
             cls = getattr(module, name)
