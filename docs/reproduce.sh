@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 workers=${1:-2}
-for name in exp1_lateral_teleport exp2_large_translation exp2_large_rotation exp2_tight_corner \
+for name in exp1_lateral_teleport exp1_authors_budget exp2_large_translation exp2_large_rotation exp2_tight_corner \
             exp2_combined obstacle_avoidance_a obstacle_avoidance_b exp3_loop_disturbances; do
   rm -rf "runs/sweeps/$name"
   sbamp-twin sweep "scenarios/$name.yaml" --out "runs/sweeps/$name" --workers "$workers"

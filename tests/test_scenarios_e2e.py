@@ -24,6 +24,7 @@ REDUCED = {
     # scenario: duration for the CI run
     "straightaway": 16.0,
     "exp1_lateral_teleport": 12.0,
+    "exp1_authors_budget": 12.0,
     "exp2_large_translation": 10.0,
     "exp2_large_rotation": 14.0,
     "exp2_tight_corner": 12.0,
@@ -49,7 +50,7 @@ def test_scenario_runs_and_writes_metrics(tmp_path: Path, name: str, arm: str) -
         assert key in m, key
     assert m["planner_cycles"] > 0
     assert len(m["disturbances"]) == len(sc.disturbances)
-    if arm == "sbamp" and name != "exp1_lateral_teleport":
+    if arm == "sbamp" and not name.startswith("exp1"):
         assert m["collisions"] == 0, m
         assert m["progress_m"] > 1.0
 
