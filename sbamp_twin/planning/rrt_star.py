@@ -27,6 +27,7 @@ import numpy as np
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, Path, PlanResult, Pose2D
 from sbamp_twin.planning.collision_map import CollisionMap
+from sbamp_twin.planning.neighbor_grid import grid_build, grid_insert, grid_nearest, grid_within
 from sbamp_twin.planning.raycast import segment_clear
 
 
@@ -125,21 +126,44 @@ def _rebuild(parent, n, root, child, sib, cost, xy, stack):
 
 
 @nb.njit(cache=True)
+def _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cost, goal_tol):
+    """The rewiring radius for a tree of n nodes (see ``_grow`` for the constant)."""
+    g = gamma
+    if g <= 0.0:
+        area = free_area
+        if informed and best >= 0:
+            rx, ry = xy[root, 0], xy[root, 1]
+            c_min = math.hypot(gx - rx, gy - ry)
+            a = 0.5 * (best_cost + goal_tol)
+            area = min(area, math.pi * a * math.sqrt(max(a * a - 0.25 * c_min * c_min, 0.0)))
+        g = 1.1 * 2.0 * math.sqrt(1.5 * area / math.pi)
+    return min(g * math.sqrt(math.log(n + 1.0) / (n + 1.0)), eta)
+
+
+@nb.njit(cache=True)
 def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, res, free_cells,
           goal, goal_tol, step, gamma, free_area, eta, goal_bias, informed, best, best_cost, stack,
-          near, near_d):
+          near, near_d, grid_next):
     """Run RRT* iterations on the uniforms ``U`` (K, 4). Returns (n, iterations, best, cost).
 
     ``gamma > 0`` fixes the rewiring constant; otherwise it is 1.1 x the RRT* bound for the
     measure of the region being sampled: the free area, or the informed ellipse once it is
     smaller. With a short goal the ellipse is a few square metres and the tree dense in it, so
     the free-area constant would put most of the tree in every neighbourhood.
+
+    Neighbour queries go through a bucket index (``neighbor_grid``) with cells of this call's
+    first rewiring radius, the largest of the call (n only grows and the best cost only
+    falls); it returns exactly what a linear scan of the tree would.
     """
     cap = xy.shape[0]
     h, w = blocked.shape
     nf = free_cells.shape[0]
     gx, gy = goal[0], goal[1]
     it = 0
+    cell = _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cost,
+                   goal_tol)
+    head, meta = grid_build(xy, n, ox, oy, ox + w * res, oy + h * res, cell,
+                            np.empty(0, dtype=np.int64), grid_next)
     for it in range(U.shape[0]):
         if n >= cap:
             return n, it, best, best_cost
@@ -164,14 +188,7 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
             idx = free_cells[min(int(u1 * nf), nf - 1)]
             sx = ox + (idx % w + u2) * res
             sy = oy + (idx // w + u3) * res
-        # Nearest node (brute force: a few thousand nodes cost microseconds compiled).
-        i_near = 0
-        d_best = math.inf
-        for i in range(n):
-            d = (xy[i, 0] - sx) ** 2 + (xy[i, 1] - sy) ** 2
-            if d < d_best:
-                d_best = d
-                i_near = i
+        i_near, d_best = grid_nearest(meta, head, grid_next, xy, n, sx, sy)
         d_best = math.sqrt(d_best)
         if d_best < 1e-9:
             continue
@@ -181,24 +198,12 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
         c, r = math.floor((px - ox) / res), math.floor((py - oy) / res)
         if c < 0 or r < 0 or c >= w or r >= h or blocked[r, c] != 0:
             continue
-        g = gamma
-        if g <= 0.0:
-            area = free_area
-            if informed and best >= 0:
-                rx, ry = xy[root, 0], xy[root, 1]
-                c_min = math.hypot(gx - rx, gy - ry)
-                a = 0.5 * (best_cost + goal_tol)
-                area = min(area, math.pi * a * math.sqrt(max(a * a - 0.25 * c_min * c_min, 0.0)))
-            g = 1.1 * 2.0 * math.sqrt(1.5 * area / math.pi)
-        radius = min(g * math.sqrt(math.log(n + 1.0) / (n + 1.0)), eta)
-        m = 0
-        r2 = radius * radius
-        for i in range(n):
-            d2 = (xy[i, 0] - px) ** 2 + (xy[i, 1] - py) ** 2  # sqrt only for the members
-            if d2 <= r2 or i == i_near:
-                near[m] = i
-                near_d[m] = math.sqrt(d2)
-                m += 1
+        radius = _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cost,
+                         goal_tol)
+        m = grid_within(meta, head, grid_next, xy, n, px, py, radius, i_near, near)
+        for k in range(m):
+            i = near[k]
+            near_d[k] = math.sqrt((xy[i, 0] - px) ** 2 + (xy[i, 1] - py) ** 2)
         # Choose the best parent: try candidates in order of cost through them.
         through = np.empty(m)
         for k in range(m):
@@ -221,6 +226,7 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
         _link(child, sib, parent, new, near[p_best])
         cost[new] = through[p_best]
         is_goal[new] = False
+        grid_insert(meta, head, grid_next, xy, new)
         # Rewire: route neighbours through the new node where that is shorter.
         rewired = False
         for k in range(m):
@@ -344,6 +350,7 @@ class RRTStar:
         self._stack = np.empty(cap + 1, dtype=np.int64)
         self._near = np.empty(cap, dtype=np.int64)
         self._near_d = np.empty(cap)
+        self._grid_next = np.empty(cap, dtype=np.int64)
         self._n = 0
         self._root = -1
         self._map: CollisionMap | None = None
@@ -512,7 +519,8 @@ class RRTStar:
                 self._n, self._root, u, free.blocked, free.origin.x, free.origin.y,
                 free.resolution, free.free_cells(), self._goal, cfg.goal_tolerance,
                 cfg.step_size, gamma, area, cfg.eta, cfg.goal_bias, cfg.informed, self._best,
-                self._best_cost, self._stack, self._near, self._near_d)
+                self._best_cost, self._stack, self._near, self._near_d,
+                self._grid_next)
             done += it
             if it < k and not self._bound_tree():
                 break  # the tree is full and nothing can be pruned

@@ -182,3 +182,43 @@ def test_random_worlds_give_valid_paths_or_defined_statuses(boxes, start, goal, 
         assert np.linalg.norm(pts[-1] - np.array(goal)) <= p.config.goal_tolerance + 1e-9
     else:
         assert math.isinf(res.cost)
+
+
+def _scan_nearest(xy, sx, sy):
+    """The linear scan the bucket index replaces: strict <, so the lowest index on ties."""
+    best, d_best = 0, math.inf
+    for i in range(xy.shape[0]):
+        d = (xy[i, 0] - sx) ** 2 + (xy[i, 1] - sy) ** 2
+        if d < d_best:
+            best, d_best = i, d
+    return best, d_best
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_neighbor_grid_answers_exactly_what_a_linear_scan_does(seed):
+    from sbamp_twin.planning.neighbor_grid import (
+        grid_build,
+        grid_insert,
+        grid_nearest,
+        grid_within,
+    )
+
+    rng = np.random.default_rng(seed)
+    n0, n = 40, 400
+    # Points snapped to a 0.25 m lattice: many exact ties and points on cell borders.
+    xy = np.round(rng.uniform(-1.0, 6.0, (n, 2)) * 4.0) / 4.0
+    cell = [0.5, 0.25, 0.3, 2.0][seed]
+    nxt = np.empty(n, dtype=np.int64)
+    head, meta = grid_build(xy, n0, 0.0, 0.0, 5.0, 5.0, cell, np.empty(0, dtype=np.int64), nxt)
+    near = np.empty(n, dtype=np.int64)
+    for k in range(n0, n):
+        q = np.round(rng.uniform(-3.0, 8.0, 2) * 4.0) / 4.0 + rng.choice([0.0, 0.01])
+        i, d = grid_nearest(meta, head, nxt, xy, k, q[0], q[1])
+        assert (i, d) == _scan_nearest(xy[:k], q[0], q[1])
+        radius = float(rng.choice([0.25, 0.5, 0.37, 1.5]))
+        m = grid_within(meta, head, nxt, xy, k, q[0], q[1], radius, i, near)
+        d2 = ((xy[:k] - q) ** 2).sum(axis=1)
+        want = [j for j in range(k)
+                if (xy[j, 0] - q[0]) ** 2 + (xy[j, 1] - q[1]) ** 2 <= radius * radius or j == i]
+        assert near[:m].tolist() == want, (d2[want], radius)
+        grid_insert(meta, head, nxt, xy, k)
