@@ -218,4 +218,7 @@ def _round(x: float) -> float | None:
 
 
 def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
-    path.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    """Write atomically: a sweep stopped mid-write never leaves a torn metrics.json."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    tmp.replace(path)

@@ -117,6 +117,11 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
                            lambda: progress.advance(task))
     except KeyboardInterrupt:
         interrupted = True
+        # A trial can finish (its metrics.json written) between the last result the
+        # parent collected and the interrupt: the files on disk are the record.
+        for i in todo:
+            if i not in results and (done := _load_done(planned[i])) is not None:
+                results[i] = done
     summary = {
         "scenario": scenario.name,
         "source": scenario.source,

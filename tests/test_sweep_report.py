@@ -99,7 +99,7 @@ def test_ctrl_c_stops_the_sweep_and_keeps_finished_trials(tmp_path: Path) -> Non
         [sys.executable, "-m", "sbamp_twin.cli", "sweep", str(path), "--out", str(out),
          "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "COLUMNS": "120"})
-    deadline = time.time() + 120
+    deadline = time.time() + 300  # a fresh clone compiles the numba kernels first
     while time.time() < deadline and len(list(out.glob("*/*/seed_*/metrics.json"))) < 2:
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
