@@ -22,18 +22,30 @@ from sbamp_twin.planning.rrt_star import RRTStarConfig
 
 @dataclass(frozen=True)
 class StackConfig:
+    """The stack's defaults, tuned for the car; scenarios override them section by section."""
+
     arm: str = "sbamp"
     nominal_speed: float = 1.0
     control_hz: float = 60.0
     planner_period_s: float = 0.25
     car: CarParams = F1TENTH
+    # A 0.15 m margin keeps planned paths far enough from obstacles that the controller's
+    # clearance-based slow-down (ackermann) does not stall the car.
     grid: GridConfig = field(default_factory=lambda: GridConfig(inflation_margin=0.15))
     waypoint: WaypointConfig = field(default_factory=WaypointConfig)
     planner: RRTStarConfig = field(default_factory=RRTStarConfig)
     controller: SbampConfig = field(default_factory=SbampConfig)
     pure_pursuit: PurePursuitConfig = field(default_factory=PurePursuitConfig)
-    ackermann: AckermannConfig = field(default_factory=AckermannConfig)
+    # Slow down within 0.25 m of an obstacle, so passing an object on a planned path keeps
+    # its pace, and stop 0.08 m short: beyond the distance at which emergency braking
+    # (iTTC 0.4 s) fires at creeping speed, so a multi-point turn in a 2 m corridor is the
+    # controller's own work, not a series of AEB stops.
+    ackermann: AckermannConfig = field(
+        default_factory=lambda: AckermannConfig(slow_clearance_m=0.25, stop_clearance_m=0.08))
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+
+SECTIONS = ("grid", "waypoint", "planner", "controller", "pure_pursuit", "ackermann", "safety")
 
 
 def _with_speed(cfg: object, speed: float) -> object:
@@ -49,22 +61,8 @@ def stack_config_from_scenario(scenario: object) -> StackConfig:
     assert isinstance(scenario, Scenario)
     src = scenario.source or "<scenario>"
     speed = scenario.nominal_speed
-    sections = {
-        # A 0.15 m margin keeps planned paths far enough from obstacles that the
-        # controller's clearance-based slow-down (ackermann) does not stall the car.
-        "grid": GridConfig(inflation_margin=0.15),
-        "waypoint": WaypointConfig(),
-        "planner": RRTStarConfig(),
-        "controller": _with_speed(SbampConfig(), speed),
-        "pure_pursuit": _with_speed(PurePursuitConfig(), speed),
-        # Slow down within 0.25 m of an obstacle, so passing an object on a planned path
-        # keeps its pace, and stop 0.08 m short: beyond the distance at which emergency
-        # braking (iTTC 0.4 s) fires at creeping speed, so a multi-point turn in a 2 m
-        # corridor is the controller's own work, not a series of AEB stops.
-        "ackermann": _with_speed(AckermannConfig(slow_clearance_m=0.25, stop_clearance_m=0.08),
-                                 speed),
-        "safety": SafetyConfig(),
-    }
+    defaults = StackConfig()
+    sections = {name: _with_speed(getattr(defaults, name), speed) for name in SECTIONS}
     built = {
         name: apply_overrides(default, getattr(scenario, name), name, src)
         for name, default in sections.items()

@@ -80,8 +80,6 @@ class Stack:
         self._lock = threading.Lock()
         self._odom: Odometry | None = None
         self._free: CollisionMap | None = None
-        self.last_waypoint: Waypoint | None = None
-        self.last_plan: PlanResult | None = None
 
     # -- inputs ---------------------------------------------------------------------------
     def on_odometry(self, odom: Odometry) -> None:
@@ -98,10 +96,6 @@ class Stack:
                 return
             self.mapper.update(scan, odom.pose.compose(self._lidar_mount))
 
-    @property
-    def odometry(self) -> Odometry | None:
-        return self._odom
-
     # -- planning -------------------------------------------------------------------------
     def plan_request(self, t: float) -> PlanRequest | None:
         with self._lock:
@@ -111,7 +105,6 @@ class Stack:
             free = self.mapper.collision_map()
             self._free = free
             waypoint = self.selector.select(odom, free)
-            self.last_waypoint = waypoint
         return PlanRequest(stamp=t, start=odom.pose, waypoint=waypoint, free=free)
 
     def run_planner(self, request: PlanRequest) -> PlanResult:
@@ -119,16 +112,11 @@ class Stack:
 
     def on_plan(self, result: PlanResult) -> None:
         with self._lock:
-            self.last_plan = result
             self.controller.on_plan(result, self._free)
 
     def grid_message(self, stamp: float) -> OccupancyGrid:
         with self._lock:
             return self.mapper.message(stamp)
-
-    @property
-    def free(self) -> CollisionMap | None:
-        return self._free
 
     # -- control --------------------------------------------------------------------------
     def control(self, t: float) -> tuple[DriveCommand, ControllerState]:
