@@ -7,11 +7,20 @@ Every command passes ``SafetyLayer.filter`` once per control step, in this order
 2. **clamp** speed to [min_speed, max_speed] and steering to +-max_steer (``clamp``);
 3. **rate limit** speed by max_accel and steering by max_steer_rate over the time since
    the previous filtered command (``rate_limit``);
-4. **watchdog**: zero speed when no scan or odometry arrived yet, when the latest one is
-   older than ``stale_timeout_s`` at the control time, or when the pose or twist is not
-   finite (``watchdog``);
+4. **watchdog**: zero speed when the control clock is not finite or did not advance,
+   when no usable scan or odometry arrived yet, or when the latest usable one is older
+   than ``stale_timeout_s`` at the control time (``watchdog``);
 5. **AEB**: zero speed when the instantaneous time-to-collision on the latest scan is
    below ``aeb_ttc_s`` (``aeb``).
+
+Nothing is trusted that cannot be checked (``scan_check``): a scan with a broken or
+mismatching header, too few valid beams, or a stamp that is not newer than the last one
+is refused, and so is odometry with a non-finite stamp, pose or twist; a refused message
+counts as a missing one, so the watchdog stops the car once the last usable one is
+``stale_timeout_s`` old, and names the refusal as the reason. Inputs stamped more than
+``max_future_stamp_s`` ahead of the control clock are dropped (a future stamp must never
+keep the watchdog quiet). AEB also sees the obstacles of a refused scan with a sane
+header: -inf and readings below range_min are obstacles at range_min.
 
 The stops in 4 and 5 bypass the acceleration limit on purpose: stopping late is worse
 than stopping hard, and the motor controller's own current limit shapes the braking.
@@ -19,9 +28,12 @@ Steering is always clamped and rate limited, also while stopping.
 
 Counting: ``interventions[kind]`` counts control steps on which ``kind`` changed the
 command; ``episodes[kind]`` counts onsets (a step with ``kind`` after a step without
-it). ``report()`` returns both; it is what ``metrics.json`` carries as
-``safety_interventions``, and episodes are the number to read ("AEB fired twice"),
-steps tell how long the layer overrode the controller (steps / control rate = seconds).
+it); ``stops[reason]`` counts stop episodes by named reason (``scan_timeout``,
+``scan_too_few_valid_beams``, ``odometry_non_finite_pose``, ``clock_not_advancing``,
+``aeb``, ...) and ``rejected`` the refused messages. ``report()`` returns all four; it is
+what ``metrics.json`` carries as ``safety_interventions``. Episodes are the number to
+read ("AEB fired twice"), steps tell how long the layer overrode the controller
+(steps / control rate = seconds).
 """
 
 from __future__ import annotations
@@ -33,6 +45,13 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from sbamp_twin.controllers.scan_check import (
+    LidarSpec,
+    ScanVerdict,
+    aeb_beams,
+    check_odometry,
+    check_scan,
+)
 from sbamp_twin.messages import DriveCommand, Odometry, Scan
 from sbamp_twin.params import F1TENTH, CarParams
 
@@ -41,6 +60,9 @@ KINDS: tuple[str, ...] = ("clamp", "rate_limit", "watchdog", "aeb")
 
 _TOL = 1e-9  # changes smaller than this are float noise, not interventions
 _TINY_CLOSING = 1e-6  # m/s; below this a beam is not approaching
+# Odometry refusals that stop the car at once (not after stale_timeout_s): a pose or twist
+# that is not a number says localisation has lost the car.
+_LOST = ("non_finite_pose", "non_finite_twist")
 
 
 @dataclass(frozen=True)
@@ -81,7 +103,26 @@ class SafetyConfig:
     lidar; AEB subtracts the part of each beam inside the car's footprint (the bumper is
     ~0.19 m ahead of the lidar) so the TTC is to contact, not to the sensor."""
 
+    min_valid_beam_fraction: float = 0.75
+    """A scan is usable only if at least this share of its beams, and of the beams within
+    ``front_sector_rad`` of straight ahead, hold a reading (not NaN, not a finite value
+    outside the range limits). 0.75 refuses a half-blind scan and a blind spot ahead
+    (e.g. a 0.3 m obstacle 1 m ahead read as NaN) but keeps a scan with a few dropouts."""
+    front_sector_rad: float = 0.5
+    """rad, half-angle of the sector ahead whose beams must be valid, too."""
+    max_future_stamp_s: float = 0.05
+    """s. Scans and odometry stamped further ahead of the control clock are dropped."""
+    lidar: LidarSpec | None = None
+    """The configured lidar: scans whose header (beam count, angles, range limits) differs
+    are refused. None checks only that the header is sane. The simulator sets it from the
+    scenario's ``lidar`` section; on the car, set it to the lidar's driver parameters."""
+
     def __post_init__(self) -> None:
+        if not 0.0 <= self.min_valid_beam_fraction <= 1.0:
+            raise ValueError("safety.min_valid_beam_fraction must be in [0, 1]")
+        if not 0.0 <= self.front_sector_rad <= math.pi or not self.max_future_stamp_s >= 0.0:
+            raise ValueError("safety.front_sector_rad must be in [0, pi] rad and "
+                             "max_future_stamp_s >= 0")
         if not self.min_speed <= 0.0 <= self.max_speed:
             raise ValueError("safety limits need min_speed <= 0 <= max_speed")
         for name in ("max_steer", "max_steer_rate", "max_accel", "stale_timeout_s"):
@@ -140,11 +181,12 @@ def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, speed: float, tiny: flo
 
 
 class SafetyLayer:
-    """Clamps, rate limits, a stale-input watchdog and iTTC emergency braking.
+    """Clamps, rate limits, a watchdog on inputs and clock, and iTTC emergency braking.
 
-    Feed it every scan and odometry (``on_scan``, ``on_odometry``) and pass each command
-    through ``filter(cmd, t)``. Not thread-safe: call it from one thread (the control
-    loop) or under the caller's lock.
+    Feed it every scan and odometry (``on_scan``, ``on_odometry``: they return whether the
+    message was usable, so the caller can keep broken input away from the map and the
+    controller) and pass each command through ``filter(cmd, t)``. Not thread-safe: call
+    it from one thread (the control loop) or under the caller's lock.
     """
 
     def __init__(self, config: SafetyConfig | None = None, car: CarParams = F1TENTH) -> None:
@@ -163,29 +205,54 @@ class SafetyLayer:
         """Forget inputs, the previous command and the counters (a new run)."""
         self.interventions: dict[str, int] = dict.fromkeys(KINDS, 0)
         self.episodes: dict[str, int] = dict.fromkeys(KINDS, 0)
+        self.stops: dict[str, int] = {}  # stop episodes by reason
+        self.rejected: dict[str, int] = {}  # refused messages by "scan_"/"odometry_" reason
         self.last_intervention: str | None = None  # the most severe kind on the last step
+        self.last_stop_reason: str | None = None  # why the last step stopped the car
         self.last_detail: str = ""  # human-readable reasons of the last step, for logs
         self.last_min_ttc: float = math.inf
         self._active: set[str] = set()
         self._prev: DriveCommand | None = None
-        self._scan_stamp: float | None = None
-        self._odom: Odometry | None = None
-        self._cos: NDArray[np.float64] = np.zeros(0)
-        self._to_contact: NDArray[np.float64] = np.zeros(0)
+        self._now: float | None = None  # the last finite control time
+        self._scan_stamp: float | None = None  # of the last usable scan
+        self._scan_reject: str | None = None  # why scans were refused since then
+        self._odom: Odometry | None = None  # the last usable odometry
+        self._odom_reject: str | None = None
+        empty = (np.zeros(0), np.zeros(0))
+        self._aeb_usable = empty  # (cos(angle), range to contact) of the last usable scan
+        self._aeb_refused = empty  # obstacles of a refused scan whose header was sane
 
     # -- inputs -----------------------------------------------------------------------
-    def on_scan(self, scan: Scan) -> None:
-        """Keep the scan's stamp and, per valid beam, cos(angle) and range to contact."""
-        self._scan_stamp = scan.stamp
-        mask = scan.valid_mask()
-        angles = scan.angles()[mask]
-        ranges = scan.ranges[mask].astype(np.float64)
-        exit_d = beam_exit_distance(angles, self.lidar_x, self.car)
-        self._cos = np.cos(angles)
-        self._to_contact = np.maximum(ranges - exit_d, 0.0)
+    def on_scan(self, scan: Scan) -> ScanVerdict:
+        """Check a scan; a usable one refreshes the watchdog and replaces AEB's beams."""
+        cfg = self.config
+        verdict = check_scan(scan, cfg.lidar, cfg.min_valid_beam_fraction,
+                             cfg.front_sector_rad)
+        if verdict.usable and self._scan_stamp is not None and scan.stamp <= self._scan_stamp:
+            verdict = ScanVerdict("repeated_stamp", f"scan stamp {scan.stamp!r} is not newer "
+                                  f"than the last one ({self._scan_stamp!r})", header_ok=True)
+        if verdict.header_ok:
+            beams = self._contact_beams(scan)
+            if verdict.usable:
+                self._aeb_usable, self._aeb_refused = beams, (np.zeros(0), np.zeros(0))
+            else:
+                self._aeb_refused = beams  # obstacles count, whatever else is wrong
+        if verdict.usable:
+            self._scan_stamp, self._scan_reject = float(scan.stamp), None
+        else:
+            self._reject("scan", verdict.reason or "invalid")
+        return verdict
 
-    def on_odometry(self, odom: Odometry) -> None:
-        self._odom = odom
+    def on_odometry(self, odom: Odometry) -> bool:
+        """Check odometry; returns whether it was usable (finite, not older than the last)."""
+        bad = check_odometry(odom)
+        if bad is None and self._odom is not None and odom.stamp < self._odom.stamp:
+            bad = ("stamp_went_backwards", f"odometry stamp {odom.stamp!r} < {self._odom.stamp!r}")
+        if bad is not None:
+            self._reject("odometry", bad[0])
+            return False
+        self._odom, self._odom_reject = odom, None
+        return True
 
     # -- the filter ---------------------------------------------------------------------
     def filter(self, cmd: DriveCommand, t: float) -> DriveCommand:
@@ -195,6 +262,13 @@ class SafetyLayer:
         prev = self._prev
         prev_speed = prev.speed if prev is not None else self._measured_speed_or_zero()
         prev_steer = prev.steering_angle if prev is not None else 0.0
+
+        # 0. the clock must be finite and advance, or the rate limiter and watchdog lie
+        clock = self._clock_fault(t)
+        stamp = t if math.isfinite(t) else (self._now if self._now is not None else 0.0)
+        if math.isfinite(t):
+            self._now = t  # a clock that jumped back re-anchors here
+            self._forget_future_inputs(t)
 
         speed, steer = float(cmd.speed), float(cmd.steering_angle)
         if not (math.isfinite(speed) and math.isfinite(steer)):
@@ -216,7 +290,7 @@ class SafetyLayer:
 
         # 3. rate limits over the time since the previous filtered command
         # The first command starts from the measured speed and straight wheels (dt = 0).
-        dt = 0.0 if prev is None else min(max(t - prev.stamp, 0.0), self.config.rate_dt_cap_s)
+        dt = 0.0 if prev is None or clock else min(t - prev.stamp, self.config.rate_dt_cap_s)
         ds, dd = self.max_accel * dt, self.max_steer_rate * dt
         rs = min(max(speed, prev_speed - ds), prev_speed + ds)
         rt = min(max(steer, prev_steer - dd), prev_steer + dd)
@@ -227,35 +301,37 @@ class SafetyLayer:
             active.append("rate_limit")
             reasons.append(f"rate-limited speed {speed:.2f}->{rs:.2f}, steer {steer:.3f}->{rt:.3f}")
         speed, steer = rs, rt
-        if broken_speed:
-            speed = 0.0  # an immediate stop, like the watchdog's
 
-        # 4. watchdog
+        # 4. watchdog (clock, command, inputs), then 5. AEB, which needs fresh inputs.
         # Stops count only when they change the command (a controller already asking for
         # zero speed was not overridden).
-        stale = self._stale_reason(t)
+        stop = clock
+        if stop is None and broken_speed:
+            stop = ("command_not_finite", "")
+        if stop is None:
+            stop = self._stale_reason(t)
         self.last_min_ttc = math.nan
-        if stale is not None:
-            if speed != 0.0 and "watchdog" not in active:
-                active.append("watchdog")
-                reasons.append(stale)
-            speed = 0.0
-        # 5. AEB (the inputs are fresh here, which it needs)
-        elif self.config.aeb_enabled:
+        kind = "watchdog"
+        if stop is None and self.config.aeb_enabled:
             ttc = self._aeb_ttc(speed)
             self.last_min_ttc = ttc
             if ttc < self.config.aeb_ttc_s:
-                if speed != 0.0:
-                    active.append("aeb")
-                    reasons.append(
-                        f"AEB: time to collision {ttc:.2f} s < {self.config.aeb_ttc_s} s"
-                    )
-                speed = 0.0
+                stop = ("aeb", f"AEB: time to collision {ttc:.2f} s < {self.config.aeb_ttc_s} s")
+                kind = "aeb"
+        stop_reason = None
+        if stop is not None:
+            if speed != 0.0 or broken_speed:
+                stop_reason = stop[0]
+                if kind not in active:
+                    active.append(kind)
+                if stop[1]:
+                    reasons.append(stop[1])
+            speed = 0.0
 
-        self._count(active)
+        self._count(active, stop_reason)
         self.last_detail = "; ".join(reasons)
         out = DriveCommand(
-            stamp=t,
+            stamp=stamp,
             speed=speed,
             steering_angle=steer,
             acceleration=_clip_abs(cmd.acceleration, self.max_accel),
@@ -265,28 +341,72 @@ class SafetyLayer:
         return out
 
     def report(self) -> dict[str, dict[str, int]]:
-        """``{"steps": {kind: n}, "episodes": {kind: n}}`` for metrics.json."""
-        return {"steps": dict(self.interventions), "episodes": dict(self.episodes)}
+        """What ``metrics.json`` carries as ``safety_interventions``: control steps and
+        onsets by kind (``steps``, ``episodes``), stop episodes by named reason (``stops``)
+        and refused messages by reason (``rejected``)."""
+        return {"steps": dict(self.interventions), "episodes": dict(self.episodes),
+                "stops": dict(sorted(self.stops.items())),
+                "rejected": dict(sorted(self.rejected.items()))}
 
     # -- internals ----------------------------------------------------------------------
+    def _reject(self, source: str, reason: str) -> None:
+        key = f"{source}_{reason}"
+        self.rejected[key] = self.rejected.get(key, 0) + 1
+        if source == "scan":
+            self._scan_reject = reason
+        else:
+            self._odom_reject = reason
+
+    def _contact_beams(self, scan: Scan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        angles, ranges = aeb_beams(scan)
+        exit_d = beam_exit_distance(angles, self.lidar_x, self.car)
+        return np.cos(angles), np.maximum(ranges - exit_d, 0.0)
+
+    def _clock_fault(self, t: float) -> tuple[str, str] | None:
+        if not math.isfinite(t):
+            return "clock_not_finite", f"watchdog: control clock is {t!r}"
+        if self._now is not None and t <= self._now:
+            return "clock_not_advancing", f"watchdog: control clock {t!r} <= {self._now!r}"
+        return None
+
+    def _forget_future_inputs(self, t: float) -> None:
+        """Inputs stamped ahead of the clock are not fresh, they are wrong: drop them, so
+        they neither keep the watchdog quiet nor block the correctly stamped ones."""
+        ahead = t + self.config.max_future_stamp_s
+        if self._scan_stamp is not None and self._scan_stamp > ahead:
+            self._scan_stamp = None
+            self._aeb_usable = (np.zeros(0), np.zeros(0))
+            self._reject("scan", "future_stamp")
+        if self._odom is not None and self._odom.stamp > ahead:
+            self._odom = None
+            self._reject("odometry", "future_stamp")
+
     def _measured_speed_or_zero(self) -> float:
         if self._odom is None or not math.isfinite(self._odom.twist.vx):
             return 0.0
         return float(self._odom.twist.vx)
 
-    def _stale_reason(self, t: float) -> str | None:
+    def _stale_reason(self, t: float) -> tuple[str, str] | None:
         limit = self.config.stale_timeout_s
-        if self._scan_stamp is None:
-            return "watchdog: no scan received yet"
-        if self._odom is None:
-            return "watchdog: no odometry received yet"
-        if t - self._scan_stamp > limit:
-            return f"watchdog: scan is {t - self._scan_stamp:.3f} s old (> {limit} s)"
-        if t - self._odom.stamp > limit:
-            return f"watchdog: odometry is {t - self._odom.stamp:.3f} s old (> {limit} s)"
-        tw = self._odom.twist
-        if not (self._odom.pose.is_finite() and math.isfinite(tw.vx) and math.isfinite(tw.omega)):
-            return "watchdog: odometry pose or twist is not finite"
+        if self._scan_stamp is None or t - self._scan_stamp > limit:
+            if self._scan_reject is not None:
+                key = f"scan_{self._scan_reject}"
+            else:
+                key = "no_scan_yet" if self._scan_stamp is None else "scan_timeout"
+            age = "none usable yet" if self._scan_stamp is None else (
+                f"last usable {t - self._scan_stamp:.3f} s ago (> {limit} s)")
+            return key, f"watchdog: {key.replace('_', ' ')} ({age})"
+        if self._odom_reject in _LOST:  # localisation says it is lost: stop now
+            key = f"odometry_{self._odom_reject}"
+            return key, f"watchdog: {key.replace('_', ' ')}"
+        if self._odom is None or t - self._odom.stamp > limit:
+            if self._odom_reject is not None:
+                key = f"odometry_{self._odom_reject}"
+            else:
+                key = "no_odometry_yet" if self._odom is None else "odometry_timeout"
+            age = "none usable yet" if self._odom is None else (
+                f"last usable {t - self._odom.stamp:.3f} s ago (> {limit} s)")
+            return key, f"watchdog: {key.replace('_', ' ')} ({age})"
         return None
 
     def _aeb_ttc(self, commanded_speed: float) -> float:
@@ -299,10 +419,12 @@ class SafetyLayer:
         ttc = math.inf
         for v in (self._measured_speed_or_zero(), commanded_speed):
             if abs(v) >= self.config.aeb_min_speed:
-                ttc = min(ttc, min_ttc(self._cos, self._to_contact, v))
+                for cos, to_contact in (self._aeb_usable, self._aeb_refused):
+                    if cos.shape[0]:
+                        ttc = min(ttc, min_ttc(cos, to_contact, v))
         return ttc
 
-    def _count(self, active: list[str]) -> None:
+    def _count(self, active: list[str], stop_reason: str | None) -> None:
         now = set(active)
         for kind in now:
             self.interventions[kind] += 1
@@ -310,6 +432,9 @@ class SafetyLayer:
                 self.episodes[kind] += 1
         self._active = now
         self.last_intervention = next((k for k in reversed(KINDS) if k in now), None)
+        if stop_reason is not None and stop_reason != self.last_stop_reason:
+            self.stops[stop_reason] = self.stops.get(stop_reason, 0) + 1
+        self.last_stop_reason = stop_reason
 
 
 def _clip_abs(value: float, limit: float) -> float:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sbamp_twin.controllers.scan_check import check_header
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
 from sbamp_twin.planning.collision_map import CollisionMap, inflate
@@ -166,12 +167,13 @@ class OccupancyGridMapper:
     def update(self, scan: Scan, laser_pose: Pose2D) -> int:
         """Fuse one scan taken at ``laser_pose`` (the laser frame in ``map``).
 
-        Returns the number of cells whose log-odds changed. An empty scan, a non-finite pose
-        or beams that miss the map entirely leave the grid unchanged; NaN and -inf ranges are
-        ignored. Returns carve free space for at most ``max_carve_range_m``; their end cells
-        are marked occupied at any range.
+        Returns the number of cells whose log-odds changed. An empty scan, a scan with a
+        broken header (non-finite angles or range limits: the traversal would leave the
+        grid), a non-finite pose or beams that miss the map entirely leave the grid
+        unchanged; NaN and -inf ranges are ignored. Returns carve free space for at most
+        ``max_carve_range_m``; their end cells are marked occupied at any range.
         """
-        if not laser_pose.is_finite() or scan.num_beams == 0:
+        if not laser_pose.is_finite() or check_header(scan, None) is not None:
             return 0
         cfg = self.config
         if self._rolling:

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from sbamp_twin.controllers.scan_check import LidarSpec
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
 from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
@@ -51,6 +52,12 @@ def named_seeds(seed: int) -> dict[str, int]:
     names = ("stack", "lidar", "odometry", "campaign")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
+
+
+def lidar_spec(cfg: Any) -> LidarSpec:
+    """What the safety layer expects of the scans of a ``LidarConfig``."""
+    return LidarSpec(cfg.num_beams, cfg.angle_min, cfg.angle_increment, cfg.range_min,
+                     cfg.range_max)
 
 
 def _pose(spec: PoseSpec) -> Pose2D:
@@ -94,7 +101,8 @@ class SimRun:
         self.lidar = Lidar(self.world, lidar_cfg, rng=np.random.default_rng(seeds["lidar"]))
         self.odometry = OdometrySensor(self.world, odom_cfg,
                                        rng=np.random.default_rng(seeds["odometry"]))
-        stack_cfg = self.config
+        stack_cfg = dataclasses.replace(self.config, safety=dataclasses.replace(
+            self.config.safety, lidar=lidar_spec(lidar_cfg)))  # the safety layer checks scans
         if recorder is None and stack_cfg.controller.field_every_n_steps:
             # The sampled vector field only feeds the recorders; without one, skip sampling.
             stack_cfg = dataclasses.replace(stack_cfg, controller=dataclasses.replace(

@@ -83,14 +83,18 @@ class Stack:
 
     # -- inputs ---------------------------------------------------------------------------
     def on_odometry(self, odom: Odometry) -> None:
+        """Odometry the safety layer refuses (non-finite, older) never reaches the map,
+        the waypoint selector, the planner or the controller."""
         with self._lock:
-            self._odom = odom
-            self.safety.on_odometry(odom)
+            if self.safety.on_odometry(odom):
+                self._odom = odom
 
     def on_scan(self, scan: Scan) -> None:
-        """Fuse a scan at the latest odometry pose (dropped until odometry arrived)."""
+        """Fuse a usable scan at the latest odometry pose (dropped until odometry arrived);
+        a scan the safety layer refuses never reaches the map."""
         with self._lock:
-            self.safety.on_scan(scan)
+            if not self.safety.on_scan(scan).usable:
+                return
             odom = self._odom
             if odom is None or not odom.pose.is_finite():
                 return

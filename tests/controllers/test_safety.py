@@ -65,7 +65,8 @@ steps = st.lists(
     st.tuples(
         st.floats(-50.0, 50.0),  # commanded speed
         st.floats(-3.0, 3.0),  # commanded steering
-        st.floats(0.0, 0.2),  # dt to the next control step
+        st.floats(1e-4, 0.2),  # dt to the next control step (a clock that does not
+        # advance stops the car: tested below)
     ),
     min_size=1,
     max_size=60,
@@ -174,7 +175,7 @@ def test_watchdog_stops_on_a_nan_pose() -> None:
     assert layer.filter(cmd(1.0), 0.016).speed > 0.0
     layer.on_odometry(odom(0.02, 1.0, Pose2D(math.nan, 0.0, 0.0)))
     assert layer.filter(cmd(1.0), 0.033).speed == 0.0
-    assert "not finite" in layer.last_detail
+    assert layer.last_stop_reason == "odometry_non_finite_pose"
 
 
 # -- AEB ------------------------------------------------------------------------------------

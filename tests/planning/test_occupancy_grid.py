@@ -1,6 +1,9 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 
 from sbamp_twin.messages import Pose2D, Scan
 from sbamp_twin.planning.collision_map import CollisionMap
@@ -152,3 +155,16 @@ def test_collision_snapshot_is_kept_until_a_cell_flips():
     m.update(corridor_scan(pose, box=(3.0, -0.3, 3.4, 0.3)), pose)
     second = m.collision_map()
     assert second is not first and not second.points_free(np.array([[3.0, 0.0]]))[0]
+
+
+@pytest.mark.parametrize("field,value", [("angle_increment", math.nan),
+                                         ("range_max", math.nan), ("angle_min", math.inf),
+                                         ("range_min", math.nan), ("stamp", math.nan)])
+def test_a_scan_with_a_broken_header_leaves_the_grid_unchanged(field: str, value: float) -> None:
+    # A NaN angle or range limit once sent the traversal outside the grid (a segfault).
+    from dataclasses import replace
+
+    mapper = OccupancyGridMapper(GridConfig(), bounds=(-3.0, -3.0, 3.0, 3.0))
+    scan = replace(corridor_scan(Pose2D(0.0, 0.0, 0.0)), **{field: value})
+    assert mapper.update(scan, Pose2D(0.0, 0.0, 0.0)) == 0
+    assert not mapper.occupied().any()
