@@ -21,15 +21,19 @@
     adds it to the track's floor), so tyres touch the floor and nothing else; the chassis
     box (the 0.58 x 0.31 m footprint) is what hits walls and obstacles.
 
-  Tyres are spheres of the wheel radius with condim 3: one contact point per wheel, the
-  cheapest contact MuJoCo has (the whole stack must run >= 20x real time). The visual
-  wheels are cylinders 0.045 m wide.
+  Tyres are spheres of the wheel radius with condim 1: frictionless contacts, one point per
+  wheel. MuJoCo gives the normal loads (a touch sensor per wheel reports them); all tangential
+  tyre forces come from sim/tyre_forces.py (Pacejka, combined slip), applied to base_link at
+  the contact points each step. The wheels have no spin joints: their spin is the tyre
+  model's own state (4WD drivetrain, open differentials). The visual wheels are cylinders
+  0.045 m wide.
 
-  Actuation (driven by sim/world.py, which applies the rate limits):
-  - steer_left / steer_right: position servos on the two steering hinges; world.py turns
-    the bicycle angle delta into Ackermann wheel angles tan(d) = L / (R -+ track/2).
-  - drive_rear_left / drive_rear_right: wheel-speed servos; world.py sets per-wheel speeds
-    from the turn radius, v_i = v (R -+ track/2) / R, so turns do not scrub.
+  Actuation (driven by sim/tyre_forces.py through sim/world.py):
+  - steer_left / steer_right: position servos on the two steering hinges; the tyre model
+    turns the lagged bicycle angle delta into Ackermann wheel angles
+    tan(d) = L / (R -+ track/2).
+  - mass, CG and yaw inertia of the chassis are set from the car profile
+    (models/cars/*.yaml) when the world is composed; the numbers below are f1tenth_gym's.
   Collision sensing (contact sensors on the chassis) is added by world.py once the car is
   attached to a track, since it refers to the track's floor.
 -->
@@ -47,15 +51,14 @@
       <geom group="3" contype="2" conaffinity="1" density="0" rgba="0.8 0.3 0.2 0.3"/>
     </default>
     <default class="rr_tyre">
-      <!-- tyre friction ~1.0 (f1tenth_gym mu = 1.0489); small torsional/rolling terms
-           are unused with condim 3. -->
-      <geom type="sphere" size="0.05" group="3" contype="4" conaffinity="0" condim="3"
-            friction="1.0489 0.005 0.0001" density="0" rgba="0.1 0.1 0.1 0.3"/>
+      <!-- frictionless (condim 1, and priority 1 so the floor's condim does not win):
+           the tyre model makes the tangential forces -->
+      <geom type="sphere" size="0.05" group="3" contype="4" conaffinity="0" condim="1" priority="1"
+            density="0" rgba="0.1 0.1 0.1 0.3"/>
     </default>
-    <default class="rr_spin">
-      <!-- wheel spin hinge about the body y axis; a little damping keeps the free front
-           wheels from ringing -->
-      <joint type="hinge" axis="0 1 0" damping="0.0001"/>
+    <default class="rr_touch">
+      <!-- encloses the tyre's contact point: the touch sensor sums its normal force -->
+      <site type="sphere" size="0.06" group="4"/>
     </default>
     <default class="rr_steer">
       <!-- Steering hinge range: the bicycle angle is limited to +-0.4189 rad (f1tenth_gym
@@ -97,16 +100,16 @@
       <!-- Rear axle at x = 0 (base_link), track width 0.26 m (F1/10 Traxxas chassis,
            CarParams.track_width), wheel radius 0.05 m. -->
       <body name="rear_left_wheel" pos="0 0.13 0.05">
-        <joint name="rear_left_spin" class="rr_spin"/>
         <!-- 0.08 kg wheel: I_spin = m r^2 / 2, I_diam = m (3 r^2 + w^2) / 12 -->
         <inertial pos="0 0 0" mass="0.08" diaginertia="6.35e-5 1.0e-4 6.35e-5"/>
         <geom name="rear_left_tyre" class="rr_tyre"/>
+        <site name="rear_left_touch" class="rr_touch"/>
         <geom class="rr_visual" type="cylinder" size="0.05 0.0225" quat="0.7071068 0.7071068 0 0"/>
       </body>
       <body name="rear_right_wheel" pos="0 -0.13 0.05">
-        <joint name="rear_right_spin" class="rr_spin"/>
         <inertial pos="0 0 0" mass="0.08" diaginertia="6.35e-5 1.0e-4 6.35e-5"/>
         <geom name="rear_right_tyre" class="rr_tyre"/>
+        <site name="rear_right_touch" class="rr_touch"/>
         <geom class="rr_visual" type="cylinder" size="0.05 0.0225" quat="0.7071068 0.7071068 0 0"/>
       </body>
 
@@ -116,9 +119,9 @@
         <joint name="front_left_steer" class="rr_steer"/>
         <inertial pos="0 0 0" mass="0.01" diaginertia="1e-6 1e-6 1e-6"/>
         <body name="front_left_wheel">
-          <joint name="front_left_spin" class="rr_spin"/>
-          <inertial pos="0 0 0" mass="0.08" diaginertia="6.35e-5 1.0e-4 6.35e-5"/>
+            <inertial pos="0 0 0" mass="0.08" diaginertia="6.35e-5 1.0e-4 6.35e-5"/>
           <geom name="front_left_tyre" class="rr_tyre"/>
+        <site name="front_left_touch" class="rr_touch"/>
           <geom class="rr_visual" type="cylinder" size="0.05 0.0225"
                 quat="0.7071068 0.7071068 0 0"/>
         </body>
@@ -127,9 +130,9 @@
         <joint name="front_right_steer" class="rr_steer"/>
         <inertial pos="0 0 0" mass="0.01" diaginertia="1e-6 1e-6 1e-6"/>
         <body name="front_right_wheel">
-          <joint name="front_right_spin" class="rr_spin"/>
-          <inertial pos="0 0 0" mass="0.08" diaginertia="6.35e-5 1.0e-4 6.35e-5"/>
+            <inertial pos="0 0 0" mass="0.08" diaginertia="6.35e-5 1.0e-4 6.35e-5"/>
           <geom name="front_right_tyre" class="rr_tyre"/>
+        <site name="front_right_touch" class="rr_touch"/>
           <geom class="rr_visual" type="cylinder" size="0.05 0.0225"
                 quat="0.7071068 0.7071068 0 0"/>
         </body>
@@ -144,13 +147,13 @@
               ctrlrange="-0.50 0.50" forcerange="-5 5"/>
     <position name="steer_right" joint="front_right_steer" kp="50" kv="0.65"
               ctrlrange="-0.50 0.50" forcerange="-5 5"/>
-    <!-- Rear wheel-speed servos (ctrl in rad/s). kv 0.2 N m s/rad per wheel is a ~23 ms
-         speed-loop time constant for the 3.74 kg car. The torque limit 1.0 N m per wheel
-         (20 N at the tyre) exceeds traction (mu N_rear ~ 18 N), so friction, not the
-         motor, bounds the acceleration; world.py ramps the set point at <= a_max =
-         9.51 m/s^2 (f1tenth_gym a_max). -->
-    <velocity name="drive_rear_left" joint="rear_left_spin" kv="0.2" forcerange="-1.0 1.0"/>
-    <velocity name="drive_rear_right" joint="rear_right_spin" kv="0.2" forcerange="-1.0 1.0"/>
   </actuator>
+
+  <sensor>
+    <touch name="front_left_load" site="front_left_touch"/>
+    <touch name="front_right_load" site="front_right_touch"/>
+    <touch name="rear_left_load" site="rear_left_touch"/>
+    <touch name="rear_right_load" site="rear_right_touch"/>
+  </sensor>
 
 </mujoco>

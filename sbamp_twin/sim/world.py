@@ -1,10 +1,13 @@
 """The simulated world: a track composed with the RoboRacer car, stepped at 1 kHz.
 
 ``World`` owns the MuJoCo model and data. It applies Ackermann ``DriveCommand``s through
-rate-limited servos, reports the true pose and twist of ``base_link``, detects collisions
-of the car with anything but the floor, measures the clearance to walls and obstacles, and
-applies run-time disturbances (teleport, push, obstacles). Only ``sim/`` and ``sensors/``
-touch ``world.model`` / ``world.data``; everything else sees messages.
+rate limits to the car's vehicle model (``sim/vehicle.py``: Pacejka tyres with combined
+slip, 4WD drivetrain with a VESC-style speed loop, first-order steering servo, parameters
+from a car profile ``models/cars/*.yaml``), reports the true pose and twist of
+``base_link``, detects collisions of the car with anything but the floor, measures the
+clearance to walls and obstacles, and applies run-time disturbances (teleport, push,
+obstacles). Only ``sim/`` and ``sensors/`` touch ``world.model`` / ``world.data``;
+everything else sees messages.
 
 Composition (``mujoco.MjSpec``): the track spec (TRACK CONTRACT: a ``floor`` plane in geom
 group 1, walls ``wall_*``/``box_*`` in group 0 with contype=conaffinity=1) gets the car
@@ -25,7 +28,10 @@ import numpy as np
 from sbamp_twin.errors import TrackError, UserInputError
 from sbamp_twin.messages import DriveCommand, Obstacle, Pose2D, Twist2D, wrap_angle
 from sbamp_twin.params import F1TENTH, CarParams
+from sbamp_twin.sim.car_profile import DEFAULT_PROFILE, CarProfile, load_profile
 from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
+from sbamp_twin.sim.tyre_forces import tyre_step
+from sbamp_twin.sim.vehicle import VehicleModel, apply_profile
 
 # The models directory: $SBAMP_TWIN_MODELS if set (as for the tracks), else the repository's.
 CAR_XML = Path(os.environ.get("SBAMP_TWIN_MODELS")
@@ -52,6 +58,9 @@ class WorldConfig:
     collision_release_s: float = 0.2
     car: CarParams = field(default_factory=CarParams)  # geometry and limits (F1TENTH)
     car_xml: Path = CAR_XML  # the MJCF car; its numbers must match ``car``
+    # car profile (tyres, drivetrain, steering, mass): a built-in name (models/cars/) or a
+    # YAML file of one's own, e.g. written by ``sbamp-twin calibrate``
+    profile: str = DEFAULT_PROFILE
 
     def __post_init__(self) -> None:
         if not (0.0 < self.physics_dt <= 0.01):
@@ -62,8 +71,10 @@ class WorldConfig:
             raise UserInputError(f"obstacle_slots must be >= 0, got {self.obstacle_slots}")
 
 
-def compose(track_xml: str | Path, config: WorldConfig) -> mujoco.MjSpec:
-    """Build the world spec: track + car (prefix ``car/``) + obstacle slots."""
+def compose(track_xml: str | Path, config: WorldConfig,
+            profile: CarProfile | None = None) -> mujoco.MjSpec:
+    """Build the world spec: track + car (prefix ``car/``, masses from ``profile``, default
+    ``config.profile``) + obstacle slots."""
     track_xml = Path(track_xml)
     if not track_xml.is_file():
         raise TrackError(f"track file not found: {track_xml}")
@@ -76,6 +87,7 @@ def compose(track_xml: str | Path, config: WorldConfig) -> mujoco.MjSpec:
     car.delete(car.geom("floor"))
     for light in list(car.lights):
         car.delete(light)
+    apply_profile(car, profile or load_profile(config.profile), config.car.wheelbase)
     for s in (spec, car):  # equal options on both sides: no attach conflict
         s.option.timestep = config.physics_dt
         s.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -117,7 +129,8 @@ class World:
         config = config or WorldConfig()
         self.config = replace(config, car=car) if car is not None else config
         self.track_xml = Path(track_xml)
-        self.spec = compose(track_xml, self.config)
+        self.profile: CarProfile = load_profile(self.config.profile)
+        self.spec = compose(track_xml, self.config, self.profile)
         self.model: mujoco.MjModel = self.spec.compile()
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         m = self.model
@@ -126,9 +139,9 @@ class World:
         self._free_v = int(m.jnt_dofadr[name(mujoco.mjtObj.mjOBJ_JOINT, "base_free")])
         self._steer_q = [int(m.jnt_qposadr[name(mujoco.mjtObj.mjOBJ_JOINT, j)])
                          for j in ("front_left_steer", "front_right_steer")]
-        acts = ("steer_left", "steer_right", "drive_rear_left", "drive_rear_right")
+        acts = ("steer_left", "steer_right")
         self._act = [name(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in acts]
-        if self._act != [0, 1, 2, 3]:  # the fast path writes ctrl[0..3] directly
+        if self._act != [0, 1]:  # the tyre kernel writes ctrl[0..1] directly
             raise TrackError(f"{track_xml}: a track must not define actuators of its own")
         self.base_body = name(mujoco.mjtObj.mjOBJ_BODY, "base_link")
         self.chassis_geom = name(mujoco.mjtObj.mjOBJ_GEOM, "chassis")
@@ -138,6 +151,13 @@ class World:
         self._sens = self.data.sensordata
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
+        self._xfrc = self.data.xfrc_applied
+        self._hit_adr = [int(m.sensor_adr[name(mujoco.mjtObj.mjOBJ_SENSOR, s)])
+                         for s in ("chassis_contacts", "chassis_floor_contacts")]
+        car = self.config.car
+        self.vehicle = VehicleModel(m, self.profile, CAR_PREFIX, car.wheel_radius,
+                                    car.wheelbase, 0.5 * car.track_width,
+                                    self.config.physics_dt)
         self._mat = np.zeros(9)
         self.obstacle_pool = ObstaclePool(m, self.data, self.config.max_obstacle_half_extent,
                                           self.config.obstacle_height)
@@ -188,10 +208,7 @@ class World:
         self._a_lim = self.config.max_accel * self.config.physics_dt
         self._s_lim = self.config.max_steer_rate * self.config.physics_dt
         self._ramping = False
-        car = self.config.car
-        self._wheelbase, self._half_track = car.wheelbase, 0.5 * car.track_width
-        self._wheel_radius = car.wheel_radius
-        self._diff = 0.0
+        self.vehicle.reset()
         self._steps = 0
         self._collisions = 0
         self._colliding = False
@@ -233,19 +250,11 @@ class World:
         self._write_speed()
 
     def _write_steer(self) -> None:
-        # Ackermann: the rear-axle turn radius R = L / tan(delta); wheel angles
-        # tan(d_left/right) = L / (R -+ t/2), i.e. atan2(L k, L -+ k t/2) with k = L / R.
-        wheelbase, half_track = self._wheelbase, self._half_track
-        k = math.tan(self._d_ref)
-        self._ctrl[0] = math.atan2(wheelbase * k, wheelbase - half_track * k)
-        self._ctrl[1] = math.atan2(wheelbase * k, wheelbase + half_track * k)
-        self._diff = half_track * k / wheelbase  # (t/2) / R
+        # the steering servo (first-order lag, Ackermann wheel angles) is the kernel's
+        self.vehicle.set_delta(self._d_ref)
 
     def _write_speed(self) -> None:
-        # Rear wheel speeds v (R -+ t/2) / R: an ideal differential, no scrub in turns.
-        w = self._v_ref / self._wheel_radius
-        self._ctrl[2] = w * (1.0 - self._diff)
-        self._ctrl[3] = w * (1.0 + self._diff)
+        self.vehicle.set_speed(self._v_ref)
 
     def _write_ctrl(self) -> None:
         self._write_steer()
@@ -258,13 +267,17 @@ class World:
         without one, and counts once however long it lasts.
         """
         m, d, sens, step = self.model, self.data, self._sens, mujoco.mj_step
+        qpos, qvel, ctrl, xfrc = self._qpos, self._qvel, self._ctrl, self._xfrc
+        vf, vi = self.vehicle.f, self.vehicle.ix
         count, free, release = self._collisions, self._free_steps, self._release
+        all_hits, floor_hits = self._hit_adr
         hit = self._colliding
         for _ in range(n):
             if self._ramping:
                 self._advance_ramps()
+            tyre_step(qpos, qvel, ctrl, xfrc, sens, vf, vi)
             step(m, d)
-            hit = sens[0] > sens[1]  # chassis contacts beyond those with the floor
+            hit = sens[all_hits] > sens[floor_hits]  # chassis contacts beyond the floor's
             if hit:
                 if free >= release:
                     count += 1
@@ -435,6 +448,7 @@ class World:
             self._qvel[v:v + 2] = (c * vx - s * vy, s * vx + c * vy)
         else:
             self._qvel[:] = 0.0
+            self.vehicle.stop_wheels()
         mujoco.mj_forward(self.model, self.data)
 
     def push(self, impulse_xy: tuple[float, float], angular_impulse: float = 0.0) -> None:

@@ -102,9 +102,9 @@ def test_steering_never_exceeds_its_limits_in_angle_or_rate(open_floor_xml: Path
     dt = world.config.physics_dt
     lo, hi = world.model.jnt_range[world.model.joint("car/front_left_steer").id]
     last, widest = world.setpoints[1], 0.0
-    for k in range(6):  # bang-bang commands far beyond the limit
+    for k in range(4):  # bang-bang commands far beyond the limit
         world.apply(DriveCommand(world.time, 1.0, 2.0 if k % 2 == 0 else -2.0))
-        for _ in range(350):
+        for _ in range(1500):  # long enough for the servo's first-order lag (0.158 s)
             world.step()
             steer = world.setpoints[1]
             assert abs(steer - last) <= world.config.max_steer_rate * dt + 1e-12
@@ -120,7 +120,7 @@ def test_steering_never_exceeds_its_limits_in_angle_or_rate(open_floor_xml: Path
 @pytest.mark.parametrize("delta", [0.3, -0.3])
 def test_ackermann_inner_wheel_turns_more_than_the_outer(open_floor_xml: Path, delta: float):
     world = World(open_floor_xml)
-    drive(world, 0.5, delta, 0.5)
+    drive(world, 0.5, delta, 1.5)  # > 5 steering time constants (0.158 s)
     left, right = world.wheel_angles
     inner, outer = (left, right) if delta > 0 else (right, left)
     assert abs(inner) > abs(outer) > 0.0
@@ -211,11 +211,12 @@ def test_teleport_into_a_wall_is_a_collision_on_the_next_step(corridor_xml: Path
 def test_push_changes_the_car_momentum_by_the_impulse(open_floor_xml: Path):
     world = World(open_floor_xml)
     world.step(200)
-    world.push((0.0, 0.374))  # 0.374 N s on 3.74 kg: 0.1 m/s sideways
+    mass, yaw_inertia = world.profile.mass, world.profile.yaw_inertia
+    world.push((0.0, 0.1 * mass))  # 0.1 m/s sideways
     root = world.base_body
     mujoco.mj_subtreeVel(world.model, world.data)
     assert world.data.subtree_linvel[root][1] == pytest.approx(0.1, rel=1e-3)
-    world.push((0.0, 0.0), angular_impulse=0.04712)  # 1 rad/s of yaw for I_z
+    world.push((0.0, 0.0), angular_impulse=yaw_inertia)  # 1 rad/s of yaw
     assert world.twist().omega == pytest.approx(1.0, rel=0.1)
 
 
