@@ -9,14 +9,15 @@ mu: 1.0489
 tyres:
   front: {model: linear, B: 4.718}
   rear: {model: linear, B: 5.4562}
-  longitudinal: {model: pacejka, B: 10.0, C: 1.9, D: 1.0, E: 0.97}
+  longitudinal: {model: pacejka, B: 12.0, C: 1.9, D: 1.0, E: 0.97}
 steering:
   time_constant: 0.0
 drivetrain:
   max_accel: 9.51
   max_decel: 9.51
-  speed_time_constant: 0.05
+  speed_time_constant: 0.01
   wheel_inertia: 1.0e-4
+  center_coupling: 0.1
 sources:
   tyres.front: "f1tenth_gym C_Sf = 4.718 (1/rad, per unit load); linear, saturating at mu F_z here"
   tyres.rear: "f1tenth_gym C_Sr = 5.4562"

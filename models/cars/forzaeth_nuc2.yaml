@@ -13,18 +13,19 @@ mu: 1.0
 tyres:
   front: {model: pacejka, B: 4.7985, C: 2.1640, D: 0.6502, E: 0.3732}
   rear: {model: pacejka, B: 20.0, C: 1.5, D: 0.6184, E: 0.0}
-  longitudinal: {model: pacejka, B: 10.0, C: 1.9, D: 0.93, E: 0.97}
+  longitudinal: {model: pacejka, B: 12.0, C: 1.9, D: 1.0, E: 0.97}
 steering:
   time_constant: 0.158
 drivetrain:
   max_accel: 9.1
   max_decel: 9.1
-  speed_time_constant: 0.05
+  speed_time_constant: 0.01
   wheel_inertia: 1.0e-4
+  center_coupling: 0.1
 sources:
   tyres.front: "race_stack NUC2_pacejka.yaml (C_Pf: B, C, D, E)"
   tyres.rear: "race_stack NUC2_pacejka.yaml (C_Pr: B, C, D, E)"
-  tyres.longitudinal: "not identified by ForzaETH: Pacejka's generic dry-road shape (B 10, C 1.9, E 0.97) with D = ax_max / g = 9.1 / 9.81 from ggv_glc_pacejka.csv"
+  tyres.longitudinal: "not identified by ForzaETH: Pacejka's generic dry-road shape (B 10, C 1.9, E 0.97) with D = mu = 1 (the car reaches ax_max 9.1 m/s^2, ggv_glc_pacejka.csv, within it)"
   mass: "race_stack NUC2_pacejka.yaml (m)"
   yaw_inertia: "race_stack NUC2_pacejka.yaml (I_z)"
   front_axle_load: "race_stack NUC2_pacejka.yaml: l_r / (l_f + l_r) = 0.145 / 0.307"
@@ -32,5 +33,6 @@ sources:
   steering.time_constant: "race_stack NUC2_pacejka.yaml (steering time constant, s)"
   drivetrain.max_accel: "ggv_glc_pacejka.csv: ax_max 9.1 m/s^2 at standstill"
   drivetrain.max_decel: "assumed equal to max_accel (the VESC brakes through the same motor)"
-  drivetrain.speed_time_constant: "assumed: VESC speed loop settles in ~0.15 s"
+  drivetrain.speed_time_constant: "assumed: a stiff VESC speed loop (settles in ~0.06 s)"
   drivetrain.wheel_inertia: "0.08 kg wheel of radius 0.05 m, m r^2 / 2 (models/roboracer.xml)"
+  drivetrain.center_coupling: "assumed: stand-in for the Traxxas centre drive; transfers torque to a locking axle, negligible scrub in tight turns"

@@ -77,12 +77,15 @@ class Steering(_Strict):
 
 
 class Drivetrain(_Strict):
-    """4WD through open differentials, VESC-style speed loop on motor torque."""
+    """4WD: a viscous centre coupling, open front and rear differentials, and a VESC-style
+    speed loop on motor torque."""
 
     max_accel: float = Field(gt=0.0, le=30.0)  # m/s^2 the motor torque can give the car
     max_decel: float = Field(gt=0.0, le=30.0)  # m/s^2 of (regenerative) braking
     speed_time_constant: float = Field(0.05, gt=0.0, le=2.0)  # s, speed loop on the car
     wheel_inertia: float = Field(1.0e-4, gt=0.0, le=1.0)  # kg m^2 per wheel (spin)
+    # N m s/rad: viscous centre coupling between the front and rear differentials
+    center_coupling: float = Field(0.01, ge=0.0, le=10.0)
 
 
 class CarProfile(_Strict):

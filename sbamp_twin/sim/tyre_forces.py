@@ -6,10 +6,11 @@ comes from here, each step, before ``mj_step``:
 
 - the first-order steering servo (bicycle angle -> Ackermann wheel angles, written as the
   steering hinges' position set points);
-- the wheel spin of all four wheels as our own state, driven through open differentials
-  (equal torque to each wheel) by a VESC-style speed loop on motor torque, limited by the
-  car's acceleration / braking torque; integrated implicitly (the tyre's longitudinal
-  stiffness makes the spin of a 1e-4 kg m^2 wheel far too stiff for explicit 1 ms steps);
+- the wheel spin of all four wheels as our own state, driven through a viscous centre
+  coupling and open front and rear differentials by a VESC-style speed loop on motor
+  torque, limited by the car's acceleration / braking torque; integrated implicitly
+  (the tyre's longitudinal stiffness makes the spin of a 1e-4 kg m^2 wheel far too stiff
+  for explicit 1 ms steps);
 - each tyre's slip angle and slip ratio from the chassis velocity at its contact point,
   Pacejka magic-formula forces with combined slip (friction ellipse: the lateral force is
   scaled by sqrt(1 - (F_x / F_x,max)^2)), applied to ``base_link`` at the contact points
@@ -28,12 +29,13 @@ import numpy as np
 # -- float state layout ------------------------------------------------------------------
 MU, RADIUS, WHEEL_INERTIA, SPEED_GAIN, TORQUE_DRIVE, TORQUE_BRAKE, V_EPS, DT = range(8)
 OMEGA_REF, STEER_BLEND, DELTA_REF, DELTA_LAG, WHEELBASE, HALF_TRACK = range(8, 14)
+CENTER_COUPLING = 68  # N m s / rad between the front and rear carriers
 OMEGA = 14  # 4 wheel spin rates (rad/s): FL, FR, RL, RR
 CURVES = 18  # 3 x (kind, B, C, D, E): front lateral, rear lateral, longitudinal
 POINTS = 33  # 4 x 3 contact points in base_link
 IPOS = 45  # centre of mass of base_link in base_link
 OUT_FX, OUT_FY, OUT_KAPPA, OUT_ALPHA, OUT_FZ = 48, 52, 56, 60, 64  # per wheel, last step
-SIZE = 68
+SIZE = 69
 # -- index layout ------------------------------------------------------------------------
 I_FREE_Q, I_FREE_V, I_BODY, I_STEER_L, I_STEER_R, I_TOUCH = range(6)  # I_TOUCH: 4 entries
 I_SIZE = 10
@@ -110,35 +112,59 @@ def tyre_step(qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, xfrc: np.nda
         load = sens[ix[I_TOUCH + i]]
         fz[i] = load if load > 0.0 else 0.0
 
-    # wheel spin: (I + dt r k_i) dw_i + (dt Kp / 16) sum_j dw_j = dt (T / 4 - r F_x,i),
-    # solved exactly (diagonal + rank one, Sherman-Morrison) for the implicit step.
+    # wheel spin: the motor drives a centre coupling that splits its torque equally to the
+    # front and rear differential carriers and resists their speed difference viscously
+    # (a stand-in for the Traxxas centre drive: near-locked under wheel lock-up, no scrub
+    # in tight turns); open front / rear differentials. Coordinates (cf, cr, sf, sr):
+    # wheels FL, FR, RL, RR = cf + sf, cf - sf, cr + sr, cr - sr. Implicit step with the
+    # tyre torques linearised in the wheel speeds.
     omega = f[OMEGA:OMEGA + 4]
-    mean = 0.25 * (omega[0] + omega[1] + omega[2] + omega[3])
+    c_f = 0.5 * (omega[0] + omega[1])
+    c_r = 0.5 * (omega[2] + omega[3])
+    motor = 0.5 * (c_f + c_r)
     gain = f[SPEED_GAIN]
-    torque = gain * (f[OMEGA_REF] - mean)
-    limit = f[TORQUE_DRIVE] if torque * mean >= 0.0 else f[TORQUE_BRAKE]
-    coupling = dt * gain / 16.0
+    torque = gain * (f[OMEGA_REF] - motor)
+    limit = f[TORQUE_DRIVE] if torque * motor >= 0.0 else f[TORQUE_BRAKE]
+    km = 0.25 * gain  # d (T / 2) / d c_x, each carrier
     if torque > limit:
-        torque, coupling = limit, 0.0
+        torque, km = limit, 0.0
     elif torque < -limit:
-        torque, coupling = -limit, 0.0
+        torque, km = -limit, 0.0
+    kv = f[CENTER_COUPLING]
     lon = CURVES + 10
-    inv_d = np.empty(4)
-    b = np.empty(4)
-    sum_inv, sum_b = 0.0, 0.0
+    tau = np.empty(4)  # torque of the ground on each wheel
+    kk = np.empty(4)  # and its stiffness, - d tau / d omega
     for i in range(4):
         kappa = (omega[i] * rad - vlong[i]) / denom[i]
         val, slope = curve(f, lon, kappa)
         stiff = mu * fz[i] * slope * rad / denom[i]  # d F_x / d omega
-        if stiff < 0.0:
-            stiff = 0.0
-        inv_d[i] = 1.0 / (inertia + dt * rad * stiff)
-        b[i] = dt * (0.25 * torque - rad * mu * fz[i] * val) * inv_d[i]
-        sum_inv += inv_d[i]
-        sum_b += b[i]
-    corr = coupling * sum_b / (1.0 + coupling * sum_inv)
-    for i in range(4):
-        omega[i] += b[i] - inv_d[i] * corr
+        tau[i] = -rad * mu * fz[i] * val
+        kk[i] = rad * stiff if stiff > 0.0 else 0.0
+    couple = kv * (c_r - c_f)  # on the front carrier; minus on the rear
+    # carrier rows: (2 I + dt (k0 + k1 + km + kv)) dcf + dt (k0 - k1) dsf + dt (km - kv) dcr
+    a_ff = 2.0 * inertia + dt * (kk[0] + kk[1] + km + kv)
+    a_rr = 2.0 * inertia + dt * (kk[2] + kk[3] + km + kv)
+    a_fr = dt * (km - kv)
+    b_f = dt * (kk[0] - kk[1])  # carrier - split coupling, front
+    b_r = dt * (kk[2] - kk[3])
+    s_f = 2.0 * inertia + dt * (kk[0] + kk[1])  # split rows
+    s_r = 2.0 * inertia + dt * (kk[2] + kk[3])
+    q_f = dt * (tau[0] + tau[1] + 0.5 * torque + couple)
+    q_r = dt * (tau[2] + tau[3] + 0.5 * torque - couple)
+    p_f = dt * (tau[0] - tau[1])
+    p_r = dt * (tau[2] - tau[3])
+    # eliminate the splits, then a 2 x 2 solve for the carriers
+    a11, a22 = a_ff - b_f * b_f / s_f, a_rr - b_r * b_r / s_r
+    r1, r2 = q_f - b_f * p_f / s_f, q_r - b_r * p_r / s_r
+    det = a11 * a22 - a_fr * a_fr
+    dcf = (r1 * a22 - a_fr * r2) / det
+    dcr = (a11 * r2 - a_fr * r1) / det
+    dsf = (p_f - b_f * dcf) / s_f
+    dsr = (p_r - b_r * dcr) / s_r
+    omega[0] += dcf + dsf
+    omega[1] += dcf - dsf
+    omega[2] += dcr + dsr
+    omega[3] += dcr - dsr
 
     # forces at the contact points, summed on base_link about its centre of mass
     ip = IPOS

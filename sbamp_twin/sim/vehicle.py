@@ -75,9 +75,12 @@ class VehicleModel:
         f[tf.MU], f[tf.RADIUS], f[tf.WHEEL_INERTIA] = profile.mu, wheel_radius, drive.wheel_inertia
         # speed loop: the car (m r^2 reflected on the wheels) settles in speed_time_constant
         f[tf.SPEED_GAIN] = profile.mass * wheel_radius**2 / drive.speed_time_constant
-        f[tf.TORQUE_DRIVE] = profile.mass * drive.max_accel * wheel_radius
-        f[tf.TORQUE_BRAKE] = profile.mass * drive.max_decel * wheel_radius
+        # torque limits that give the profile's accelerations to the car and its wheels
+        moving = profile.mass + 4.0 * drive.wheel_inertia / wheel_radius**2
+        f[tf.TORQUE_DRIVE] = moving * drive.max_accel * wheel_radius
+        f[tf.TORQUE_BRAKE] = moving * drive.max_decel * wheel_radius
         f[tf.V_EPS], f[tf.DT] = V_EPS, dt
+        f[tf.CENTER_COUPLING] = drive.center_coupling
         tau = profile.steering.time_constant
         f[tf.STEER_BLEND] = 1.0 if tau <= 0.0 else -math.expm1(-dt / tau)
         f[tf.WHEELBASE], f[tf.HALF_TRACK] = wheelbase, half_track
@@ -110,7 +113,7 @@ class VehicleModel:
         f = self.f
         f[tf.OMEGA:tf.OMEGA + 4] = 0.0
         f[tf.OMEGA_REF] = f[tf.DELTA_REF] = f[tf.DELTA_LAG] = 0.0
-        f[tf.OUT_FX:tf.SIZE] = 0.0
+        f[tf.OUT_FX:tf.OUT_FZ + 4] = 0.0
 
     def set_targets(self, speed: float, delta: float) -> None:
         """Speed set point of the VESC loop (m/s) and the bicycle angle before the lag."""
