@@ -1,12 +1,14 @@
 """The ``sbamp-twin`` command line.
 
 Each command is a thin shell over a library function; user mistakes (a missing file, an
-unknown track, a malformed scenario) print one line naming the problem and exit with
-code 2, never a traceback. Ctrl-C stops cleanly (recordings are closed) with code 130.
+unknown track, a malformed scenario, an output directory that cannot be one) print one
+line naming the problem and exit with code 2, never a traceback. Ctrl-C and SIGTERM stop
+cleanly (recordings closed, the part that ran written) with code 130 or 143.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from pathlib import Path
@@ -16,6 +18,7 @@ import typer
 from rich.console import Console
 
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.interrupts import exit_code, sigterm_as_interrupt
 
 # Nothing needs a window; make MuJoCo/GLFW headless before anything imports them.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -40,10 +43,16 @@ def run(
     arm: Annotated[str | None, typer.Option(help="sbamp | rrt_pure_pursuit")] = None,
     seed: Annotated[int | None, typer.Option(help="Override the scenario's seed.")] = None,
     duration: Annotated[float | None, typer.Option(help="Override duration_s.")] = None,
-    record: Annotated[bool, typer.Option(help="Write recording.rrd / run.mcap.")] = True,
+    record: Annotated[bool | None, typer.Option(
+        "--record/--no-record",
+        help="Write both recording.rrd and run.mcap (--record) or neither (--no-record), "
+             "whatever the scenario's record: section says. Default: as the file says.",
+        show_default=False)] = None,
     hardware: Annotated[bool, typer.Option(help="Run on the car over ROS 2.")] = False,
 ) -> None:
-    """Run one scenario offscreen; writes OUT/metrics.json, recording.rrd and run.mcap."""
+    """Run one scenario offscreen; writes OUT/metrics.json, trajectory.csv and, as recorded,
+    recording.rrd / run.mcap. An earlier run in OUT is kept if this one fails."""
+    from sbamp_twin.outputs import check_out_dir
     from sbamp_twin.scenario import load_scenario
 
     sc = load_scenario(scenario)
@@ -60,6 +69,7 @@ def run(
         from sbamp_twin.hardware import run_hardware
 
         raise typer.Exit(run_hardware(sc))
+    check_out_dir(out)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -68,9 +78,11 @@ def run(
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
                   TimeRemainingColumn(), console=console, transient=True) as bar:
-        task = bar.add_task(f"{sc.name} ({sc.arm})", total=sc.duration_s)
-        result = run_scenario(sc, out, record=record,
-                              progress=lambda t: bar.update(task, completed=t))
+        label = f"{sc.name} ({sc.arm})"
+        task = bar.add_task(f"{label}: loading", total=sc.duration_s)
+        result = run_scenario(
+            sc, out, record=record, progress=lambda t: bar.update(task, completed=t),
+            stage=lambda what: bar.update(task, description=f"{label}: {what}"))
     m = result.metrics
     console.print(
         f"[green]done[/] {sc.name} ({sc.arm}, seed {sc.seed}): {m['duration_s']:.1f} s sim in "
@@ -88,13 +100,19 @@ def sweep(
         1, (os.cpu_count() or 2)),
     executor: Annotated[str, typer.Option(help="local | ray")] = "local",
     arm: Annotated[list[str] | None, typer.Option(help="Restrict to these arms.")] = None,
-    record: Annotated[bool, typer.Option(help="Record every trial (large).")] = False,
+    record: Annotated[bool, typer.Option(
+        help="Record every trial (.rrd and .mcap, large); the scenario's record: section "
+             "is ignored in sweeps.")] = False,
 ) -> None:
-    """Run a scenario's sweep (conditions x arms x seeds); writes OUT/summary.json."""
+    """Run a scenario's sweep (conditions x arms x seeds); writes OUT/summary.json.
+
+    Finished trials are kept: run it again with the same OUT to resume."""
+    from sbamp_twin.outputs import check_out_dir
     from sbamp_twin.scenario import load_scenario
     from sbamp_twin.sweep import run_sweep
 
     sc = load_scenario(scenario)
+    check_out_dir(out)
     summary = run_sweep(sc, out, trials=trials, workers=workers, executor=executor,
                         arms=tuple(arm) if arm else None, record=record, console=console)
     console.print(f"[green]done[/] {summary['completed']}/{summary['planned']} trials -> "
@@ -126,17 +144,28 @@ def view(
 def import_map(
     map_yaml: Annotated[Path, typer.Argument(help="A ROS map_server map .yaml.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="MJCF world to write.")],
-    wall_height: Annotated[float, typer.Option(help="Wall height (m).")] = 0.3,
-    min_cells: Annotated[int, typer.Option(help="Drop occupied specks smaller than this.")] = 1,
+    wall_height: Annotated[float, typer.Option(help="Wall height (m), 0.01..10.")] = 0.3,
+    min_cells: Annotated[int, typer.Option(
+        help="Drop occupied specks of fewer cells than this (fewer boxes: faster runs).")] = 1,
 ) -> None:
     """Import a ROS map_server map (yaml + pgm/png) into a MuJoCo world.
 
     Put a centerline CSV (f1tenth_racetracks format) next to the world as NAME.csv and
     scenarios can use the track by name.
     """
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from sbamp_twin.sim.map_import import check_import_options, check_out_xml
     from sbamp_twin.sim.map_import import import_map as do_import
 
-    rep = do_import(map_yaml, out, wall_height=wall_height, min_cells=min_cells)
+    check_import_options(wall_height, min_cells)
+    check_out_xml(out)
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as bar:
+        task = bar.add_task("importing", total=1.0)
+        rep = do_import(map_yaml, out, wall_height=wall_height, min_cells=min_cells,
+                        progress=lambda what, f: bar.update(task, description=what,
+                                                            completed=f))
     console.print(f"[green]wrote[/] {rep.summary()}", highlight=False)
 
 
@@ -148,6 +177,7 @@ def replay(
     odom_topic: Annotated[str | None, typer.Option(
         help="Odometry topic (default: the first of /odom, /pf/pose/odom, /ego_racecar/odom "
              "in the log).")] = None,
+    scan_topic: Annotated[str, typer.Option(help="LaserScan topic.")] = "/scan",
 ) -> None:
     """Feed a recorded /scan + odometry log through the stack; writes commands.csv.
 
@@ -157,7 +187,8 @@ def replay(
     from sbamp_twin.runtime.replay import replay_log
     from sbamp_twin.scenario import load_scenario
 
-    res = replay_log(log, load_scenario(scenario), out, odom_topic=odom_topic)
+    res = replay_log(log, load_scenario(scenario), out, odom_topic=odom_topic,
+                     scan_topic=scan_topic)
     console.print(f"[green]replayed[/] {res['commands']} commands -> {out / 'commands.csv'}",
                   highlight=False)
 
@@ -171,11 +202,32 @@ def tracks() -> None:
         typer.echo(name)
 
 
+class _ConsoleLogHandler(logging.Handler):
+    """Library warnings (e.g. the cost of a very large map) as one line each on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        level = record.levelname.lower()
+        colour = "yellow" if record.levelno < logging.ERROR else "bold red"
+        console.print(f"[{colour}]{level}:[/] {record.getMessage()}", highlight=False,
+                      soft_wrap=True)
+
+
+def _setup_logging() -> None:
+    logger = logging.getLogger("sbamp_twin")
+    if not any(isinstance(h, _ConsoleLogHandler) for h in logger.handlers):
+        logger.addHandler(_ConsoleLogHandler(level=logging.WARNING))
+    logger.setLevel(logging.INFO)
+
+
 def main() -> None:
+    _setup_logging()
     try:
-        # Without standalone mode click returns exit codes (130 for Ctrl-C, a command's
-        # typer.Exit code) and lets our typed errors through to be printed as one line.
-        code = app(standalone_mode=False)
+        # SIGTERM (kill, docker stop, a scheduler) stops a command like Ctrl-C does.
+        with sigterm_as_interrupt():
+            # Without standalone mode click returns exit codes (130 for an interrupt, a
+            # command's typer.Exit code) and lets our typed errors through to be printed
+            # as one line.
+            code = app(standalone_mode=False)
     except UserInputError as exc:
         _print_error(str(exc))
         sys.exit(2)
@@ -188,7 +240,16 @@ def main() -> None:
         else:
             _print_error(str(exc))
         sys.exit(getattr(exc, "exit_code", 2))
+    except MemoryError:
+        _print_error("out of memory: the run asked for more than this machine has "
+                     "(a very large map or grid?)")
+        sys.exit(2)
+    except OSError as exc:  # the file system refused (disk full, permissions): not a bug
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        _print_error(f"{where}{exc.strerror or exc}")
+        sys.exit(1)
     if code == 130:
+        code = exit_code()
         console.print("interrupted: recordings were closed; finished work is kept")
     sys.exit(code if isinstance(code, int) else 0)
 

@@ -6,7 +6,6 @@ the same numbers; only the keys in ``WALL_CLOCK_KEYS`` depend on the machine.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ import numpy as np
 
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.messages import ControllerState, DriveCommand, FloatArray, PlanResult, Pose2D
+from sbamp_twin.outputs import write_json
 
 WALL_CLOCK_KEYS = ("wall_time_s", "real_time_factor", "planner_compute_p50_s",
                    "planner_compute_p95_s")
@@ -218,7 +218,6 @@ def _round(x: float) -> float | None:
 
 
 def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
-    """Write atomically: a sweep stopped mid-write never leaves a torn metrics.json."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+    """Write atomically (a sweep stopped mid-write never leaves a torn metrics.json) and as
+    strict JSON (a non-finite number is written as null)."""
+    write_json(path, metrics, sort_keys=True)

@@ -3,7 +3,9 @@ arm) and matplotlib PNGs (rates against the swept parameter, trajectory overlays
 
 from __future__ import annotations
 
+import hashlib
 import json
+import logging
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -12,6 +14,9 @@ from typing import Any
 import numpy as np
 
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.outputs import write_text
+
+log = logging.getLogger(__name__)
 
 TABLE_METRICS: tuple[tuple[str, str], ...] = (
     ("post_disturbance_planner_solution_rate_hz", "planner solution rate after disturbance (Hz)"),
@@ -33,15 +38,18 @@ TABLE_METRICS: tuple[tuple[str, str], ...] = (
 
 def metric_value(metrics: dict[str, Any], key: str) -> float | None:
     if key == "time_to_recover_s":
-        times = [d["time_to_recover_s"] for d in metrics.get("disturbances", [])
-                 if d.get("recovered")]
+        times = [float(t) for d in metrics.get("disturbances", [])
+                 if d.get("recovered") and isinstance(t := d.get("time_to_recover_s"), int | float)
+                 and not isinstance(t, bool) and math.isfinite(t)]
         return float(np.mean(times)) if times else None
     node: Any = metrics
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
             return None
         node = node[part]
-    return None if node is None else float(node)
+    if isinstance(node, bool) or not isinstance(node, int | float):
+        return None  # absent, null (a non-finite value) or not a number
+    return float(node) if math.isfinite(node) else None
 
 
 def mean_ci(values: list[float]) -> tuple[float, float, int]:
@@ -67,13 +75,57 @@ def _fmt(mean: float, half: float, n: int) -> str:
 
 
 def load_summary(sweep_dir: Path) -> dict[str, Any]:
+    """Read and check ``summary.json``; a malformed one is a UserInputError naming the
+    field (the report is never half written from it)."""
     path = sweep_dir / "summary.json"
+    if not sweep_dir.is_dir():
+        raise UserInputError(f"{sweep_dir}: not a directory (pass the --out of a sweep)")
     if not path.is_file():
         raise UserInputError(f"{sweep_dir}: no summary.json (run `sbamp-twin sweep` first)")
     try:
-        return json.loads(path.read_text())
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise UserInputError(f"{path}: not UTF-8 text") from None
     except json.JSONDecodeError as exc:
-        raise UserInputError(f"{path}: not valid JSON ({exc.msg})") from None
+        raise UserInputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})"
+                             ) from None
+    except RecursionError:
+        raise UserInputError(f"{path}: nested too deeply to be a sweep summary") from None
+    check_summary(summary, path)
+    return summary
+
+
+def _need(ok: bool, path: Path, field: str, what: str) -> None:
+    if not ok:
+        raise UserInputError(f"{path}: field '{field}' must be {what}")
+
+
+def check_summary(summary: Any, path: Path) -> None:
+    """The fields the report reads, with the types it reads them as."""
+    _need(isinstance(summary, dict), path, "<root>", "an object (a sweep summary)")
+    _need(isinstance(summary.get("scenario"), str), path, "scenario", "text")
+    for key in ("planned", "completed"):
+        v = summary.get(key)
+        _need(isinstance(v, int) and not isinstance(v, bool) and v >= 0, path, key,
+              "a whole number >= 0")
+    for key in ("parameter", "label", "source"):
+        _need(summary.get(key) is None or isinstance(summary[key], str), path, key,
+              "text or null")
+    trials = summary.get("trials")
+    _need(isinstance(trials, list), path, "trials", "a list")
+    for i, tr in enumerate(trials):
+        where = f"trials.{i}"
+        _need(isinstance(tr, dict), path, where, "an object")
+        for key in ("condition", "arm", "out_dir"):
+            _need(isinstance(tr.get(key), str), path, f"{where}.{key}", "text")
+        v = tr.get("value")
+        _need(v is None or (isinstance(v, int | float) and not isinstance(v, bool)
+                            and math.isfinite(v)), path, f"{where}.value",
+              "a finite number or null")
+        _need(isinstance(tr.get("metrics"), dict), path, f"{where}.metrics", "an object")
+        dist = tr["metrics"].get("disturbances", [])
+        _need(isinstance(dist, list) and all(isinstance(d, dict) for d in dist), path,
+              f"{where}.metrics.disturbances", "a list of objects")
 
 
 def group(summary: dict[str, Any]) -> dict[tuple[str, str], list[dict[str, Any]]]:
@@ -109,7 +161,7 @@ def write_report(sweep_dir: Path) -> Path:
     if pngs:
         lines += ["## Plots", ""] + [f"![{p.stem}]({p.name})" for p in pngs] + [""]
     path = sweep_dir / "report.md"
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
     return path
 
 
@@ -174,11 +226,8 @@ def _trajectory_plots(sweep_dir: Path, groups: dict[tuple[str, str], list[dict[s
         drew = False
         for ax, a in zip(axes[0], arms, strict=True):
             for tr in groups.get((c, a), [])[:20]:
-                traj = Path(tr["out_dir"]) / "trajectory.csv"
-                if not traj.is_file():
-                    continue
-                data = np.loadtxt(traj, delimiter=",", skiprows=1, ndmin=2)
-                if data.size:
+                data = _read_trajectory(Path(tr["out_dir"]) / "trajectory.csv")
+                if data is not None:
                     ax.plot(data[:, 1], data[:, 2], lw=1, alpha=0.7)
                     drew = True
             _draw_track(ax, groups.get((c, a), []))
@@ -194,19 +243,45 @@ def _trajectory_plots(sweep_dir: Path, groups: dict[tuple[str, str], list[dict[s
     return out
 
 
+def _read_trajectory(path: Path) -> np.ndarray | None:
+    """(N, >=3) rows t, x, y, ... of a trial's trajectory.csv; None if absent or unreadable
+    (a report of what is there beats no report)."""
+    if not path.is_file():
+        return None
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (ValueError, OSError, UnicodeDecodeError):
+        log.warning("%s: not a trajectory table; left out of the plot", path)
+        return None
+    if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] < 3:
+        return None
+    return data
+
+
 def _draw_track(ax: Any, trials: list[dict[str, Any]]) -> None:
     if not trials:
         return
     scene = Path(trials[0]["out_dir"]) / "scene.json"
     if not scene.is_file():
         return
-    data = json.loads(scene.read_text())
-    for outline in data["walls"] + data.get("obstacles", []):
-        corners = np.array(outline)
+    try:
+        data = json.loads(scene.read_text(encoding="utf-8"))
+        outlines = [np.asarray(o, dtype=np.float64) for o in
+                    [*data["walls"], *data.get("obstacles", [])]]
+        cl = np.asarray(data["centerline"], dtype=np.float64)
+        if any(o.ndim != 2 or o.shape[1] != 2 for o in outlines) or cl.ndim != 2:
+            raise ValueError("outlines must be (N, 2)")
+    except (ValueError, TypeError, KeyError, OSError, UnicodeDecodeError, AttributeError):
+        log.warning("%s: not a scene file; the track is left out of the plot", scene)
+        return
+    for corners in outlines:
         ax.fill(corners[:, 0], corners[:, 1], color="0.3")
-    cl = np.array(data["centerline"])
     ax.plot(cl[:, 0], cl[:, 1], "k--", lw=0.8)
 
 
 def _slug(text: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
+    """A file-name-safe form of a condition name (no separators, bounded length)."""
+    slug = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
+    if len(slug) > 80:
+        slug = slug[:64] + "_" + hashlib.sha1(text.encode()).hexdigest()[:10]
+    return slug.strip(".") or "condition"

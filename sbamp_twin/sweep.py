@@ -1,14 +1,18 @@
 """Sweeps: one scenario run over conditions x arms x seeds, in parallel.
 
 Each trial writes ``OUT/<condition>/<arm>/seed_<n>/metrics.json``; ``OUT/summary.json``
-lists every finished trial. A trial whose metrics.json already exists is not run again,
-so an interrupted sweep resumes where it stopped. Ctrl-C cancels what has not started,
-keeps what finished and still writes the summary.
+lists every finished trial. A trial whose metrics.json already exists (and was not
+interrupted) is not run again, so an interrupted sweep resumes where it stopped. Every
+condition is validated before anything is written, and no trial path can leave OUT.
+Ctrl-C or SIGTERM cancels what has not started, keeps what finished and still writes the
+summary.
 """
 
 from __future__ import annotations
 
 import json
+import re
+import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
@@ -18,8 +22,13 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.errors import ScenarioError, UserInputError
+from sbamp_twin.interrupts import interrupt_deferred
+from sbamp_twin.outputs import check_out_dir, make_out_dir, write_json
 from sbamp_twin.scenario import ARMS, Scenario, _validate
+
+MAX_TRIALS = 100_000  # a plan this large is a typo (and its list alone would fill memory)
+MAX_WORKERS = 1024
 
 
 @dataclass(frozen=True)
@@ -29,6 +38,60 @@ class Trial:
     arm: str
     seed: int
     out_dir: str
+
+
+def condition_name(parameter: str | None, value: float | None) -> str:
+    """The directory name of a condition: ``<last part of the parameter>=<value>``, made of
+    safe characters only (it can never be absolute, ``..`` or contain a separator)."""
+    if value is None or not parameter:
+        return "default"
+    name = f"{parameter.split('.')[-1]}={value:g}"
+    name = re.sub(r"[^A-Za-z0-9_.=+-]", "_", name).strip(".")
+    return name or "condition"
+
+
+def check_parameter(scenario: Scenario) -> None:
+    """The sweep's parameter path must name an existing number in the scenario, and every
+    value must give a valid scenario; raises ScenarioError naming the field otherwise."""
+    sw = scenario.sweep
+    src = scenario.source or "<scenario>"
+    if not sw.parameter:
+        return
+    if not sw.values:
+        raise ScenarioError(f"{src}: field 'sweep.values': empty; list the values of "
+                            f"sweep.parameter '{sw.parameter}'")
+    node: Any = scenario.model_dump()
+    walked: list[str] = []
+    for part in sw.parameter.split("."):
+        here = ".".join(walked) or "<root>"
+        if isinstance(node, list | tuple):
+            if not re.fullmatch(r"\d+", part) or int(part) >= len(node):
+                raise ScenarioError(
+                    f"{src}: field 'sweep.parameter': '{sw.parameter}' does not exist: "
+                    f"{here} has {len(node)} entries (indices 0..{len(node) - 1}), not {part!r}")
+            node = node[int(part)]
+        elif isinstance(node, dict):
+            if part not in node:
+                allowed = ", ".join(sorted(str(k) for k in node)) or "none"
+                raise ScenarioError(
+                    f"{src}: field 'sweep.parameter': '{sw.parameter}' does not exist: "
+                    f"{here} has no {part!r} (it has: {allowed})")
+            node = node[part]
+        else:
+            raise ScenarioError(f"{src}: field 'sweep.parameter': '{sw.parameter}' goes "
+                                f"below the value at {here}")
+        walked.append(part)
+    if isinstance(node, bool) or not isinstance(node, int | float | type(None)):
+        raise ScenarioError(f"{src}: field 'sweep.parameter': '{sw.parameter}' is not a "
+                            f"number (it is {type(node).__name__})")
+    for v in sw.values:
+        try:
+            scenario.with_path_value(sw.parameter, v)
+        except ScenarioError as exc:
+            raise ScenarioError(f"sweep value {v:g} of '{sw.parameter}': {exc}") from None
+        except (LookupError, ValueError, TypeError) as exc:
+            raise ScenarioError(f"{src}: field 'sweep.parameter': '{sw.parameter}' = {v:g} "
+                                f"cannot be set ({exc})") from None
 
 
 def plan_trials(scenario: Scenario, out: Path, *, trials: int | None = None,
@@ -41,14 +104,22 @@ def plan_trials(scenario: Scenario, out: Path, *, trials: int | None = None,
     for a in arms:
         if a not in ARMS:
             raise UserInputError(f"unknown arm {a!r} (allowed: {', '.join(ARMS)})")
+    check_parameter(scenario)
     values: list[float | None] = list(sw.values) if sw.parameter else [None]
+    planned = len(values) * len(arms) * n
+    if planned > MAX_TRIALS:
+        raise UserInputError(f"--trials {n}: the sweep would plan {planned:,} trials "
+                             f"(limit {MAX_TRIALS:,})")
+    root = Path(out).resolve()
     out_trials = []
     for v in values:
-        cond = "default" if v is None else f"{sw.parameter.split('.')[-1]}={v:g}"  # type: ignore[union-attr]
+        cond = condition_name(sw.parameter, v)
         for a in arms:
             for k in range(n):
                 seed = scenario.seed + k
                 d = out / cond / a / f"seed_{seed}"
+                if root not in d.resolve().parents:  # the names are sanitised; belt and braces
+                    raise UserInputError(f"sweep trial directory {d} would leave --out {out}")
                 out_trials.append(Trial(cond, v, a, seed, str(d)))
     return out_trials
 
@@ -62,23 +133,26 @@ def trial_scenario(scenario: Scenario, trial: Trial) -> Scenario:
 
 def _run_trial(scenario_data: dict[str, Any], source: str, trial: Trial,
                record: bool) -> dict[str, Any]:
-    """Worker entry point (top level so it pickles)."""
+    """Worker entry point (top level so it pickles). ``record`` True records both files;
+    False none (a sweep ignores the scenario's record: section)."""
     from sbamp_twin.runtime.sim_runner import run_scenario
 
     sc = trial_scenario(_validate(scenario_data, source), trial)
-    if not record:
-        sc = sc.with_overrides(record={"rerun": False, "mcap": False, "every_n": 1})
     return run_scenario(sc, Path(trial.out_dir), record=record).metrics
 
 
 def _load_done(trial: Trial) -> dict[str, Any] | None:
+    """The metrics of a trial that ran to its end, else None (it must run again)."""
     path = Path(trial.out_dir) / "metrics.json"
-    if path.is_file():
-        try:
-            return json.loads(path.read_text())
-        except json.JSONDecodeError:
-            return None  # a torn file from a killed worker: run it again
-    return None
+    if not path.is_file():
+        return None
+    try:
+        metrics = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+        return None  # a torn or foreign file: run it again
+    if not isinstance(metrics, dict) or metrics.get("interrupted"):
+        return None  # a trial stopped part-way (Ctrl-C / SIGTERM in a one-worker sweep)
+    return metrics
 
 
 def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, workers: int = 2,
@@ -86,10 +160,13 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
               record: bool = False, console: Console | None = None) -> dict[str, Any]:
     if executor not in ("local", "ray"):
         raise UserInputError(f"unknown executor {executor!r} (allowed: local, ray)")
-    if workers < 1:
-        raise UserInputError("--workers must be at least 1")
-    out.mkdir(parents=True, exist_ok=True)
+    if not 1 <= workers <= MAX_WORKERS:
+        raise UserInputError(f"--workers must be in 1..{MAX_WORKERS}, got {workers}")
+    out = check_out_dir(out)
     planned = plan_trials(scenario, out, trials=trials, arms=arms)
+    for cond in {(tr.condition, tr.value, tr.arm) for tr in planned}:
+        trial_scenario(scenario, Trial(cond[0], cond[1], cond[2], scenario.seed, ""))
+    make_out_dir(out)
     results: dict[int, dict[str, Any]] = {}
     todo = []
     for i, tr in enumerate(planned):
@@ -135,7 +212,8 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
             {**asdict(planned[i]), "metrics": results[i]} for i in sorted(results)
         ],
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with interrupt_deferred():  # a second Ctrl-C must not lose the summary
+        write_json(out / "summary.json", summary)
     if interrupted:
         raise KeyboardInterrupt
     return summary
@@ -149,7 +227,8 @@ def _run_local(data: dict[str, Any], source: str, planned: list[Trial], todo: li
             results[i] = _run_trial(data, source, planned[i], record)
             advance()
         return
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))),
+                               initializer=_ignore_sigint)
     futures: dict[Future[dict[str, Any]], int] = {}
     finished_cleanly = False
     try:
@@ -173,10 +252,10 @@ def _run_local(data: dict[str, Any], source: str, planned: list[Trial], todo: li
 
 
 def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them and keeps finished trials."""
-    import signal
-
+    """Workers leave Ctrl-C to the parent, which stops them (SIGTERM, default action: the
+    trial dies and its staged files never replace anything) and keeps finished trials."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler, if inherited
 
 
 def _run_ray(data: dict[str, Any], source: str, planned: list[Trial], todo: list[int],

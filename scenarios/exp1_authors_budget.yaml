@@ -23,7 +23,7 @@ disturbances:
     trigger: before_planning_cycle
     dy: 2.25
 recovery: {distance_m: 0.5, progress_m: 0.5, timeout_s: 10.0, window_s: 4.0}
-record: {rerun: false, mcap: false}
+record: {rerun: true, mcap: true}  # run alone it records; a sweep records only with --record
 sweep:
   trials: 10
   arms: [sbamp, rrt_pure_pursuit]

@@ -14,6 +14,6 @@ disturbances:
     dy: -0.3
     dtheta: -1.0
 recovery: {distance_m: 0.4, progress_m: 0.5, timeout_s: 12.0}
-record: {rerun: false, mcap: false}
+record: {rerun: true, mcap: true}  # run alone it records; a sweep records only with --record
 sweep:
   trials: 5

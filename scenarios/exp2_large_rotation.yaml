@@ -13,7 +13,7 @@ disturbances:
     trigger: before_planning_cycle
     dtheta: 1.5708
 recovery: {distance_m: 0.4, progress_m: 0.5, timeout_s: 12.0}
-record: {rerun: false, mcap: false}
+record: {rerun: true, mcap: true}  # run alone it records; a sweep records only with --record
 sweep:
   trials: 5
   parameter: disturbances.0.dtheta

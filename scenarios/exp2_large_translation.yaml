@@ -13,7 +13,7 @@ disturbances:
     dx: -1.2
     dy: 0.6
 recovery: {distance_m: 0.4, progress_m: 0.5, timeout_s: 10.0}
-record: {rerun: false, mcap: false}
+record: {rerun: true, mcap: true}  # run alone it records; a sweep records only with --record
 sweep:
   trials: 5
   parameter: disturbances.0.dy

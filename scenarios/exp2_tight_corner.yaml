@@ -22,6 +22,6 @@ disturbances:
     pose: {x: 3.4, y: 0.5, theta: 0.0}
     size: [0.1, 0.5]
 recovery: {distance_m: 1.0, progress_m: 3.0, timeout_s: 15.0}
-record: {rerun: false, mcap: false}
+record: {rerun: true, mcap: true}  # run alone it records; a sweep records only with --record
 sweep:
   trials: 5

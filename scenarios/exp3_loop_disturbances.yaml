@@ -16,6 +16,6 @@ campaign:
   translation_m: [0.3, 0.7]
   rotation_rad: [0.4, 1.2]
 recovery: {distance_m: 0.5, progress_m: 0.5, timeout_s: 8.0}
-record: {rerun: false, mcap: false}
+record: {rerun: true, mcap: true}  # run alone it records; a sweep records only with --record
 sweep:
   trials: 5

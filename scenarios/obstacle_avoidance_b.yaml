@@ -16,6 +16,6 @@ disturbances:
     pose: {x: 8.0, y: 0.12, theta: 0.0}
     size: [0.2, 0.2]
 recovery: {distance_m: 0.3, progress_m: 6.0, timeout_s: 12.0}
-record: {rerun: false, mcap: false}
+record: {rerun: true, mcap: true}  # run alone it records; a sweep records only with --record
 sweep:
   trials: 5

@@ -3,12 +3,14 @@
 The runtime calls ``set_time`` and then any ``log_*`` for what happened at that instant;
 messages carry their own stamps. Recorders must be cheap (the whole stack must run far
 faster than real time) and must leave readable files after ``close()``, which the runtime
-calls on a normal end, on an exception and on Ctrl-C.
+calls on a normal end and on Ctrl-C / SIGTERM; on a failure it calls ``discard()`` where a
+recorder has one (``StagedRecorder``), so a broken run never replaces an earlier one.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 from sbamp_twin.messages import (
@@ -23,6 +25,7 @@ from sbamp_twin.messages import (
     Scan,
     Waypoint,
 )
+from sbamp_twin.outputs import commit, discard
 from sbamp_twin.params import CarParams
 
 
@@ -103,3 +106,47 @@ class MultiRecorder:
                 errors.append(exc)
         if errors:
             raise errors[0]
+
+
+class StagedRecorder:
+    """A recorder writing its files under temporary names, moved to their final names by
+    ``close()``; ``discard()`` closes it and deletes them instead (the run failed, so the
+    files of an earlier run in the same directory stay as they were)."""
+
+    def __init__(self, recorder: Recorder, files: list[tuple[Path, Path]]) -> None:
+        self.recorder = recorder
+        self.files = list(files)  # (staged, final)
+        self.closed = False
+
+    def __getattr__(self, name: str) -> Any:
+        # begin / set_time / log_*: bind the inner recorder's method once, then it is a
+        # plain attribute (no indirection per event).
+        if name != "begin" and name != "set_time" and not name.startswith("log_"):
+            raise AttributeError(name)
+        method = getattr(self.recorder, name)
+        setattr(self, name, method)
+        return method
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.recorder.close()
+        except BaseException:
+            for staged, _ in self.files:
+                discard(staged)
+            raise
+        for staged, final in self.files:
+            if staged.exists():
+                commit(staged, final)
+
+    def discard(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.recorder.close()
+        finally:
+            for staged, _ in self.files:
+                discard(staged)

@@ -10,7 +10,6 @@ stack would have commanded. Writes ``commands.csv`` (t, speed, steering_angle, v
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ import numpy as np
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.hardware.convert import odometry_from_ros, scan_from_ros, stamp_to_time
+from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
 from sbamp_twin.runtime.config import stack_config_from_scenario
 from sbamp_twin.runtime.driver import StackDriver
@@ -43,11 +43,21 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
     try:
         with AnyReader([log], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
+            has = ", ".join(sorted(topics)) or "none"
+            for name, topic in (("--scan-topic", scan_topic), ("--odom-topic", odom_topic)):
+                if topic is not None and topic not in topics:
+                    raise UserInputError(f"{log}: {name} {topic}: no such topic in the log "
+                                         f"(it has: {has})")
             odom = odom_topic or next((t for t in ODOM_TOPICS if t in topics), None)
-            if scan_topic not in topics or odom is None:
+            if odom is None:
                 raise UserInputError(
-                    f"{log}: needs {scan_topic} and an odometry topic "
-                    f"({', '.join(ODOM_TOPICS)}); it has {', '.join(sorted(topics)) or 'none'}")
+                    f"{log}: no odometry topic ({', '.join(ODOM_TOPICS)}); it has: {has} "
+                    "(name one with --odom-topic)")
+            wanted = {scan_topic: "sensor_msgs/msg/LaserScan", odom: "nav_msgs/msg/Odometry"}
+            for c in reader.connections:
+                if c.topic in wanted and c.msgtype != wanted[c.topic]:
+                    raise UserInputError(f"{log}: topic {c.topic} carries {c.msgtype}, "
+                                         f"not {wanted[c.topic]}")
             conns = [c for c in reader.connections if c.topic in (scan_topic, odom)]
             for conn, _, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
@@ -59,6 +69,9 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
         raise
     except Exception as exc:  # rosbags raises several types for unreadable files
         raise UserInputError(f"{log}: cannot read as a ROS 2 MCAP log ({exc})") from None
+    for order, topic in ((1, scan_topic), (0, odom)):
+        if not any(e[1] == order for e in events):
+            raise UserInputError(f"{log}: topic {topic} has no messages")
     events.sort(key=lambda e: (e[0], e[1]))
     return events
 
@@ -68,12 +81,13 @@ def _stamp(msg: Any) -> float:
 
 
 def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
-               odom_topic: str | None = None) -> dict[str, Any]:
+               odom_topic: str | None = None, scan_topic: str = SCAN_TOPIC) -> dict[str, Any]:
+    """Replay ``log`` through the scenario's stack; writes ``out_dir``/commands.csv and
+    metrics.json (checked, loaded and computed before anything is written)."""
     from sbamp_twin.sim.tracks import load_track
 
-    events = read_sensor_log(log, odom_topic=odom_topic)
-    if not events:
-        raise UserInputError(f"{log}: no /scan or odometry messages")
+    out_dir = check_out_dir(out_dir)
+    events = read_sensor_log(log, scan_topic=scan_topic, odom_topic=odom_topic)
     track = load_track(scenario.track, centerline=scenario.centerline)
     stack = Stack(stack_config_from_scenario(scenario), track.centerline,
                   bounds=track.bounds, seed=named_seeds(scenario.seed)["stack"])
@@ -102,10 +116,11 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
         if i < n:
             nxt = min(nxt, round(events[i][0] / dt))
         tick = max(tick + 1, nxt)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_out_dir(out_dir)
     table = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
-    np.savetxt(out_dir / "commands.csv", table, delimiter=",", fmt=["%.6f", "%.9g", "%.9g", "%d"],
-               header="t,speed,steering_angle,valid_reference", comments="")
+    with atomic_path(out_dir / "commands.csv") as tmp:
+        np.savetxt(tmp, table, delimiter=",", fmt=["%.6f", "%.9g", "%.9g", "%d"],
+                   header="t,speed,steering_angle,valid_reference", comments="")
     duration = (end_tick - t0_tick) * dt
     metrics = {
         "log": str(log),
@@ -117,6 +132,6 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
         "valid_command_rate_hz": round(float(table[:, 3].sum()) / max(duration, 1e-9), 6),
         "safety_interventions": stack.safety.report(),
     }
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    write_json(out_dir / "metrics.json", metrics, sort_keys=True)
     return metrics
 

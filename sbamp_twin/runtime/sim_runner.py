@@ -1,9 +1,17 @@
-"""Run one scenario in the MuJoCo simulator: world + sensors + Stack + recorders + metrics."""
+"""Run one scenario in the MuJoCo simulator: world + sensors + Stack + recorders + metrics.
+
+``run_scenario`` loads and checks everything (scenario sections, track, world, stack)
+before it opens a file under the output directory, and every output is written under a
+temporary name and moved into place, so a failed run leaves an earlier run in the same
+directory as it was. Ctrl-C or SIGTERM (with ``sbamp_twin.interrupts``) closes the
+recordings and still writes metrics.json (``interrupted: true``), trajectory.csv and
+scene.json for the part that ran.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -13,8 +21,11 @@ from typing import Any
 import numpy as np
 
 from sbamp_twin.controllers.scan_check import LidarSpec
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
+from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
 from sbamp_twin.runtime.config import StackConfig, stack_config_from_scenario
 from sbamp_twin.runtime.disturbances import (
@@ -39,6 +50,12 @@ from sbamp_twin.scenario import (
 )
 
 ProgressFn = Callable[[float], None]
+StageFn = Callable[[str], None]  # told what the setup is doing ("loading track", ...)
+
+# A planner grid larger than this is refused before anything is allocated: ~11 bytes per
+# cell in the mapper alone (~275 MB), a 250 m x 250 m map at 5 cm.
+MAX_GRID_CELLS = 25_000_000
+RECORDING_NAMES = ("recording.rrd", "run.mcap")
 
 
 @dataclass
@@ -76,19 +93,29 @@ def start_pose(scenario: Scenario, track: Any) -> Pose2D:
 
 
 class SimRun:
-    """One run. Build it, then call ``run()``; recorders are closed whatever happens."""
+    """One run. Build it, then call ``run()``; recorders are closed whatever happens.
+
+    ``record_fields``: sample the DS vector field for the recorders (default: only when
+    ``recorder`` is given). ``stage`` is told what the setup is doing (for a status line).
+    After an interrupted ``run()``, ``stopped_metrics`` holds the metrics of the part
+    that ran (``interrupted: true``).
+    """
 
     def __init__(self, scenario: Scenario, recorder: Recorder | None = None,
-                 progress: ProgressFn | None = None) -> None:
+                 progress: ProgressFn | None = None, *, record_fields: bool | None = None,
+                 stage: StageFn | None = None) -> None:
         from sbamp_twin.sensors.lidar import Lidar, LidarConfig
         from sbamp_twin.sensors.odometry import OdometryConfig, OdometrySensor
         from sbamp_twin.sim.tracks import load_track
         from sbamp_twin.sim.world import World, WorldConfig
 
+        say = stage or (lambda _: None)
         self.scenario = scenario
         src = scenario.source or "<scenario>"
         self.config: StackConfig = stack_config_from_scenario(scenario)
+        say(f"loading track {scenario.track}")
         self.track = load_track(scenario.track, centerline=scenario.centerline)
+        check_grid_size(self.track, self.config, src)
         seeds = named_seeds(scenario.seed)
         rates = scenario.rates
         world_cfg = apply_overrides(WorldConfig(physics_dt=rates.physics_dt), scenario.world,
@@ -96,14 +123,18 @@ class SimRun:
         lidar_cfg = apply_overrides(LidarConfig(), scenario.lidar, "lidar", src)
         odom_cfg = apply_overrides(OdometryConfig(rate_hz=rates.odometry_hz), scenario.odometry,
                                    "odometry", src)
-        self.world = World(self.track.xml_path, car=self.config.car, config=world_cfg)
+        say(f"building the world ({len(self.track.walls):,} wall boxes)")
+        self.world = build_world(World, self.track.xml_path, self.config, world_cfg, src)
         self.world.reset(start_pose(scenario, self.track))
+        say("building sensors and stack")
         self.lidar = Lidar(self.world, lidar_cfg, rng=np.random.default_rng(seeds["lidar"]))
         self.odometry = OdometrySensor(self.world, odom_cfg,
                                        rng=np.random.default_rng(seeds["odometry"]))
         stack_cfg = dataclasses.replace(self.config, safety=dataclasses.replace(
             self.config.safety, lidar=lidar_spec(lidar_cfg)))  # the safety layer checks scans
-        if recorder is None and stack_cfg.controller.field_every_n_steps:
+        if record_fields is None:
+            record_fields = recorder is not None
+        if not record_fields and stack_cfg.controller.field_every_n_steps:
             # The sampled vector field only feeds the recorders; without one, skip sampling.
             stack_cfg = dataclasses.replace(stack_cfg, controller=dataclasses.replace(
                 stack_cfg.controller, field_every_n_steps=0))
@@ -122,6 +153,7 @@ class SimRun:
         self._outline = self.config.car.footprint_outline(0.05)
         # (t, x, y, theta, speed) of the true pose at odometry rate, for reports.
         self.trajectory: list[tuple[float, float, float, float, float]] = []
+        self.stopped_metrics: dict[str, Any] | None = None
 
     # -- the loop -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -136,6 +168,7 @@ class SimRun:
         collisions_seen = self.world.collision_count
         wall0 = time.perf_counter()
         tick = 0
+        stopped = False
         self.recorder.begin(self._scene())
         try:
             while tick < end_tick:
@@ -177,8 +210,21 @@ class SimRun:
                     self.recorder.log_event("collision", f"collision at t={tick * dt:.3f} s")
                 if self.progress is not None:
                     self.progress(tick * dt)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: keep what ran
+            stopped = True
+            raise
+        except BaseException:
+            # A failure: the partial recordings must not replace an earlier run's.
+            discard = getattr(self.recorder, "discard", None)
+            if discard is not None:
+                discard()
+            raise
         finally:
-            self.recorder.close()
+            with interrupt_deferred():  # a second signal must not cut the wrap-up short
+                self.recorder.close()
+                if stopped:
+                    self.stopped_metrics = self._summary(
+                        tick * dt, time.perf_counter() - wall0, tick, interrupted=True)
         return self._summary(tick * dt, time.perf_counter() - wall0, tick)
 
     # -- pieces ---------------------------------------------------------------------------
@@ -253,9 +299,11 @@ class SimRun:
                       "seed": str(self.scenario.seed)},
         )
 
-    def _summary(self, duration: float, wall: float, steps: int) -> dict[str, Any]:
+    def _summary(self, duration: float, wall: float, steps: int,
+                 interrupted: bool = False) -> dict[str, Any]:
         out = self.metrics.summary(duration)
         out.update(
+            interrupted=interrupted,
             scenario=self.scenario.name,
             track=self.track.name,
             arm=self.scenario.arm,
@@ -268,40 +316,110 @@ class SimRun:
         return out
 
 
+def check_grid_size(track: Any, config: StackConfig, source: str) -> None:
+    """Refuse a planner grid too large to allocate, naming the fields that make it so."""
+    xmin, ymin, xmax, ymax = track.bounds
+    res = config.grid.resolution
+    width, height = xmax - xmin, ymax - ymin
+    if not all(math.isfinite(v) for v in (width, height, res)) or res <= 0:
+        raise UserInputError(f"{source}: track {track.name!r} has non-finite bounds "
+                             f"{track.bounds} or grid.resolution {res}")
+    cells = math.ceil(width / res) * math.ceil(height / res)
+    if cells > MAX_GRID_CELLS:
+        raise UserInputError(
+            f"{source}: field 'grid.resolution': {res:g} m over track {track.name!r} "
+            f"({width:.4g} x {height:.4g} m) needs {cells:.3g} cells, more than "
+            f"{MAX_GRID_CELLS:,}; use a coarser grid.resolution or a smaller map "
+            "(check the map's resolution)")
+
+
+def build_world(world_cls: Any, xml_path: Any, config: StackConfig, world_cfg: Any,
+                source: str) -> Any:
+    """The World, with MuJoCo's refusal of a model file turned into a one-line error that
+    names the files involved (the track, and world.car_xml when one is set)."""
+    try:
+        return world_cls(xml_path, car=config.car, config=world_cfg)
+    except UserInputError:
+        raise
+    except (ValueError, OSError) as exc:  # mujoco raises ValueError for a bad XML/MJCF
+        # The track's world was parsed by load_track already: a changed car is the suspect.
+        car_xml = getattr(world_cfg, "car_xml", None)
+        default = getattr(type(world_cfg)(), "car_xml", None)
+        what = (f"field 'world.car_xml' ({car_xml})" if car_xml != default
+                else f"track world {xml_path}")
+        reason = " ".join(str(exc).split())[:300]
+        raise UserInputError(f"{source}: {what}: not a MuJoCo model MuJoCo can load "
+                             f"({reason})") from None
+
+
+def recording_choice(scenario: Scenario, record: bool | None) -> tuple[bool, bool]:
+    """(rerun, mcap): the file's ``record:`` section, or both on / both off when
+    ``record`` says so (the CLI's --record / --no-record)."""
+    if record is None:
+        return scenario.record.rerun, scenario.record.mcap
+    return bool(record), bool(record)
+
+
 def run_scenario(scenario: Scenario, out_dir: Path | None, *, record: bool | None = None,
-                 progress: ProgressFn | None = None) -> RunResult:
-    """Run a scenario; with ``out_dir`` write metrics.json and the recordings there."""
-    recorder: Recorder | None = None
+                 progress: ProgressFn | None = None,
+                 stage: StageFn | None = None) -> RunResult:
+    """Run a scenario; with ``out_dir`` write metrics.json, trajectory.csv, scene.json and
+    the recordings there.
+
+    ``record``: None records what the scenario's ``record:`` section asks for; True writes
+    both recording.rrd and run.mcap whatever it says; False writes neither. Nothing under
+    ``out_dir`` is opened until everything has loaded; every file is staged and moved into
+    place. On Ctrl-C / SIGTERM the part that ran is written (``interrupted: true``) and the
+    KeyboardInterrupt is raised again.
+    """
+    rerun = mcap = False
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        rec = scenario.record
-        if record is None or record:
+        out_dir = check_out_dir(out_dir)
+        rerun, mcap = recording_choice(scenario, record)
+    sim = SimRun(scenario, None, progress, record_fields=rerun or mcap, stage=stage)
+    if out_dir is not None:
+        make_out_dir(out_dir)
+        if rerun or mcap:
             from sbamp_twin.recording.factory import open_recorders
 
-            recorder = open_recorders(out_dir, rerun=rec.rerun, mcap=rec.mcap,
-                                      every_n=rec.every_n)
-    sim = SimRun(scenario, recorder, progress)
-    metrics = sim.run()
+            sim.recorder = open_recorders(out_dir, rerun=rerun, mcap=mcap,
+                                          every_n=scenario.record.every_n)
+    if stage is not None:
+        stage("running")
+    try:
+        metrics = sim.run()
+    except KeyboardInterrupt:
+        if out_dir is not None and sim.stopped_metrics is not None:
+            with interrupt_deferred():
+                write_outputs(sim, out_dir, sim.stopped_metrics, recorded=(rerun, mcap))
+        raise
     if out_dir is not None:
-        write_outputs(sim, out_dir, metrics)
+        with interrupt_deferred():  # all of a run's files, or none of them
+            write_outputs(sim, out_dir, metrics, recorded=(rerun, mcap))
     return RunResult(metrics, out_dir)
 
 
-def write_outputs(sim: SimRun, out_dir: Path, metrics: dict[str, Any]) -> None:
+def write_outputs(sim: SimRun, out_dir: Path, metrics: dict[str, Any],
+                  recorded: tuple[bool, bool] = (True, True)) -> None:
     """metrics.json, trajectory.csv (true pose, thinned to 20 Hz) and scene.json (walls,
-    obstacles and centerline as outlines, for plots that need no MuJoCo)."""
+    obstacles and centerline as outlines, for plots that need no MuJoCo), each staged and
+    moved into place. A recording this run did not write is removed if an earlier run left
+    one there: the directory then describes one run."""
     traj = np.asarray(sim.trajectory).reshape(-1, 5)
     if len(traj):
         keep = np.concatenate(([True], np.diff(np.floor(traj[:, 0] * 20.0)) > 0))
         traj = traj[keep]
-    np.savetxt(out_dir / "trajectory.csv", traj, delimiter=",", fmt="%.4f",
-               header="t,x,y,theta,speed", comments="")
+    with atomic_path(out_dir / "trajectory.csv") as tmp:
+        np.savetxt(tmp, traj, delimiter=",", fmt="%.4f", header="t,x,y,theta,speed",
+                   comments="")
     scene = {
         "track": sim.track.name,
         "walls": [w.outline().round(4).tolist() for w in sim.track.walls],
         "obstacles": [o.outline().round(4).tolist() for o in sim.world.obstacles()],
         "centerline": sim.track.centerline.points.round(4).tolist(),
     }
-    (out_dir / "scene.json").write_text(json.dumps(scene) + "\n")
+    write_json(out_dir / "scene.json", scene, indent=None)
     write_metrics(out_dir / "metrics.json", metrics)
-
+    for name, wrote in zip(RECORDING_NAMES, recorded, strict=True):
+        if not wrote:
+            (out_dir / name).unlink(missing_ok=True)

@@ -15,7 +15,6 @@ Tyre curves (per axle, per unit normal load, scaled by ``mu``):
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 from typing import Literal
 
@@ -25,9 +24,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.params import CarParams
+from sbamp_twin.sim.model_files import models_dir
 
-MODELS_DIR = Path(os.environ.get("SBAMP_TWIN_MODELS")
-                  or Path(__file__).resolve().parents[2] / "models")
+MODELS_DIR = models_dir()  # $SBAMP_TWIN_MODELS, the package's data or the checkout's
 CARS_DIR = MODELS_DIR / "cars"
 DEFAULT_PROFILE = "forzaeth_nuc2"
 GRAVITY = 9.81

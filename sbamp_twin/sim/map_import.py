@@ -19,8 +19,10 @@ Occupied cells become few axis-aligned boxes (``merge_rectangles``), one geom ea
 
 from __future__ import annotations
 
+import logging
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,10 +30,24 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from sbamp_twin.errors import MapImportError
+from sbamp_twin.errors import MapImportError, UserInputError
 from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
+from sbamp_twin.outputs import check_out_dir, write_text
 
 MODES = ("trinary", "scale", "raw")
+log = logging.getLogger(__name__)
+ProgressFn = Callable[[str, float], None]  # (what, fraction 0..1 of that stage)
+
+# An image larger than this is refused before it is decoded (a "decompression bomb" of a
+# few kB can claim billions of pixels): 25 Mpx is a 250 m x 250 m map at 5 cm, ~6x the
+# largest F1TENTH maps (Levine: 2048 x 2048), and its float arrays are ~200 MB each.
+MAX_MAP_PIXELS = 25_000_000
+RESOLUTION_RANGE = (1e-4, 10.0)  # m per pixel: a 0.1 mm scanner to a 10 m city block
+MAX_MAP_EXTENT_M = 10_000.0  # a map wider than 10 km is a units mistake
+WALL_HEIGHT_RANGE = (0.01, 10.0)  # m
+# Above this many boxes a run's setup (MuJoCo compiles the world twice) and every physics
+# step and scan get slow: measured 102,327 boxes -> ~110 s per compile on 2 cores.
+MANY_BOXES = 2_000
 Rect = tuple[int, int, int, int]  # (row0, col0, row1, col1), half-open, grid rows (row 0 = min y)
 
 
@@ -130,13 +146,18 @@ def read_map(yaml_path: str | Path) -> MapServerMap:
         raise MapImportError(f"{yaml_path}: field 'image': file not found: {image_path}")
 
     resolution = _number(doc, "resolution", yaml_path)
-    if resolution <= 0:
-        raise MapImportError(f"{yaml_path}: field 'resolution' must be > 0 m/pixel")
+    lo, hi = RESOLUTION_RANGE
+    if not lo <= resolution <= hi:
+        raise MapImportError(f"{yaml_path}: field 'resolution' must be in {lo:g}..{hi:g} "
+                             f"m/pixel, got {resolution:g}")
     origin = _field(doc, "origin", yaml_path)
     if (not isinstance(origin, list) or len(origin) != 3
             or not all(isinstance(v, int | float) and not isinstance(v, bool)
                        and math.isfinite(v) for v in origin)):
         raise MapImportError(f"{yaml_path}: field 'origin' must be [x, y, yaw], got {origin!r}")
+    if max(abs(origin[0]), abs(origin[1])) > MAX_MAP_EXTENT_M:
+        raise MapImportError(f"{yaml_path}: field 'origin' is more than "
+                             f"{MAX_MAP_EXTENT_M:g} m from 0, got {origin!r}")
     occ_th = _number(doc, "occupied_thresh", yaml_path)
     free_th = _number(doc, "free_thresh", yaml_path)
     if not 0.0 <= free_th < occ_th <= 1.0:
@@ -153,6 +174,11 @@ def read_map(yaml_path: str | Path) -> MapServerMap:
     if mode not in MODES:
         raise MapImportError(f"{yaml_path}: field 'mode' must be one of {MODES}, got {mode!r}")
 
+    width, height = image_size(image_path)
+    if max(width, height) * resolution > MAX_MAP_EXTENT_M:
+        raise MapImportError(
+            f"{yaml_path}: field 'resolution': {width}x{height} pixels at {resolution:g} m "
+            f"span {max(width, height) * resolution:.3g} m, more than {MAX_MAP_EXTENT_M:g} m")
     shade, opacity = read_image(image_path, with_alpha_in_mean=mode == "trinary")
     occupancy = _occupancy(shade, opacity, negate=negate, occ_th=occ_th, free_th=free_th,
                            mode=mode)
@@ -188,9 +214,8 @@ def _occupancy(shade: FloatArray, opacity: FloatArray | None, *, negate: bool, o
     return out
 
 
-def _read_netpbm(path: Path) -> FloatArray:
-    """Grey-level PGM, binary (P5, 8 or 16 bit big-endian) or plain (P2), as shade 0..1."""
-    raw = path.read_bytes()
+def _netpbm_header(raw: bytes, path: Path) -> tuple[bytes, int, int, int, int]:
+    """(magic, width, height, maxval, offset of the data) of a PGM, checked."""
     tokens: list[bytes] = []
     pos = 0
     # Header: magic, width, height, maxval, separated by whitespace, '#' comments allowed.
@@ -209,6 +234,43 @@ def _read_netpbm(path: Path) -> FloatArray:
         raise MapImportError(f"{path}: bad PGM header {tokens!r}") from None
     if width <= 0 or height <= 0 or not 0 < maxval < 65536:
         raise MapImportError(f"{path}: bad PGM size {width}x{height} or maxval {maxval}")
+    _check_pixels(path, width, height)
+    return magic, width, height, maxval, pos
+
+
+def _check_pixels(path: Path, width: int, height: int) -> None:
+    if width * height > MAX_MAP_PIXELS:
+        raise MapImportError(
+            f"{path}: {width}x{height} pixels is more than {MAX_MAP_PIXELS:,} (a map this "
+            "large, or a decompression bomb); crop or downsample it")
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) from the image's header, without decoding it (refuses bombs)."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(1 << 16)  # a PGM header with its comments
+    except OSError as exc:
+        raise MapImportError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if path.suffix.lower() in (".pgm", ".pnm") or head[:2] in (b"P2", b"P5"):
+        _, width, height, _, _ = _netpbm_header(head, path)
+        return width, height
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as img:  # reads the header only
+            width, height = img.size
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
+        raise MapImportError(f"{path}: unsupported map image ({exc}); use .pgm or .png"
+                             ) from None
+    _check_pixels(path, width, height)
+    return width, height
+
+
+def _read_netpbm(path: Path) -> FloatArray:
+    """Grey-level PGM, binary (P5, 8 or 16 bit big-endian) or plain (P2), as shade 0..1."""
+    raw = path.read_bytes()
+    magic, width, height, maxval, pos = _netpbm_header(raw, path)
     n = width * height
     if magic == b"P5":
         dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
@@ -241,6 +303,7 @@ def read_image(path: str | Path, *, with_alpha_in_mean: bool = True
                              ) from None
     try:
         with Image.open(path) as img:
+            _check_pixels(path, *img.size)
             img.load()
             if img.mode == "P":
                 img = img.convert("RGBA" if "transparency" in img.info else "RGB")
@@ -248,7 +311,7 @@ def read_image(path: str | Path, *, with_alpha_in_mean: bool = True
                 img = img.convert("RGB" if img.mode != "1" else "L")
             arr = np.asarray(img)
             mode = img.mode
-    except (UnidentifiedImageError, OSError) as exc:
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError, ValueError) as exc:
         raise MapImportError(f"{path}: unsupported map image ({exc}); use .pgm or .png"
                              ) from None
     if mode.startswith("I") or mode == "F":  # 16/32-bit grey
@@ -290,7 +353,8 @@ def _merge_row_runs(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
     return np.column_stack((rows[start], c0[start], rows[end] + 1, c1[start])).astype(np.int64)
 
 
-def _grow_and_prune(mask: NDArray[np.bool_], rects: NDArray[np.int64]) -> NDArray[np.int64]:
+def _grow_and_prune(mask: NDArray[np.bool_], rects: NDArray[np.int64],
+                    progress: ProgressFn | None = None) -> NDArray[np.int64]:
     """Grow each rectangle over occupied cells (overlap allowed), then drop those the
     others already cover: crossing walls become one box each instead of pieces."""
     h, w = mask.shape
@@ -301,7 +365,10 @@ def _grow_and_prune(mask: NDArray[np.bool_], rects: NDArray[np.int64]) -> NDArra
         return bool(sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0] == (r1 - r0) * (c1 - c0))
 
     grown = []
-    for r0, c0, r1, c1 in rects.tolist():
+    every = max(1, len(rects) // 100)
+    for i, (r0, c0, r1, c1) in enumerate(rects.tolist()):
+        if progress is not None and i % every == 0:
+            progress("merging walls", i / len(rects))
         while r0 > 0 and full(r0 - 1, c0, r0, c1):
             r0 -= 1
         while r1 < h and full(r1, c0, r1 + 1, c1):
@@ -325,7 +392,8 @@ def _grow_and_prune(mask: NDArray[np.bool_], rects: NDArray[np.int64]) -> NDArra
     return np.asarray(kept, dtype=np.int64).reshape(-1, 4)
 
 
-def merge_rectangles(mask: NDArray[np.bool_], *, overlap: bool = True) -> list[Rect]:
+def merge_rectangles(mask: NDArray[np.bool_], *, overlap: bool = True,
+                     progress: ProgressFn | None = None) -> list[Rect]:
     """Cover the True cells of a 2-D mask exactly (union == mask) with few rectangles.
 
     Returns ``(row0, col0, row1, col1)`` half-open. Maximal runs are stacked along rows
@@ -341,7 +409,7 @@ def merge_rectangles(mask: NDArray[np.bool_], *, overlap: bool = True) -> list[R
     by_cols = _merge_row_runs(mask.T)[:, [1, 0, 3, 2]]
     best = by_rows if len(by_rows) <= len(by_cols) else by_cols
     if overlap and len(best) > 1:
-        best = _grow_and_prune(mask, best)
+        best = _grow_and_prune(mask, best, progress)
     return [tuple(int(v) for v in r) for r in best]  # type: ignore[misc]
 
 
@@ -366,15 +434,37 @@ def _f(v: float) -> str:
     return "0" if s in ("-0", "") else s
 
 
+def check_import_options(wall_height: float, min_cells: int) -> None:
+    """The options of an import, checked before any work (the CLI's --wall-height and
+    --min-cells)."""
+    lo, hi = WALL_HEIGHT_RANGE
+    if isinstance(wall_height, bool) or not (isinstance(wall_height, int | float)
+                                             and lo <= wall_height <= hi):
+        raise MapImportError(f"--wall-height must be a number in {lo:g}..{hi:g} m, got "
+                             f"{wall_height!r}")
+    if isinstance(min_cells, bool) or not isinstance(min_cells, int) or min_cells < 1:
+        raise MapImportError(f"--min-cells must be a whole number >= 1, got {min_cells!r}")
+
+
 def write_world(m: MapServerMap, out_xml: str | Path, *, wall_height: float = 0.3,
-                min_cells: int = 1) -> ImportReport:
-    """Write the map's occupied cells as a MuJoCo world following the track contract."""
-    if wall_height <= 0:
-        raise MapImportError(f"wall_height must be > 0 m, got {wall_height}")
+                min_cells: int = 1, progress: ProgressFn | None = None) -> ImportReport:
+    """Write the map's occupied cells as a MuJoCo world following the track contract
+    (atomically: an earlier world at ``out_xml`` stays whole if this fails)."""
+    check_import_options(wall_height, min_cells)
     out_xml = Path(out_xml)
     occupied = m.occupied_mask()
+    if progress is not None:
+        progress("dropping specks", 0.0)
     kept = drop_specks(occupied, min_cells)
-    rects = merge_rectangles(kept)
+    rects = merge_rectangles(kept, progress=progress)
+    if len(rects) > MANY_BOXES:
+        log.warning(
+            "%s: %s wall boxes; every run on this map compiles them twice (~1 ms per box "
+            "each, measured) and each physics step and scan costs more: a larger "
+            "--min-cells or a cropped map makes it faster", m.yaml_path.name,
+            f"{len(rects):,}")
+    if progress is not None:
+        progress("writing the world", 1.0)
     res, o = m.resolution, m.origin
     hz = 0.5 * wall_height
     yaw_attr = f' euler="0 0 {_f(o.theta)}"' if o.theta != 0.0 else ""
@@ -416,11 +506,13 @@ def write_world(m: MapServerMap, out_xml: str | Path, *, wall_height: float = 0.
             ' conaffinity="3" material="wall_mat"/>'
         )
     lines += ["  </worldbody>", "</mujoco>", ""]
-    out_xml.parent.mkdir(parents=True, exist_ok=True)
     try:
-        out_xml.write_text("\n".join(lines))
+        if out_xml.is_dir():
+            raise MapImportError(f"--out {out_xml}: is a directory; name the .xml to write")
+        out_xml.parent.mkdir(parents=True, exist_ok=True)
+        write_text(out_xml, "\n".join(lines))
     except OSError as exc:
-        raise MapImportError(f"cannot write {out_xml}: {exc}") from None
+        raise MapImportError(f"cannot write {out_xml}: {exc.strerror or exc}") from None
     return ImportReport(
         yaml_path=m.yaml_path,
         out_xml=out_xml,
@@ -435,10 +527,28 @@ def write_world(m: MapServerMap, out_xml: str | Path, *, wall_height: float = 0.
 
 
 def import_map(yaml_path: str | Path, out_xml: str | Path, *, wall_height: float = 0.3,
-               min_cells: int = 1) -> ImportReport:
+               min_cells: int = 1, progress: ProgressFn | None = None) -> ImportReport:
     """Read a map_server map and write it as a MuJoCo track world (``sbamp-twin import-map``).
 
     ``min_cells`` > 1 drops isolated specks of fewer occupied cells (fewer boxes, faster
-    ray casting on noisy scans).
+    ray casting on noisy scans). ``progress(what, fraction)`` follows the slow stages.
     """
-    return write_world(read_map(yaml_path), out_xml, wall_height=wall_height, min_cells=min_cells)
+    check_import_options(wall_height, min_cells)
+    check_out_xml(out_xml)
+    if progress is not None:
+        progress("reading the map", 0.0)
+    return write_world(read_map(yaml_path), out_xml, wall_height=wall_height,
+                       min_cells=min_cells, progress=progress)
+
+
+def check_out_xml(out_xml: str | Path) -> None:
+    """The world file to write must be a .xml whose directory can exist."""
+    out_xml = Path(out_xml)
+    if out_xml.suffix.lower() != ".xml":
+        raise MapImportError(f"--out {out_xml}: name a .xml file (the MuJoCo world)")
+    if out_xml.is_dir():
+        raise MapImportError(f"--out {out_xml}: is a directory; name the .xml to write")
+    try:
+        check_out_dir(out_xml.parent)
+    except UserInputError as exc:
+        raise MapImportError(str(exc)) from None

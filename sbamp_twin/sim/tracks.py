@@ -12,6 +12,7 @@ maps, planner tests); ``distance_to_walls`` is the exact planar clearance to the
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import os
 from collections.abc import Callable, Sequence
@@ -25,7 +26,10 @@ import numpy as np
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import TrackError
 from sbamp_twin.messages import FloatArray, Obstacle, OccupancyGrid, Pose2D
+from sbamp_twin.sim.model_files import models_dir as models_dir  # re-exported
+from sbamp_twin.sim.model_files import tracks_dir
 
+log = logging.getLogger(__name__)
 BUILTIN_TRACKS = ("corridor_5x2", "straightaway", "indoor_loop")
 WALL_GROUP = 0  # geom group of walls and run-time obstacles (what the lidar sees)
 BOUNDS_MARGIN = 0.1  # m added around the walls' extent in Track.bounds
@@ -44,24 +48,12 @@ class Track:
     map_yaml: Path | None = None  # the ROS map this world was imported from, if any
 
 
-def models_dir() -> Path:
-    """The ``models`` directory: ``$SBAMP_TWIN_MODELS`` if set, else the repository's."""
-    env = os.environ.get("SBAMP_TWIN_MODELS")
-    if env:
-        return Path(env).expanduser().resolve()
-    return Path(__file__).resolve().parents[2] / "models"
-
-
-def tracks_dir() -> Path:
-    return models_dir() / "tracks"
-
-
 def _load_builtin(name: str) -> Track:
     xml = tracks_dir() / f"{name}.xml"
     if not xml.is_file():
         raise TrackError(
-            f"built-in track {name!r} not found at {xml}: install sbamp-twin editable "
-            "(pip install -e .) or set SBAMP_TWIN_MODELS to the repository's models directory"
+            f"built-in track {name!r} not found at {xml}: reinstall sbamp-twin (its models "
+            "are package data) or set SBAMP_TWIN_MODELS to a models directory"
         )
     return load_track(xml)
 
@@ -113,6 +105,7 @@ def _load_xml(xml_path: Path, centerline: str | Path | None, map_yaml: Path | No
             "w_tr_left_m) or pass centerline=PATH"
         )
     line = Centerline.from_csv(csv)
+    warn_if_large(xml_path)
     walls = walls_from_xml(xml_path)
     heading = float(line.headings()[0])
     start = Pose2D(float(line.points[0, 0]), float(line.points[0, 1]), heading)
@@ -158,6 +151,24 @@ def _load_map_yaml(yaml_path: Path, centerline: str | Path | None) -> Track:
         map_import.write_world(m, tmp)
         tmp.replace(out)  # atomic: parallel sweep workers may import the same map
     return _load_xml(out, centerline, map_yaml=yaml_path.resolve(), name=yaml_path.stem)
+
+
+# Geoms above which a world is slow to compile (measured: 102,327 boxes, ~110 s per
+# MuJoCo compile on 2 cores; a run compiles the track twice) and to step and scan.
+MANY_GEOMS = 2_000
+
+
+def warn_if_large(xml_path: Path) -> None:
+    """Say, before the slow part, that a world of many geoms will take a while."""
+    try:
+        n = xml_path.read_bytes().count(b"<geom")  # cheap: no parsing
+    except OSError:
+        return  # MuJoCo's load reports it
+    if n > MANY_GEOMS:
+        log.warning("%s has %s geoms: loading it takes about %s s (MuJoCo compiles it "
+                    "twice), and every physics step and scan costs more; a larger "
+                    "import-map --min-cells or a cropped map makes it faster",
+                    xml_path.name, f"{n:,}", f"{max(1, round(2 * n * 1.1e-3))}")
 
 
 # -- walls ------------------------------------------------------------------------------

@@ -18,7 +18,6 @@ tyres' contype, see ``models/roboracer.xml``), and the obstacle slots are added.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -29,13 +28,13 @@ from sbamp_twin.errors import TrackError, UserInputError
 from sbamp_twin.messages import DriveCommand, Obstacle, Pose2D, Twist2D, wrap_angle
 from sbamp_twin.params import F1TENTH, CarParams
 from sbamp_twin.sim.car_profile import DEFAULT_PROFILE, CarProfile, load_profile
+from sbamp_twin.sim.model_files import models_dir
 from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
 from sbamp_twin.sim.tyre_forces import tyre_step
 from sbamp_twin.sim.vehicle import VehicleModel, apply_profile
 
-# The models directory: $SBAMP_TWIN_MODELS if set (as for the tracks), else the repository's.
-CAR_XML = Path(os.environ.get("SBAMP_TWIN_MODELS")
-               or Path(__file__).resolve().parents[2] / "models") / "roboracer.xml"
+# The car beside the tracks: $SBAMP_TWIN_MODELS, the package's data or the checkout's.
+CAR_XML = models_dir() / "roboracer.xml"
 CAR_PREFIX = "car/"
 _TYRE_BIT = 4  # contype of the tyres; only the floor's conaffinity carries it
 ORIGIN = Pose2D(0.0, 0.0, 0.0)

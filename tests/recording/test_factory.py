@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.recording.base import MultiRecorder, NullRecorder
+from sbamp_twin.recording.base import MultiRecorder, NullRecorder, StagedRecorder
 from sbamp_twin.recording.factory import interrupt_deferred, open_recorders
 
 
@@ -27,13 +27,49 @@ def test_one_on_gives_that_recorder_and_both_give_a_multi_recorder(tmp_path: Pat
     from sbamp_twin.recording.mcap import McapRecorder
 
     only = open_recorders(tmp_path / "a", rerun=False, mcap=True)
-    assert isinstance(only, McapRecorder)
+    assert isinstance(only, StagedRecorder) and isinstance(only.recorder, McapRecorder)
     only.close()
     both = open_recorders(tmp_path / "b")
-    assert isinstance(both, MultiRecorder) and len(both.recorders) == 2
+    assert isinstance(both, StagedRecorder)
+    assert isinstance(both.recorder, MultiRecorder) and len(both.recorder.recorders) == 2
     both.close()
     assert (tmp_path / "b" / "recording.rrd").is_file()
     assert (tmp_path / "b" / "run.mcap").is_file()
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["recording.rrd", "run.mcap"]
+
+
+def _earlier_run(out: Path) -> dict[str, bytes]:
+    out.mkdir(parents=True)
+    (out / "recording.rrd").write_bytes(b"earlier rrd")
+    (out / "run.mcap").write_bytes(b"earlier mcap")
+    return {p.name: p.read_bytes() for p in out.iterdir()}
+
+
+def test_files_appear_under_their_names_only_on_close(tmp_path: Path) -> None:
+    from tests.recording.conftest import corridor_scene
+
+    out = tmp_path / "run"
+    before = _earlier_run(out)
+    rec = open_recorders(out)
+    rec.begin(corridor_scene())
+    assert {p.name: p.read_bytes() for p in out.glob("*") if not p.name.startswith(".")} \
+        == before  # still the earlier run's, while the new one is being written
+    rec.close()
+    assert sorted(p.name for p in out.iterdir()) == ["recording.rrd", "run.mcap"]
+    assert (out / "run.mcap").read_bytes() != before["run.mcap"]
+
+
+def test_discard_leaves_an_earlier_run_untouched(tmp_path: Path) -> None:
+    from tests.recording.conftest import corridor_scene
+
+    out = tmp_path / "run"
+    before = _earlier_run(out)
+    rec = open_recorders(out)
+    assert isinstance(rec, StagedRecorder)
+    rec.begin(corridor_scene())
+    rec.discard()
+    rec.close()  # a no-op after discard
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
 def test_every_n_below_one_is_a_user_error(tmp_path: Path) -> None:

@@ -1,0 +1,116 @@
+"""Stopping cleanly: SIGTERM handled like Ctrl-C, and blocks that a signal cannot split.
+
+A process manager (systemd, docker stop, a job scheduler, ``kill``) stops a program with
+SIGTERM, whose default action kills the process on the spot: recorders unclosed, no
+metrics. ``sigterm_as_interrupt`` turns SIGTERM into ``Terminated``, a KeyboardInterrupt,
+so every ``except KeyboardInterrupt`` / ``finally`` that makes Ctrl-C safe (recorders
+closed, partial metrics written, sweep summary kept) runs for SIGTERM too. Use it around
+any long-running command (``run``, ``sweep``, the ROS bridge, ``--hardware``)::
+
+    with sigterm_as_interrupt():
+        try:
+            serve()
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM
+            ...
+    sys.exit(exit_code())  # 130 after Ctrl-C, 143 after SIGTERM
+
+``interrupt_deferred`` holds both signals back for a short block that must not be split
+(writing a file's footer, moving outputs into place) and delivers them right after.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+_received: list[int] = []  # signals turned into interrupts, in order (for exit codes)
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread when SIGTERM arrives inside ``sigterm_as_interrupt``."""
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    _received.append(signum)
+    raise Terminated(f"terminated by signal {signum}")
+
+
+def _on_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """While the block runs, SIGTERM raises ``Terminated`` (a KeyboardInterrupt) in the main
+    thread; the previous handler is restored afterwards. A no-op off the main thread."""
+    if not _on_main_thread():
+        yield
+        return
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except (ValueError, TypeError):  # an embedded interpreter without signals
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def was_terminated() -> bool:
+    """True if a SIGTERM was turned into an interrupt in this process."""
+    return signal.SIGTERM in _received
+
+
+def exit_code(default: int = 130) -> int:
+    """The shell's exit code for the interrupt that stopped us: 128 + the signal number
+    (143 for SIGTERM), else ``default`` (130, Ctrl-C)."""
+    return 128 + int(signal.SIGTERM) if was_terminated() else default
+
+
+@contextmanager
+def interrupt_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back for the duration of the block, then deliver the first.
+
+    Delivery calls the handler that was installed before the block (raising
+    KeyboardInterrupt or ``Terminated``), or re-raises the signal if that was the default
+    action. Nested blocks forward to the outermost. A no-op off the main thread (signals
+    are delivered to the main thread anyway).
+    """
+    if not _on_main_thread():
+        yield
+        return
+    pending: list[tuple[int, FrameType | None]] = []
+
+    def hold(signum: int, frame: FrameType | None) -> None:
+        pending.append((signum, frame))
+
+    previous: dict[int, object] = {}
+    try:
+        for sig in HANDLED:
+            previous[sig] = signal.signal(sig, hold)
+    except (ValueError, TypeError):
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
+        yield
+        return
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
+        if pending:
+            signum, frame = pending[0]
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, frame)  # raises KeyboardInterrupt / Terminated here
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
+
+
+__all__ = ["Terminated", "exit_code", "interrupt_deferred", "sigterm_as_interrupt",
+           "was_terminated"]

@@ -1,0 +1,106 @@
+"""The package installs anywhere: a built wheel carries the car and the tracks, and runs a
+scenario from a directory that has nothing to do with the repository."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+from setuptools import find_packages
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _pyproject() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def test_every_subpackage_is_listed_for_the_wheel() -> None:
+    listed = set(_pyproject()["tool"]["setuptools"]["packages"])
+    found = set(find_packages(str(ROOT), include=["sbamp_twin*"]))
+    missing = found - listed
+    assert not missing, (
+        f"add {sorted(missing)} to [tool.setuptools] packages in pyproject.toml, or the "
+        "wheel ships without them")
+    assert listed - found == {"sbamp_twin.models"}  # the mapped data package, nothing stale
+
+
+def test_every_model_file_is_matched_by_the_package_data_globs() -> None:
+    globs = _pyproject()["tool"]["setuptools"]["package-data"]["sbamp_twin.models"]
+    suffixes = {g.rsplit("*", 1)[1] for g in globs}
+    data = [p for p in (ROOT / "models").rglob("*")
+            if p.is_file() and p.suffix != ".py" and "__pycache__" not in p.parts]
+    assert data
+    unshipped = [str(p.relative_to(ROOT)) for p in data if p.suffix not in suffixes]
+    assert not unshipped, f"model files the wheel would leave out: {unshipped}"
+
+
+def _clean_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "SBAMP_TWIN_MODELS", "VIRTUAL_ENV")}
+    env.update(MUJOCO_GL="egl", PYOPENGL_PLATFORM="egl", **extra)
+    return env
+
+
+@pytest.mark.slow
+def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(tmp_path: Path) -> None:
+    # Build from a copy: an in-tree build leaves build/ and *.egg-info in the checkout.
+    src = tmp_path / "src"
+    src.mkdir()
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
+    for name in ("sbamp_twin", "models"):
+        shutil.copytree(ROOT / name, src / name, ignore=ignore)
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, src / name)
+    dist = tmp_path / "dist"
+    # Offline: the environment's setuptools builds it, and no dependency is fetched.
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "--no-index", "-q", "-w", str(dist), str(src)],
+                   check=True, env=_clean_env(), capture_output=True, timeout=120)
+    (wheel,) = dist.glob("sbamp_twin-*.whl")
+
+    venv = tmp_path / "venv"
+    # The system site-packages provide the dependencies (nothing is downloaded); the venv
+    # gets only the wheel, and its copy shadows any sbamp_twin installed outside it.
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
+                    str(venv)], check=True, timeout=60)
+    python = venv / "bin" / "python"
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
+                    "--no-deps", "--no-index", str(wheel)],
+                   check=True, env=_clean_env(), capture_output=True, timeout=120)
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    scenario = elsewhere / "straightaway.yaml"
+    shutil.copy2(ROOT / "scenarios" / "straightaway.yaml", scenario)
+    env = _clean_env()
+    where = subprocess.run(
+        [str(python), "-c", "import sbamp_twin.sim.tracks as t, sbamp_twin.sim.world as w, "
+         "sbamp_twin.sim.car_profile as c; print(t.__file__); print(t.models_dir()); "
+         "print(w.CAR_XML); print(c.CARS_DIR)"],
+        cwd=elsewhere, env=env, capture_output=True, text=True, check=True, timeout=60)
+    module, models, car, cars = (Path(line) for line in where.stdout.split())
+    site = venv / "lib"
+    assert site in module.parents and site in models.parents, where.stdout
+    assert car.is_file() and car.parent == models
+    assert cars.parent == models and (not (ROOT / "models" / "cars").is_dir()
+                                      or any(cars.glob("*.yaml")))  # car profiles shipped
+
+    cli = venv / "bin" / "sbamp-twin"
+    tracks = subprocess.run([str(cli), "tracks"], cwd=elsewhere, env=env, capture_output=True,
+                            text=True, timeout=60)
+    assert tracks.returncode == 0, tracks.stderr
+    assert {"corridor_5x2", "indoor_loop", "straightaway"} <= set(tracks.stdout.split())
+    run = subprocess.run([str(cli), "run", str(scenario), "--duration", "1.5", "--no-record",
+                          "--out", "out"], cwd=elsewhere, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    metrics = json.loads((elsewhere / "out" / "metrics.json").read_text())
+    assert metrics["track"] == "straightaway" and metrics["duration_s"] == pytest.approx(1.5)
+    assert metrics["distance_m"] > 0.1
