@@ -83,9 +83,11 @@ def test_signal_stops_run_with_recordings_metrics_and_trajectory(tmp_path: Path,
          str(ROOT / "scenarios" / "exp3_loop_disturbances.yaml"), "--duration", "120",
          "--record", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
-    # The staged recordings are opened once everything has loaded, right before the loop.
-    _wait_for(lambda: (out / ".recording.partial.rrd").exists(), proc, "the run to start")
-    time.sleep(2.0)  # into the loop, past a few flushes
+    # The staged recordings are opened once everything has loaded, right before the loop;
+    # the MCAP grows batch by batch (2,048 messages, a few sim seconds) as the run goes.
+    staged = out / ".run.partial.mcap"
+    _wait_for(lambda: staged.exists() and staged.stat().st_size > 50_000, proc,
+              "the run to get going")
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == EXIT[sig], err
