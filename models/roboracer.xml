@@ -141,11 +141,13 @@
   </worldbody>
 
   <actuator>
-    <!-- Steering servos: kp 50 N m/rad with kv 0.65 N m s/rad is near critical damping
-         for the knuckle + wheel + armature inertia (~2.1e-3 kg m^2): ~13 ms lag. -->
-    <position name="steer_left" joint="front_left_steer" kp="50" kv="0.65"
+    <!-- Steering hinges: kp 200 N m/rad with kv 1.3 N m s/rad is near critical damping
+         for the knuckle + wheel + armature inertia (~2.1e-3 kg m^2): ~6 ms lag, small
+         next to the servo's own first-order lag (the profile's steering time constant,
+         applied by the tyre kernel to the set point). -->
+    <position name="steer_left" joint="front_left_steer" kp="200" kv="1.3"
               ctrlrange="-0.50 0.50" forcerange="-5 5"/>
-    <position name="steer_right" joint="front_right_steer" kp="50" kv="0.65"
+    <position name="steer_right" joint="front_right_steer" kp="200" kv="1.3"
               ctrlrange="-0.50 0.50" forcerange="-5 5"/>
   </actuator>
 

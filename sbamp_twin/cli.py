@@ -194,6 +194,67 @@ def replay(
 
 
 @app.command()
+def calibrate(
+    log: Annotated[Path | None, typer.Argument(
+        help="A ROS 2 MCAP of a drive: /drive commands and odometry (/odom or /pf/pose/odom).",
+        show_default=False)] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="The car profile YAML to write.")]
+        = Path("car.yaml"),
+    base: Annotated[str, typer.Option(
+        "--base-profile", help="Profile to start from (name or YAML); unfitted values "
+        "are kept from it.")] = "forzaeth_nuc2",
+    odom_topic: Annotated[str | None, typer.Option(
+        help="Odometry topic (default: the first of /odom, /pf/pose/odom, /ego_racecar/odom).")]
+        = None,
+    excitation_csv: Annotated[Path | None, typer.Option(
+        help="Write the excitation manoeuvre's commands (t, speed, steering_angle) as CSV "
+        "and exit.")] = None,
+    record_excitation: Annotated[Path | None, typer.Option(
+        help="Drive the twin through the excitation manoeuvre (with --profile) and write "
+        "this MCAP, then exit.")] = None,
+    profile: Annotated[str, typer.Option(
+        help="The twin's car profile for --record-excitation.")] = "forzaeth_nuc2",
+) -> None:
+    """Fit a car profile (tyres, steering lag, acceleration limits) to a recorded drive."""
+    from sbamp_twin.sim import excitation
+
+    if excitation_csv is not None:
+        excitation.write_csv(excitation_csv)
+        console.print(f"[green]wrote[/] {excitation_csv} ({excitation.duration():.0f} s; "
+                      "drive it on an open floor >= 12 x 12 m)", highlight=False)
+        return
+    if record_excitation is not None:
+        from sbamp_twin.sim.world import World, WorldConfig
+
+        world = World(excitation.open_floor_xml(), WorldConfig(profile=profile))
+        with console.status("driving the twin through the excitation manoeuvre"):
+            excitation.record_twin(world, record_excitation)
+        console.print(f"[green]wrote[/] {record_excitation}", highlight=False)
+        return
+    if log is None:
+        raise UserInputError("calibrate: give a LOG to fit, or --excitation-csv / "
+                             "--record-excitation")
+    from sbamp_twin.sim.calibrate import calibrate as fit_profile
+    from sbamp_twin.sim.calibrate import (
+        excitation_hint,
+        format_fit,
+        read_drive_log,
+    )
+    from sbamp_twin.sim.car_profile import load_profile
+
+    start = load_profile(base)
+    data = read_drive_log(log, odom_topic)
+    for hint in excitation_hint(data):
+        console.print(f"[yellow]warning:[/] {hint}", highlight=False)
+    with console.status(f"fitting {len(data.t)} odometry samples"):
+        fit = fit_profile(data, start, name=out.stem, source=log.name)
+    typer.echo(format_fit(fit))
+    out.write_text(fit.profile.to_yaml())
+    console.print(f"[green]wrote[/] {out}: use it with `world: {{profile: {out}}}` in a "
+                  "scenario", highlight=False)
+
+
+@app.command()
 def tracks() -> None:
     """List the built-in tracks."""
     from sbamp_twin.sim.tracks import list_tracks
