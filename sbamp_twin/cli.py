@@ -221,7 +221,7 @@ def calibrate(
     if excitation_csv is not None:
         excitation.write_csv(excitation_csv)
         console.print(f"[green]wrote[/] {excitation_csv} ({excitation.duration():.0f} s; "
-                      "drive it on an open floor >= 12 x 12 m)", highlight=False)
+                      "the path spans about 40 x 30 m)", highlight=False)
         return
     if record_excitation is not None:
         from sbamp_twin.sim.world import World, WorldConfig

@@ -1,7 +1,7 @@
 """A scripted excitation manoeuvre for calibrating a car profile, and the twin driving it.
 
-The manoeuvre (about 60 s, on an open floor of >= 12 x 12 m or a wide hall; speeds up to
-5 m/s): full-command launch and braking ramps (drivetrain limits), steady circles from
+The manoeuvre (38 s, speeds up to 5 m/s; the twin's path spans about 40 x 30 m, so a car
+park or sports hall): full-command launch and braking ramps (drivetrain limits), steady circles from
 gentle to the grip limit (tyre cornering stiffness and peak), and step steers left and right
 (steering servo lag, yaw dynamics). Teams drive it on the car by publishing the commands of
 ``schedule()`` on /drive (e.g. from the CSV that ``sbamp-twin calibrate --excitation-csv``
