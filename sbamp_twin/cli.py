@@ -34,13 +34,27 @@ app = typer.Typer(
 console = Console(stderr=True)
 
 ScenarioArg = Annotated[Path, typer.Argument(help="A scenario YAML file (see scenarios/).")]
+PolicyHelp = ("An outside controller as the arm: module:function or file.py:function, "
+              "called with each observation, returning (steering_angle, speed); "
+              "see docs/environments.md.")
+
+
+def _policy_changes(policy: str | None) -> dict[str, str]:
+    """Scenario changes for ``--policy`` (checked here, so a typo fails before any run)."""
+    if policy is None:
+        return {}
+    from sbamp_twin.runtime.policy_arm import load_policy
+
+    load_policy(policy, "--policy")
+    return {"arm": "policy", "policy": policy}
 
 
 @app.command()
 def run(
     scenario: ScenarioArg,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("runs/run"),
-    arm: Annotated[str | None, typer.Option(help="sbamp | rrt_pure_pursuit")] = None,
+    arm: Annotated[str | None, typer.Option(help="sbamp | rrt_pure_pursuit | policy")] = None,
+    policy: Annotated[str | None, typer.Option(help=PolicyHelp)] = None,
     seed: Annotated[int | None, typer.Option(help="Override the scenario's seed.")] = None,
     duration: Annotated[float | None, typer.Option(help="Override duration_s.")] = None,
     record: Annotated[bool | None, typer.Option(
@@ -63,6 +77,7 @@ def run(
         changes["seed"] = seed
     if duration is not None:
         changes["duration_s"] = duration
+    changes.update(_policy_changes(policy))
     if changes:
         sc = sc.with_overrides(**changes)
     if hardware or sc.backend == "hardware":
@@ -100,6 +115,8 @@ def sweep(
         1, (os.cpu_count() or 2)),
     executor: Annotated[str, typer.Option(help="local | ray")] = "local",
     arm: Annotated[list[str] | None, typer.Option(help="Restrict to these arms.")] = None,
+    policy: Annotated[str | None, typer.Option(
+        help=PolicyHelp + " Adds the 'policy' arm to the sweep's arms.")] = None,
     record: Annotated[bool, typer.Option(
         help="Record every trial (.rrd and .mcap, large); the scenario's record: section "
              "is ignored in sweeps.")] = False,
@@ -112,6 +129,10 @@ def sweep(
     from sbamp_twin.sweep import run_sweep
 
     sc = load_scenario(scenario)
+    if policy is not None:
+        sc = sc.with_overrides(policy=_policy_changes(policy)["policy"])
+        if arm is None:
+            arm = [*dict.fromkeys([*sc.sweep.arms, "policy"])]
     check_out_dir(out)
     summary = run_sweep(sc, out, trials=trials, workers=workers, executor=executor,
                         arms=tuple(arm) if arm else None, record=record, console=console)

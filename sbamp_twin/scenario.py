@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from sbamp_twin.errors import ScenarioError, UserInputError
 
-Arm = Literal["sbamp", "rrt_pure_pursuit"]
+Arm = Literal["sbamp", "rrt_pure_pursuit", "policy"]
 ARMS: tuple[str, ...] = typing.get_args(Arm)
 
 
@@ -168,6 +168,7 @@ class Scenario(_Model):
     start: PoseSpec | None = None
     start_s: float | None = Field(None, ge=0)  # start at this arc length of the centerline
     arm: Arm = "sbamp"
+    policy: str | None = None  # arm 'policy': the controller, "module:function" (envs docs)
     backend: Literal["sim", "hardware"] = "sim"
     duration_s: float = Field(gt=0, le=3600)
     seed: int = Field(0, ge=0)

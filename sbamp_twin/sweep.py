@@ -104,6 +104,9 @@ def plan_trials(scenario: Scenario, out: Path, *, trials: int | None = None,
     for a in arms:
         if a not in ARMS:
             raise UserInputError(f"unknown arm {a!r} (allowed: {', '.join(ARMS)})")
+        if a == "policy" and not scenario.policy:
+            raise UserInputError("arm 'policy' needs a controller: set policy: module:function "
+                                 "in the scenario or pass --policy")
     check_parameter(scenario)
     values: list[float | None] = list(sw.values) if sw.parameter else [None]
     planned = len(values) * len(arms) * n

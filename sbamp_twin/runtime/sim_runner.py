@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from sbamp_twin.controllers.scan_check import LidarSpec
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.errors import ScenarioError, UserInputError
 from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
@@ -36,6 +36,7 @@ from sbamp_twin.runtime.disturbances import (
     schedule,
 )
 from sbamp_twin.runtime.driver import StackDriver
+from sbamp_twin.runtime.policy_arm import Observation, PolicyStack, make_observation
 from sbamp_twin.runtime.scheduler import Periodic
 from sbamp_twin.runtime.stack import Stack
 from sbamp_twin.scenario import (
@@ -138,8 +139,12 @@ class SimRun:
             # The sampled vector field only feeds the recorders; without one, skip sampling.
             stack_cfg = dataclasses.replace(stack_cfg, controller=dataclasses.replace(
                 stack_cfg.controller, field_every_n_steps=0))
-        self.stack = Stack(stack_cfg, self.track.centerline, bounds=self.track.bounds,
-                           seed=seeds["stack"])
+        self.stack: Stack | PolicyStack
+        if scenario.arm == "policy":  # an outside controller in place of the stack
+            self.stack = PolicyStack(stack_cfg, scenario.policy, self.observe)
+        else:
+            self.stack = Stack(stack_cfg, self.track.centerline, bounds=self.track.bounds,
+                               seed=seeds["stack"])
         self.schedule: list[Scheduled] = schedule(scenario.disturbances, scenario.campaign,
                                                   np.random.default_rng(seeds["campaign"]))
         self.metrics = RunMetrics(self.track.centerline,
@@ -154,9 +159,25 @@ class SimRun:
         # (t, x, y, theta, speed) of the true pose at odometry rate, for reports.
         self.trajectory: list[tuple[float, float, float, float, float]] = []
         self.stopped_metrics: dict[str, Any] | None = None
+        self.result: dict[str, Any] | None = None  # the metrics, once the run has ended
 
     # -- the loop -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
+        """Run to the end; returns the metrics (also kept as ``self.result``)."""
+        if isinstance(self.stack, PolicyStack) and self.stack.policy is None:
+            raise ScenarioError(f"{self.scenario.source or '<scenario>'}: field 'policy': "
+                                "arm 'policy' needs policy: module:function")
+        for _ in self.episode():
+            raise RuntimeError("an external-action run must be driven by its environment")
+        assert self.result is not None
+        return self.result
+
+    def episode(self, external_actions: bool = False) -> Generator[float, bool | None, None]:
+        """The run's tick loop as a generator. With ``external_actions`` it pauses (yields
+        the sim time) at every control tick, after that tick's sensing and before its
+        control step, so an environment can set the policy arm's next action; otherwise
+        it never yields. Sending True ends the run at that tick. ``self.result`` holds
+        the metrics once it is exhausted."""
         sc, dt = self.scenario, self.dt
         odom_clock = Periodic(1.0 / self.odometry.config.rate_hz, dt)
         scan_clock = Periodic(1.0 / self.lidar.config.rate_hz, dt)
@@ -183,6 +204,9 @@ class SimRun:
                     self.stack.on_scan(scan)
                     self.recorder.log_scan(scan, self.world.laser_pose())
                     scan_clock.advance(tick)
+                if external_actions and driver.control_clock.due(tick):
+                    if (yield t):  # the environment ends the episode here
+                        break
                 out = driver.tick(tick)
                 if out is not None:
                     self.world.apply(out[0])
@@ -225,7 +249,7 @@ class SimRun:
                 if stopped:
                     self.stopped_metrics = self._summary(
                         tick * dt, time.perf_counter() - wall0, tick, interrupted=True)
-        return self._summary(tick * dt, time.perf_counter() - wall0, tick)
+        self.result = self._summary(tick * dt, time.perf_counter() - wall0, tick)
 
     # -- pieces ---------------------------------------------------------------------------
     def _sense_odometry(self, t: float) -> None:
@@ -279,6 +303,18 @@ class SimRun:
         return float(distance_to_walls(outline, [*self.track.walls,
                                                  *self.world.obstacles()]).min())
 
+    def observe(self, t: float) -> Observation:
+        """What a policy arm sees at time ``t``: the latest scan and odometry, the collision
+        flag and the progress along the centerline."""
+        assert isinstance(self.stack, PolicyStack)
+        cl, progress = self.track.centerline, self.metrics.progress_m
+        laps = math.floor(progress / cl.length) if cl.closed and progress > 0.0 else 0
+        return make_observation(self.stack.scan, self.stack.odom, t,
+                                num_beams=self.lidar.config.num_beams,
+                                range_max=self.lidar.config.range_max,
+                                collision=self.world.in_collision(), progress_m=progress,
+                                laps=laps)
+
     def _reached_end(self) -> bool:
         cl = self.track.centerline
         if cl.closed or not self.scenario.stop_at_end:
@@ -313,6 +349,8 @@ class SimRun:
             real_time_factor=round(duration / wall, 3) if wall > 0 else None,
             safety_interventions=self.stack.safety.report(),
         )
+        if self.scenario.policy is not None and self.scenario.arm == "policy":
+            out["policy"] = self.scenario.policy
         return out
 
 
