@@ -126,13 +126,15 @@ class PolicyStack:
         self._action: Any = None
 
     # -- the Stack's interface, as the runtime drives it ----------------------------------
+    # As in the Stack, what the safety layer refuses (non-finite, stale, broken headers)
+    # never reaches the controller; with the layer off the policy sees everything.
     def on_odometry(self, odom: Odometry) -> None:
-        self.odom = odom
-        self.safety.on_odometry(odom)
+        if self.safety.on_odometry(odom) or not self.safety_enabled:
+            self.odom = odom
 
     def on_scan(self, scan: Scan) -> None:
-        self.scan = scan
-        self.safety.on_scan(scan)
+        if self.safety.on_scan(scan).usable or not self.safety_enabled:
+            self.scan = scan
 
     def plan_request(self, t: float) -> None:
         return None  # no planner: the policy is the whole controller
