@@ -11,10 +11,13 @@ config={"map": ..., "num_agents": 1, "timestep": 0.01, "observation_config": {"t
 ``linear_vels_y``, ``ang_vels_z``, ``collisions``, ``lap_times``, ``lap_counts`` (one
 row per agent), with f1tenth_gym's episode end: a collision or two laps.
 
-What differs, on purpose: the car is the MuJoCo RoboRacer (``params`` is not used), the
-lidar is the SICK TIM781's 812 beams over 270 deg (pass ``lidar={"num_beams": 1080,
-"fov": 4.7}`` for f1tenth_gym's layout), physics runs at 1 kHz whatever ``timestep`` is
-(it sets the control period), and commands pass the safety layer (``safety=False``).
+The car runs the ``f1tenth_gym`` car profile (f1tenth_gym's default params: linear
+tyres, its mass and inertia, a_max) on the MuJoCo car unless the scenario or
+``world={"profile": ...}`` names another. What differs, on purpose: ``params`` is not
+read (a warning says so), the lidar is the SICK TIM781's 812 beams over 270 deg (pass
+``lidar={"num_beams": 1080, "fov": 4.7}`` for f1tenth_gym's layout), physics runs at
+1 kHz whatever ``timestep`` is (it sets the control period), and commands pass the
+safety layer (``safety=False``).
 A map needs a centerline CSV (f1tenth_racetracks format) for progress and laps: one
 next to the yaml (``NAME.csv`` or ``NAME_centerline.csv``) or ``centerline=PATH``.
 Underneath it is ``SbampTwinEnv`` on a scenario, so ``scenario=`` drops an f1tenth_gym
@@ -38,6 +41,7 @@ from sbamp_twin.scenario import Scenario, _validate
 
 F1TENTH_MAPS = ("vegas", "berlin", "skirk", "levine", "Spielberg")
 LAPS_TO_FINISH = 2  # f1tenth_gym's episode ends after two laps
+F1TENTH_PROFILE = "f1tenth_gym"  # models/cars/f1tenth_gym.yaml: its default params
 KEYS = ("scans", "poses_x", "poses_y", "poses_theta", "linear_vels_x", "linear_vels_y",
         "ang_vels_z", "collisions", "lap_times", "lap_counts")
 
@@ -100,6 +104,8 @@ def f110_scenario(map: str | Path | None, *, num_agents: int = 1, timestep: floa
                               if isinstance(track, Path) else centerline)
         data["start"], data["start_s"] = None, None
     rates = dict(data["rates"], control_hz=1.0 / timestep)
+    if "profile" not in data["world"]:  # f1tenth_gym's car unless the scenario names one
+        data["world"] = {**data["world"], "profile": F1TENTH_PROFILE}
     data.update(rates=rates, **fields)
     return _validate(data, base.source or "<f110 environment>")
 
@@ -112,9 +118,9 @@ class _F110Core:
                  centerline: str | Path | None, scenario: Any, safety: bool,
                  render_mode: str | None, fields: dict[str, Any]) -> None:
         if params:
-            warnings.warn("f1tenth_gym 'params' are not used: the car is the MuJoCo "
-                          "RoboRacer model (models/roboracer.xml, real F1/10 numbers)",
-                          stacklevel=3)
+            warnings.warn("f1tenth_gym 'params' are not used: the car runs the twin's "
+                          f"'{F1TENTH_PROFILE}' car profile (f1tenth_gym's default params); "
+                          "pass world={'profile': NAME_OR_YAML} for another", stacklevel=3)
         del map_ext  # the map yaml's own `image` names the image file
         self.timestep = float(timestep)
         self.ego_idx = int(ego_idx)

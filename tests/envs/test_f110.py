@@ -52,6 +52,7 @@ def test_gym0_api_reset_with_poses_and_four_tuple_step(indoor_loop_map: Path) ->
     assert obs["linear_vels_x"][0] > 0.3 and obs["lap_counts"][0] == 0.0
     assert obs["lap_times"][0] == pytest.approx(0.5)
     assert env.observation_space.contains(obs)
+    assert env.unwrapped.twin.sim.world.profile.name == "f1tenth_gym"  # its car, by default
 
 
 def test_v1_gymnasium_api_with_config_and_options_poses(indoor_loop_map: Path) -> None:
