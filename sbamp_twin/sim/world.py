@@ -68,6 +68,7 @@ class WorldConfig:
             raise UserInputError("max_accel and max_steer_rate must be positive")
         if self.obstacle_slots < 0:
             raise UserInputError(f"obstacle_slots must be >= 0, got {self.obstacle_slots}")
+        load_profile(self.profile)  # a bad profile fails where the config is read
 
 
 def compose(track_xml: str | Path, config: WorldConfig,

@@ -50,6 +50,13 @@ def test_a_scenario_names_its_profile_in_the_world_section():
     assert cfg.profile == "f1tenth_gym"
 
 
+def test_a_scenario_naming_an_unknown_profile_fails_at_load_with_the_field_named():
+    from sbamp_twin.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"field 'world'.*no such built-in profile"):
+        apply_overrides(WorldConfig(), {"profile": "nope"}, "world", "s.yaml")
+
+
 def test_bad_profiles_fail_with_the_field_named(tmp_path: Path):
     with pytest.raises(ProfileError, match="no such built-in profile"):
         load_profile("nope")
