@@ -154,10 +154,18 @@ def report(
 @app.command()
 def view(
     run_dir: Annotated[Path, typer.Argument(help="A run directory with recording.rrd.")],
+    foxglove: Annotated[bool, typer.Option(
+        "--foxglove", help="Instead of opening Rerun, write the Foxglove layout for the "
+                           "run's run.mcap next to it and say how to open both.")] = False,
 ) -> None:
-    """Open a run's recording in the Rerun viewer."""
-    from sbamp_twin.recording.rerun import open_viewer
+    """Open a run's recording in the Rerun viewer (or set it up for Foxglove)."""
+    from sbamp_twin.recording.viewer import foxglove_layout, open_viewer
 
+    if foxglove:
+        mcap, layout = foxglove_layout(run_dir)
+        console.print(f"wrote {layout}\nIn Foxglove: open {mcap}, then Layouts > Import "
+                      "from file... and pick that file.", highlight=False, soft_wrap=True)
+        return
     raise typer.Exit(open_viewer(run_dir))
 
 

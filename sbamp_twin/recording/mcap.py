@@ -7,7 +7,11 @@ a message costs a few array writes, and the high-rate streams (/odom, /tf, /driv
 ``McapBatchWriter`` (one plain MCAP file, LZ4 chunks, full summary and indexes). A test
 checks every recorded message against rosbags' serializer of ``convert``'s message.
 Log time = publish time = the sim time of ``set_time``; header stamps are the messages'
-own stamps. Frames: ``map`` -> ``base_link`` -> ``laser``.
+own stamps; both are shifted by a fixed epoch (``SIM_EPOCH_S``, 2000-01-01T00:00:00Z, stated
+in the file's ``sbamp_twin.time`` metadata), so Foxglove and Rerun show a date users
+recognise and a clock that reads sim time, and the stamps stay deterministic. Frames:
+``map`` -> ``base_link`` -> ``laser``. Chunks are zstd-compressed (occupancy grids shrink
+3x more than with LZ4; Foxglove, rosbags and the mcap library all read zstd).
 
 Batches are written under ``interrupt_deferred``, so a Ctrl-C can never land in the
 middle of a record.
@@ -42,8 +46,13 @@ from sbamp_twin.recording.base import StaticScene
 from sbamp_twin.recording.cdr import FixedLayoutCdr, serialize_cdr
 from sbamp_twin.recording.factory import MCAP_NAME, interrupt_deferred
 from sbamp_twin.recording.mcap_writer import McapBatchWriter
+from sbamp_twin.recording.run_name import recording_name
 
 STRING = "std_msgs/msg/String"
+
+# Sim time 0 in the file: 2000-01-01T00:00:00Z (whole seconds, so stamps shift exactly).
+SIM_EPOCH_S = 946_684_800
+SIM_EPOCH_UTC = "2000-01-01T00:00:00Z"
 
 # topic -> ROS type; the paper's nodes' topics, so car logs and sim logs read alike.
 TOPICS: dict[str, str] = {
@@ -150,7 +159,17 @@ class McapRecorder:
     FLUSH_MESSAGES = 2048  # buffered messages (all topics) per batch
     FLUSH_BYTES = 8 << 20
 
-    def __init__(self, path: Path, *, every_n: int = 1, chunk_size: int = 1 << 20) -> None:
+    def __init__(
+        self,
+        path: Path,
+        *,
+        every_n: int = 1,
+        chunk_size: int = 1 << 20,
+        epoch_s: int = SIM_EPOCH_S,
+        compression: str = "zstd",
+    ) -> None:
+        """``epoch_s`` (whole Unix seconds) is added to every stamp and log time (0: raw sim
+        time); ``compression`` is the chunks' ("zstd", "lz4" or "")."""
         path = Path(path)
         if path.is_dir():
             path = path / MCAP_NAME
@@ -160,8 +179,14 @@ class McapRecorder:
         self.types = cv.RosbagsTypes()
         self._store = self.types.typestore
         self._file: IO[bytes] | None = path.open("wb")
+        self.epoch_s = int(epoch_s)
+        self._epoch_ns = self.epoch_s * _NS
         self._writer = McapBatchWriter(
-            self._file, profile="ros2", library="sbamp-twin", chunk_size=chunk_size
+            self._file,
+            profile="ros2",
+            library="sbamp-twin",
+            chunk_size=chunk_size,
+            compression=compression,
         )
         self._channels: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
@@ -200,6 +225,11 @@ class McapRecorder:
         if self.closed:
             return
         self._put_bytes(topic, serialize_cdr(self._store, msg, TOPICS[topic]))
+
+    def _stamp(self, t: float) -> tuple[int, int]:
+        """A message stamp (sec, nanosec) for sim time ``t``, epoch added exactly."""
+        sec, nanosec = cv.time_to_stamp(t)
+        return sec + self.epoch_s, nanosec
 
     def _put_bytes(self, topic: str, data: bytes) -> None:
         self._pending.append((self._channels[topic], self._t, data))
@@ -269,12 +299,13 @@ class McapRecorder:
             for key, values in rows.items():
                 a = np.asarray(values, dtype=np.float64)
                 sec, nanosec = _stamp_columns(a[:, 1])
-                fields = np.column_stack((sec, nanosec, a[:, 2:]))
+                fields = np.column_stack((sec + self.epoch_s, nanosec, a[:, 2:]))
                 payloads.extend(self._encoder(key).encode(fields))
                 channels.append(np.full(len(a), self._channels[key[0]], dtype=np.int64))
                 times.append(a[:, 0])
             ch = np.concatenate(channels)
             t_ns = np.maximum(np.rint(np.concatenate(times) * 1e9), 0).astype(np.uint64)
+            t_ns += np.uint64(self._epoch_ns)
             order = np.argsort(t_ns, kind="stable")
             self._writer.write_batch(ch[order], t_ns[order], [payloads[i] for i in order])
 
@@ -287,9 +318,22 @@ class McapRecorder:
             return
         with interrupt_deferred():
             meta = {"track_name": scene.track_name, **scene.metadata}
+            meta.setdefault("recording_name", recording_name(scene))
             self._writer.add_metadata("sbamp_twin.scene", {k: str(v) for k, v in meta.items()})
+            self._writer.add_metadata(
+                "sbamp_twin.time",
+                {
+                    "epoch_unix_s": str(self.epoch_s),
+                    "epoch_utc": SIM_EPOCH_UTC if self.epoch_s == SIM_EPOCH_S else "",
+                    "meaning": "header stamps and log times = sim time + epoch_unix_s",
+                },
+            )
         laser = cv.FrameTransform(
-            self._t, "base_link", "laser", Pose2D(self._lidar_x, 0.0, 0.0), self._lidar_z
+            self.epoch_s + self._t,
+            "base_link",
+            "laser",
+            Pose2D(self._lidar_x, 0.0, 0.0),
+            self._lidar_z,
         )
         self._put("/tf_static", cv.tf_message_to_ros(self.types, [laser]))
 
@@ -319,7 +363,7 @@ class McapRecorder:
             return
         r = np.asarray(scan.ranges, dtype=np.float32).reshape(-1)
         enc = self._encoder(("/scan", scan.frame_id, "", str(r.size)))
-        sec, nanosec = cv.time_to_stamp(scan.stamp)
+        sec, nanosec = self._stamp(scan.stamp)
         values = (
             sec, nanosec, scan.angle_min, scan.angle_max, scan.angle_increment,
             scan.time_increment, scan.scan_time, scan.range_min, scan.range_max,
@@ -332,7 +376,7 @@ class McapRecorder:
             return
         h, w = grid.data.shape
         enc = self._encoder(("/occupancy_grid", grid.frame_id, "", str(h), str(w)))
-        sec, nanosec = cv.time_to_stamp(grid.stamp)
+        sec, nanosec = self._stamp(grid.stamp)
         _, _, qz, qw = cv.yaw_to_quaternion(grid.origin.theta)
         o = grid.origin
         values = (sec, nanosec, sec, nanosec, grid.resolution, o.x, o.y, qz, qw)
@@ -348,7 +392,7 @@ class McapRecorder:
             return
         pts = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
         enc = self._encoder(("/rrt_path", path.frame_id, "", str(len(pts))))
-        sec, nanosec = cv.time_to_stamp(path.stamp)
+        sec, nanosec = self._stamp(path.stamp)
         values = np.empty((len(pts), 6))
         values[:, 0], values[:, 1], values[:, 2:4] = sec, nanosec, pts
         # the quaternions by the same math as path_to_ros (yaw_to_quaternion per pose)
@@ -399,4 +443,4 @@ class McapRecorder:
                 self.closed = True
 
 
-__all__ = ["TOPICS", "McapRecorder"]
+__all__ = ["SIM_EPOCH_S", "TOPICS", "McapRecorder"]

@@ -27,6 +27,7 @@ from typing import IO
 
 import lz4.frame
 import numpy as np
+import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -56,13 +57,25 @@ _MSG_FIXED = _MSG_HEADER_SIZE - 9  # record content before the payload
 class McapBatchWriter:
     """Writes one MCAP file; messages arrive in time-ordered batches (``write_batch``).
 
-    ``chunk_size`` is the uncompressed size at which a chunk is closed; compression is
-    LZ4 (frame format, as the ``mcap`` library writes it).
+    ``chunk_size`` is the uncompressed size at which a chunk is closed; ``compression`` is
+    "zstd" (level ``ZSTD_LEVEL``), "lz4" (frame format, as the ``mcap`` library writes it)
+    or "" (none).
     """
 
+    ZSTD_LEVEL = 3
+
     def __init__(
-        self, stream: IO[bytes], *, profile: str, library: str, chunk_size: int = 1 << 20
+        self,
+        stream: IO[bytes],
+        *,
+        profile: str,
+        library: str,
+        chunk_size: int = 1 << 20,
+        compression: str = "zstd",
     ) -> None:
+        if compression not in ("zstd", "lz4", ""):
+            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
+        self._compression = compression
         self._stream = stream
         self._chunk_size = int(chunk_size)
         self._pos = 0
@@ -182,22 +195,17 @@ class McapBatchWriter:
     def _finish_chunk(self) -> None:
         if not self._chunk_parts:
             return
-        # batch by batch into one LZ4 frame: no copy of the whole chunk
-        compressor = lz4.frame.LZ4FrameCompressor()
-        pieces = [compressor.begin()]
         crc = 0
         for part in self._chunk_parts:
             crc = zlib.crc32(part, crc)
-            pieces.append(compressor.compress(part))
-        pieces.append(compressor.flush())
-        compressed = b"".join(pieces)
+        compressed = self._compress(self._chunk_parts)
         size = self._chunk_len
         channels = np.concatenate([c for c, _, _ in self._chunk_index])
         times = np.concatenate([t for _, t, _ in self._chunk_index])
         offsets = np.concatenate([o for _, _, o in self._chunk_index])
         self._chunk_parts, self._chunk_len, self._chunk_index = [], 0, []
         chunk = Chunk(
-            compression="lz4",
+            compression=self._compression,
             data=compressed,
             message_start_time=int(times.min()),
             message_end_time=int(times.max()),
@@ -233,6 +241,19 @@ class McapBatchWriter:
                 uncompressed_size=chunk.uncompressed_size,
             )
         )
+
+    def _compress(self, parts: list[bytes]) -> bytes:
+        """The chunk's records, batch by batch into one frame: no copy of the whole chunk."""
+        if self._compression == "zstd":
+            zc = zstandard.ZstdCompressor(level=self.ZSTD_LEVEL).compressobj(
+                size=self._chunk_len
+            )
+            return b"".join([*(zc.compress(p) for p in parts), zc.flush()])
+        if self._compression == "lz4":
+            compressor = lz4.frame.LZ4FrameCompressor()
+            pieces = [compressor.begin(), *(compressor.compress(p) for p in parts)]
+            return b"".join([*pieces, compressor.flush()])
+        return b"".join(parts)
 
     # ------------------------------------------------------------------ end
 

@@ -1,33 +1,25 @@
-"""``recording.rrd``: a run for the Rerun viewer, with its layout (blueprint) in the file.
+"""``recording.rrd``: a run for the Rerun viewer, buffered and sent as columns.
 
-The map is a top-down ``Spatial3DView`` of z = 0 primitives rather than a ``Spatial2DView``:
-Rerun's 2-D views are image-like (y down) and ignore ViewCoordinates (rerun issue #1387),
-which would mirror every track; the 3-D view keeps REP 103's x right / y up, and
-``rr.GridMap`` places the occupancy grid in map coordinates (lower-left corner = origin,
-row 0 at the bottom, ROS colour map).
+Placement follows Rerun's documented conventions (see ``rerun_convert``): everything is in
+the ``map`` frame, x right / y up; the layout is ``rerun_layout``, the look ``rerun_style``.
 
 Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) are buffered
 as columns and sent with ``send_columns`` in batches (one Arrow conversion per batch, not
 per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
 grids and DS fields; an unchanged grid is not logged again, and grids are sent at most
-once per ``grid_period_s`` of sim time (the last one at close).
+once per ``grid_period_s`` of sim time (the last one at close). The trail is sent in
+pieces of at most ``TRAIL_PIECE`` points, so its cost grows with the run, not its square.
 """
 
 from __future__ import annotations
 
 import math
-import shutil
-import subprocess
-import sys
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import rerun as rr
-import rerun.blueprint as rrb
 
-from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import (
     ControllerState,
     DriveCommand,
@@ -41,97 +33,32 @@ from sbamp_twin.messages import (
 )
 from sbamp_twin.recording.base import StaticScene
 from sbamp_twin.recording.factory import RRD_NAME, interrupt_deferred
-
-_Z_GRID, _Z_LINES, _Z_TOP = -0.02, 0.01, 0.03  # keep overlays above the grid texture
+from sbamp_twin.recording.rerun_convert import (
+    equal_strips,
+    grid_image_rows,
+    obstacle_archetypes,
+    quat_z,
+    scaled_field,
+    xyz,
+)
+from sbamp_twin.recording.rerun_layout import FOLLOW_BOX, FOLLOW_ENTITY, default_blueprint
+from sbamp_twin.recording.rerun_style import (
+    COLOR,
+    FIELD_ARROW_OF_CAR_LENGTH,
+    RADIUS,
+    SERIES,
+    Z_DS,
+    Z_GRID,
+    Z_MARKER,
+    Z_PATH,
+    Z_POINTS,
+    Z_TRAIL,
+    Z_TREE,
+)
+from sbamp_twin.recording.run_name import recording_name
 
 _NAN2 = (math.nan,) * 2
 _NAN4 = (math.nan,) * 4
-
-_COLOR = {
-    "wall": (120, 120, 130),
-    "centerline": (90, 160, 255),
-    "car": (230, 60, 60),
-    "scan": (255, 200, 40),
-    "tree": (150, 150, 150),
-    "path": (40, 220, 90),
-    "segment": (255, 120, 0),
-    "attractor": (255, 0, 200),
-    "waypoint": (0, 200, 255),
-    "field": (180, 90, 255),
-    "odom": (255, 255, 255),
-    "obstacle": (200, 80, 40),
-    "event": (255, 40, 40),
-}
-
-
-def _xyz(xy: np.ndarray, z: float) -> np.ndarray:
-    xy = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
-    return np.column_stack((xy, np.full(len(xy), z, dtype=np.float32)))
-
-
-def _equal_strips(strips: np.ndarray) -> pa.Array:
-    """(S, K, 3) strips of K points each as an Arrow LineStrip3D array, built in one go
-    (rerun's own converter walks the strips in Python: ~1 us per strip)."""
-    s, k = strips.shape[:2]
-    dtype = rr.components.LineStrip3DBatch._ARROW_DATATYPE
-    inner = rr.components.Position3DBatch(strips.reshape(-1, 3)).as_arrow_array()
-    offsets = pa.array(np.arange(0, s * k + 1, k, dtype=np.int32))
-    return pa.ListArray.from_arrays(offsets, inner, type=dtype)
-
-
-def _quat_z(theta: float) -> list[float]:
-    return [0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)]
-
-
-def _obstacle_archetypes(
-    obstacles: list[Obstacle], color: tuple[int, int, int], height: float
-) -> tuple[rr.Boxes3D, rr.Cylinders3D]:
-    boxes = [o for o in obstacles if o.shape != "cylinder"]
-    cyls = [o for o in obstacles if o.shape == "cylinder"]
-    return (
-        rr.Boxes3D(
-            centers=[[o.pose.x, o.pose.y, 0.5 * height] for o in boxes],
-            half_sizes=[[o.half_extents[0], o.half_extents[1], 0.5 * height] for o in boxes],
-            quaternions=[_quat_z(o.pose.theta) for o in boxes],
-            colors=color,
-            fill_mode="solid",
-        ),
-        rr.Cylinders3D(
-            centers=[[o.pose.x, o.pose.y, 0.5 * height] for o in cyls],
-            radii=[o.half_extents[0] for o in cyls],
-            lengths=[height] * len(cyls),
-            colors=color,
-            fill_mode="solid",
-        ),
-    )
-
-
-def default_blueprint(scene: StaticScene | None = None) -> rrb.Blueprint:
-    """The layout stored in every .rrd: the map on the left, time series on the right."""
-    eye = None
-    if scene is not None:
-        xmin, ymin, xmax, ymax = scene.bounds
-        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
-        span = max(xmax - xmin, ymax - ymin, 1.0)
-        eye = rrb.EyeControls3D(
-            position=[cx, cy - 1e-3 * span, 1.1 * span],  # straight down, y up on screen
-            look_target=[cx, cy, 0.0],
-            eye_up=[0.0, 1.0, 0.0],
-        )
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(name="Map", origin="/map", eye_controls=eye),
-            rrb.Vertical(
-                rrb.TimeSeriesView(name="Speed (m/s)", origin="/series/speed"),
-                rrb.TimeSeriesView(name="Steering (rad)", origin="/series/steering"),
-                rrb.TimeSeriesView(name="Lyapunov V(xi)", origin="/series/lyapunov"),
-                rrb.TimeSeriesView(name="Planner & safety", origin="/series/scalars"),
-                rrb.TextLogView(name="Events", origin="/events"),
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=True,
-    )
 
 
 class RerunRecorder:
@@ -143,6 +70,8 @@ class RerunRecorder:
     FLUSH_ROWS = 16384
     FLUSH_BYTES = 32 << 20
     TRAIL_EVERY = 10  # truth samples per trail point (10 Hz at 100 Hz truth)
+    TRAIL_PIECE = 64  # points per trail entity (a full piece is never sent again)
+    TRAIL_JUMP_M = 0.25  # a step this much longer than driving allows breaks the trail
 
     def __init__(
         self,
@@ -156,7 +85,8 @@ class RerunRecorder:
         """``every_n`` thins scans, grids and DS fields (1 = all); ``grid_period_s`` is the
         least sim time between two grids in the map view (a changed grid is held back
         until then, the last one is sent at close): a grid is ~100 kB and the planner
-        updates it at 4 Hz, which made grids 2/3 of the recording's bytes and cost."""
+        updates it at 4 Hz, which made grids 2/3 of the recording's bytes and cost.
+        Without ``recording_name`` the recording is named after the scene's scenario."""
         path = Path(path)
         if path.is_dir():
             path = path / RRD_NAME
@@ -165,8 +95,11 @@ class RerunRecorder:
         self.every_n = max(1, int(every_n))
         self.rec = rr.RecordingStream(application_id)
         self.rec.save(path)  # the blueprint (with the scene's camera) is sent by begin()
+        self._recording_name = recording_name
         if recording_name:
             self.rec.send_recording_name(recording_name)
+        self._scene: StaticScene | None = None
+        self._start = (0.0, 0.0)
         self._t = 0.0
         self._step = 0
         # Row buffers, one tuple per sample, turned into columns at flush time.
@@ -179,15 +112,23 @@ class RerunRecorder:
         self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []  # (K, 2) each
         self._scalar_names: dict[str, str] = {}
         self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
+        self._ranges: dict[str, tuple[float, float]] = {}  # series entity -> (min, max)
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
         self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
-        self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray, int]] = []
-        # The true path driven so far, 1 in TRAIL_EVERY truth samples; redrawn with each plan.
+        self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray]] = []
+        # The true path driven so far, 1 in TRAIL_EVERY truth samples, in pieces [start,
+        # end) of ``_trail`` (a continued piece repeats the previous piece's last point).
         self._trail: list[tuple[float, float, float]] = []
+        self._pieces: list[list[int]] = []
+        self._piece_sent: list[int] = []  # end index last sent, per piece
+        self._trail_rows: list[tuple[float, int, int, int, int]] = []  # t, step, piece, s, e
+        self._last_truth: tuple[float, float, float] | None = None  # t, x, y
         self._n_truth = 0
+        self._n_events = 0
         self._bytes = 0
         self._rows = 0
         self._car_xy = np.zeros(2)
+        self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * 0.58
         self._n_scans = self._n_grids = self._n_fields = 0
         self._last_grid: OccupancyGrid | None = None
         self._last_grid_t = -math.inf
@@ -219,55 +160,46 @@ class RerunRecorder:
             scans, ranges = self._scan_rows, self._scan_ranges
             fields, scalars = self._fields, self._scalars
             grids, waypoints, plans = self._grids, self._waypoints, self._plans
+            trail_rows = self._trail_rows
             self._truth, self._odom, self._cmd, self._fields = [], [], [], []
             self._scan_rows, self._scan_ranges = [], []
             self._grids, self._waypoints, self._plans = [], [], []
+            self._trail_rows = []
             self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
             if grids:
                 self._send_grids(grids)
             if waypoints:
                 a = np.asarray(waypoints, dtype=np.float64)
-                xyz = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), _Z_TOP)))
+                positions = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
                 colors = np.where(
-                    a[:, 4:5] > 0, np.array([_COLOR["event"]]), np.array([_COLOR["waypoint"]])
+                    a[:, 4:5] > 0,
+                    np.array([COLOR["waypoint_ambiguous"]]),
+                    np.array([COLOR["waypoint"]]),
                 ).astype(np.uint8)
-                cols = rr.Points3D.columns(positions=xyz, colors=colors)
+                cols = rr.Points3D.columns(positions=positions, colors=colors)
                 self._send_rows("map/waypoint", a, cols)
             if plans:
                 self._send_plans(plans)
+            if trail_rows:
+                self._send_trail(trail_rows)
             if truth:
                 a = np.asarray(truth, dtype=np.float64)
                 n = len(a)
                 half = 0.5 * a[:, 4]
                 quat = np.column_stack((np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)))
-                xyz = np.column_stack((a[:, 2], a[:, 3], np.zeros(n)))
+                pos = np.column_stack((a[:, 2], a[:, 3], np.zeros(n)))
                 self._send_rows(
-                    "map/car", a, rr.Transform3D.columns(translation=xyz, quaternion=quat)
+                    "map/car", a, rr.Transform3D.columns(translation=pos, quaternion=quat)
                 )
                 self._send_scalars("series/speed/actual", a, a[:, 5])
                 self._send_scalars("series/steering/actual", a, a[:, 6])
             if odom:
                 a = np.asarray(odom, dtype=np.float64)
-                xyz = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), _Z_TOP)))
-                self._send_rows("map/odom", a, rr.Points3D.columns(positions=xyz))
+                pos = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
+                self._send_rows("map/odom", a, rr.Points3D.columns(positions=pos))
                 self._send_scalars("series/speed/odom", a, a[:, 4])
             if cmd:
-                a = np.asarray(cmd, dtype=np.float64)
-                self._send_scalars("series/speed/cmd", a, a[:, 2])
-                self._send_scalars("series/steering/cmd", a, a[:, 3])
-                self._send_scalars("series/lyapunov/V", a, a[:, 4])
-                seg = a[:, 5:9]
-                ok = np.isfinite(seg).all(axis=1)
-                if ok.any():
-                    z = np.full((int(ok.sum()), 2, 1), 3 * _Z_LINES)
-                    strips = np.concatenate((seg[ok].reshape(-1, 2, 2), z), axis=2)
-                    cols = rr.LineStrips3D.columns(strips=_equal_strips(strips))
-                    self._send_rows("map/ds/segment", a[ok], cols)
-                att = a[:, 9:11]
-                ok = np.isfinite(att).all(axis=1)
-                if ok.any():
-                    xyz = np.column_stack((att[ok], np.full(int(ok.sum()), _Z_TOP)))
-                    self._send_rows("map/ds/attractor", a[ok], rr.Points3D.columns(positions=xyz))
+                self._send_commands(np.asarray(cmd, dtype=np.float64))
             if scans:
                 self._send_scans(np.asarray(scans, dtype=np.float64), ranges)
             if fields:
@@ -275,12 +207,29 @@ class RerunRecorder:
                 origins = np.concatenate([o for _, _, o, _ in fields])
                 vectors = np.concatenate([v for _, _, _, v in fields])
                 cols = rr.Arrows3D.columns(
-                    origins=_xyz(origins, _Z_TOP), vectors=_xyz(vectors, 0.0)
+                    origins=xyz(origins, Z_DS), vectors=xyz(vectors, 0.0)
                 ).partition([len(o) for _, _, o, _ in fields])
                 self._send_rows("map/ds/field", idx, cols)
             for entity, rows in scalars.items():
                 a = np.asarray(rows, dtype=np.float64)
                 self._send_scalars(entity, a, a[:, 2])
+
+    def _send_commands(self, a: np.ndarray) -> None:
+        self._send_scalars("series/speed/cmd", a, a[:, 2])
+        self._send_scalars("series/steering/cmd", a, a[:, 3])
+        self._send_scalars("series/lyapunov/V", a, a[:, 4])
+        seg = a[:, 5:9]
+        ok = np.isfinite(seg).all(axis=1)
+        if ok.any():
+            z = np.full((int(ok.sum()), 2, 1), Z_DS)
+            strips = np.concatenate((seg[ok].reshape(-1, 2, 2), z), axis=2)
+            cols = rr.LineStrips3D.columns(strips=equal_strips(strips))
+            self._send_rows("map/ds/segment", a[ok], cols)
+        att = a[:, 9:11]
+        ok = np.isfinite(att).all(axis=1)
+        if ok.any():
+            pos = np.column_stack((att[ok], np.full(int(ok.sum()), Z_POINTS)))
+            self._send_rows("map/ds/attractor", a[ok], rr.Points3D.columns(positions=pos))
 
     def _send_scans(self, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
         """All scans of a batch at once: the hits in ``map`` (what
@@ -303,18 +252,18 @@ class RerunRecorder:
         ct, st = np.cos(rows[:, 4:5]), np.sin(rows[:, 4:5])
         with np.errstate(invalid="ignore"):
             hit = np.isfinite(r) & (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
-        xyz = np.empty((int(hit.sum()), 3), dtype=np.float32)
+        pos = np.empty((int(hit.sum()), 3), dtype=np.float32)
         ux = (cb * ct - sb * st).astype(np.float32)
-        xyz[:, 0] = (rows[:, 2:3].astype(np.float32) + r * ux)[hit]
+        pos[:, 0] = (rows[:, 2:3].astype(np.float32) + r * ux)[hit]
         uy = (sb * ct + cb * st).astype(np.float32)
-        xyz[:, 1] = (rows[:, 3:4].astype(np.float32) + r * uy)[hit]
-        xyz[:, 2] = _Z_TOP
-        cols = rr.Points3D.columns(positions=xyz).partition(hit.sum(axis=1).tolist())
+        pos[:, 1] = (rows[:, 3:4].astype(np.float32) + r * uy)[hit]
+        pos[:, 2] = Z_POINTS
+        cols = rr.Points3D.columns(positions=pos).partition(hit.sum(axis=1).tolist())
         self._send_rows("map/scan", rows, cols)
 
     def _send_grids(self, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
         idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
-        data = [np.ascontiguousarray(g.data).view(np.uint8).reshape(-1) for _, _, g in grids]
+        data = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
         if len({d.size for d in data}) == 1:
             data = np.stack(data)  # one contiguous copy: rerun's fast path for equal blobs
         fmt = [
@@ -327,15 +276,15 @@ class RerunRecorder:
             data=data,
             format=fmt,
             cell_size=[g.resolution for _, _, g in grids],
-            translation=[[g.origin.x, g.origin.y, _Z_GRID] for _, _, g in grids],
-            quaternion=[_quat_z(g.origin.theta) for _, _, g in grids],
+            translation=[[g.origin.x, g.origin.y, Z_GRID] for _, _, g in grids],
+            quaternion=[quat_z(g.origin.theta) for _, _, g in grids],
         )
         self._send_rows("map/grid", idx, cols)
 
     def _send_plans(self, plans: list) -> None:
         idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
         trees = [p[2] for p in plans]
-        cols = rr.LineStrips3D.columns(strips=_equal_strips(np.concatenate(trees))).partition(
+        cols = rr.LineStrips3D.columns(strips=equal_strips(np.concatenate(trees))).partition(
             [len(e) for e in trees]
         )
         self._send_rows("map/plan/tree", idx, cols)
@@ -350,12 +299,16 @@ class RerunRecorder:
             [len(g) for g in goals]
         )
         self._send_rows("map/plan/goal", idx, cols)
+
+    def _send_trail(self, rows: list[tuple[float, int, int, int, int]]) -> None:
         trail = np.asarray(self._trail, dtype=np.float32).reshape(-1, 3)
-        ends = [p[5] for p in plans]
-        if ends[-1] >= 2:
-            strips = [trail[:n] for n in ends if n >= 2]
-            cols = rr.LineStrips3D.columns(strips=strips)
-            self._send_rows("map/trail", idx[[n >= 2 for n in ends]], cols)
+        by_piece: dict[int, list[tuple[float, int, int, int, int]]] = defaultdict(list)
+        for row in rows:
+            by_piece[row[2]].append(row)
+        for piece, prow in by_piece.items():
+            a = np.asarray(prow, dtype=np.float64)
+            cols = rr.LineStrips3D.columns(strips=[trail[s:e] for _, _, _, s, e in prow])
+            self._send_rows(f"map/trail/{piece:04d}", a, cols)
 
     def _send_rows(self, entity: str, rows: np.ndarray, columns: object) -> None:
         """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
@@ -368,19 +321,63 @@ class RerunRecorder:
     def _send_scalars(self, entity: str, rows: np.ndarray, values: np.ndarray) -> None:
         ok = np.isfinite(values)  # NaN means "not defined here" (e.g. no reference)
         if ok.any():
-            self._send_rows(entity, rows[ok], rr.Scalars.columns(scalars=values[ok]))
+            v = values[ok]
+            key = "/" + entity
+            lo, hi = self._ranges.get(key, (math.inf, -math.inf))
+            self._ranges[key] = (min(lo, float(v.min())), max(hi, float(v.max())))
+            self._send_rows(entity, rows[ok], rr.Scalars.columns(scalars=v))
 
     def _scalar(self, entity: str, value: float) -> None:
         self._scalars[entity].append((self._t, self._step, value))
         self._rows += 1
 
+    # ------------------------------------------------------------------ trail
+
+    def _trail_point(self, x: float, y: float, speed: float) -> None:
+        """One truth sample: extend the trail, or break it where the car jumped (a
+        teleport is not a drive)."""
+        t = self._t
+        last, self._last_truth = self._last_truth, (t, x, y)
+        jumped = False
+        if last is not None:
+            reach = 2.0 * max(abs(speed), 1.0) * (t - last[0])
+            jumped = math.hypot(x - last[1], y - last[2]) > self.TRAIL_JUMP_M + reach
+        keep = self._n_truth % self.TRAIL_EVERY == 0
+        self._n_truth += 1
+        if not (keep or jumped):
+            return
+        if jumped or not self._pieces:
+            self._pieces.append([len(self._trail), len(self._trail)])
+            self._piece_sent.append(0)
+        elif self._pieces[-1][1] - self._pieces[-1][0] >= self.TRAIL_PIECE:
+            end = self._pieces[-1][1]  # continue from the last point of the full piece
+            self._pieces.append([end - 1, end])
+            self._piece_sent.append(0)
+        self._trail.append((x, y, Z_TRAIL))
+        self._pieces[-1][1] = len(self._trail)
+
+    def _queue_trail(self) -> None:
+        """Queue a row for every piece grown since it was last sent (at plan rate)."""
+        for i, (s, e) in enumerate(self._pieces):
+            if e - s >= 2 and e != self._piece_sent[i]:
+                self._trail_rows.append((self._t, self._step, i, s, e))
+                self._piece_sent[i] = e
+                self._rows += 1
+
     # ------------------------------------------------------------------ Recorder
 
     def begin(self, scene: StaticScene) -> None:
+        self._scene = scene
+        self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * scene.car.length
+        if len(scene.centerline):
+            self._start = (float(scene.centerline[0][0]), float(scene.centerline[0][1]))
+        if not self._recording_name:
+            with interrupt_deferred():
+                self.rec.send_recording_name(recording_name(scene))
         with interrupt_deferred():
-            self.rec.send_blueprint(default_blueprint(scene))
+            self.rec.send_blueprint(default_blueprint(scene, start=self._start))
         self._log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        boxes, cyls = _obstacle_archetypes(scene.walls, _COLOR["wall"], 0.25)
+        boxes, cyls = obstacle_archetypes(scene.walls, COLOR["wall"], 0.25)
         self._log("map/walls/boxes", boxes, static=True)
         self._log("map/walls/cylinders", cyls, static=True)
         line = np.asarray(scene.centerline, dtype=np.float64).reshape(-1, 2)
@@ -388,7 +385,9 @@ class RerunRecorder:
             line = np.vstack((line, line[:1]))
         self._log(
             "map/centerline",
-            rr.LineStrips3D([_xyz(line, _Z_LINES)], radii=0.01, colors=_COLOR["centerline"]),
+            rr.LineStrips3D(
+                [xyz(line, Z_TRAIL)], radii=RADIUS["centerline"], colors=COLOR["centerline"]
+            ),
             static=True,
         )
         car = scene.car
@@ -398,38 +397,53 @@ class RerunRecorder:
             rr.Boxes3D(
                 centers=[[cx, 0.0, 0.05]],
                 half_sizes=[[0.5 * car.length, car.half_width, 0.05]],
-                colors=_COLOR["car"],
+                colors=COLOR["car"],
+                fill_mode="solid",
             ),
-            rr.Arrows3D(origins=[[0, 0, 0.1]], vectors=[[car.length - car.rear_overhang, 0, 0]]),
+            rr.Arrows3D(
+                origins=[[0, 0, 0.12]],
+                vectors=[[car.length - car.rear_overhang, 0, 0]],
+                colors=(255, 255, 255),
+                radii=0.02,
+            ),
             static=True,
         )
-        for series, color in (("cmd", (255, 140, 0)), ("actual", (60, 160, 255))):
-            for quantity in ("speed", "steering"):
-                self._log(
-                    f"series/{quantity}/{series}",
-                    rr.SeriesLines(colors=color, names=series),
-                    static=True,
-                )
-        self._log("series/speed/odom", rr.SeriesLines(names="odom"), static=True)
+        # What the follow view tracks: Rerun frames a tracked entity by its bounding box, so
+        # this invisible pair of points sets the view to the car and ~6 m of track ahead.
+        self._log(
+            FOLLOW_ENTITY.removeprefix("/"),
+            rr.Points3D(FOLLOW_BOX, radii=1e-4, colors=(0, 0, 0, 0)),
+            static=True,
+        )
+        self._log(
+            "map/car/lidar",
+            rr.Points3D([[car.lidar_x, 0.0, 0.13]], radii=0.05, colors=(20, 20, 24)),
+            static=True,
+        )
+        for entity, (name, color, width) in SERIES.items():
+            self._log(entity, rr.SeriesLines(colors=color, names=name, widths=width), static=True)
         # Styles of the columnar entities, once: static components join every row.
+        points = rr.Points3D.from_fields
+        lines = rr.LineStrips3D.from_fields
         for entity, arch in (
-            ("map/scan", rr.Points3D.from_fields(radii=0.02, colors=_COLOR["scan"])),
-            ("map/odom", rr.Points3D.from_fields(radii=0.02, colors=_COLOR["odom"])),
-            ("map/ds/attractor", rr.Points3D.from_fields(radii=0.07, colors=_COLOR["attractor"])),
-            ("map/ds/segment", rr.LineStrips3D.from_fields(radii=0.02, colors=_COLOR["segment"])),
-            ("map/ds/field", rr.Arrows3D.from_fields(radii=0.01, colors=_COLOR["field"])),
-            ("map/plan/tree", rr.LineStrips3D.from_fields(radii=0.005, colors=_COLOR["tree"])),
-            ("map/plan/path", rr.LineStrips3D.from_fields(radii=0.03, colors=_COLOR["path"])),
-            ("map/plan/goal", rr.Points3D.from_fields(radii=0.06, colors=_COLOR["path"])),
-            ("map/waypoint", rr.Points3D.from_fields(radii=0.08)),
-            ("map/trail", rr.LineStrips3D.from_fields(radii=0.015, colors=_COLOR["car"])),
+            ("map/scan", points(radii=RADIUS["scan"], colors=COLOR["scan"])),
+            ("map/odom", points(radii=RADIUS["odom"], colors=COLOR["odom"])),
+            ("map/ds/attractor", points(radii=RADIUS["attractor"], colors=COLOR["attractor"])),
+            ("map/ds/segment", lines(radii=RADIUS["segment"], colors=COLOR["segment"])),
+            (
+                "map/ds/field",
+                rr.Arrows3D.from_fields(radii=RADIUS["field"], colors=COLOR["field"]),
+            ),
+            ("map/plan/tree", lines(radii=RADIUS["tree"], colors=COLOR["tree"])),
+            ("map/plan/path", lines(radii=RADIUS["path"], colors=COLOR["path"])),
+            ("map/plan/goal", points(radii=RADIUS["goal"], colors=COLOR["path"])),
+            ("map/waypoint", points(radii=RADIUS["waypoint"])),
             (
                 "map/grid",
                 rr.GridMap.from_fields(colormap=rr.components.Colormap.RvizMap, opacity=0.8),
             ),
         ):
             self._log(entity, arch, static=True)
-        self._log("series/lyapunov/V", rr.SeriesLines(names="V(xi)"), static=True)
 
     def set_time(self, t: float, step: int) -> None:
         self._t = float(t)
@@ -437,9 +451,7 @@ class RerunRecorder:
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         self._car_xy = pose.xy
-        if self._n_truth % self.TRAIL_EVERY == 0:
-            self._trail.append((pose.x, pose.y, 0.5 * _Z_LINES))
-        self._n_truth += 1
+        self._trail_point(pose.x, pose.y, speed)
         self._truth.append((self._t, self._step, pose.x, pose.y, pose.theta, speed, steering))
         self._count()
 
@@ -502,22 +514,23 @@ class RerunRecorder:
 
     def log_plan(self, result: PlanResult) -> None:
         edges = np.asarray(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2)
-        strips = np.concatenate((edges, np.full((len(edges), 2, 1), _Z_LINES, np.float32)), 2)
+        strips = np.concatenate((edges, np.full((len(edges), 2, 1), Z_TREE, np.float32)), 2)
         path = None
         if result.path is not None and len(result.path) > 0:
-            path = _xyz(result.path.points, 2 * _Z_LINES)
-        goal = _xyz(result.goal, _Z_TOP).reshape(-1, 3)[:1]
-        self._plans.append((self._t, self._step, strips, path, goal, len(self._trail)))
+            path = xyz(result.path.points, Z_PATH)
+        goal = xyz(result.goal, Z_POINTS).reshape(-1, 3)[:1]
+        self._plans.append((self._t, self._step, strips, path, goal))
         self._bytes += strips.nbytes
+        self._queue_trail()
         self._count()
         for key, value in (
-            ("latency_s", result.compute_time_s),
+            ("latency_ms", 1e3 * result.compute_time_s),
             ("iterations", result.iterations),
             ("tree_size", result.tree_size),
             ("solved", float(result.solved)),
             ("cost", result.cost),
         ):
-            self._scalar(f"series/scalars/planner/{key}", float(value))
+            self._scalar(f"series/planner/{key}", float(value))
         self._count()
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
@@ -529,28 +542,32 @@ class RerunRecorder:
         self._n_fields += 1
         if len(state.field_points) and (self._n_fields - 1) % self.every_n == 0:
             points = np.array(state.field_points, dtype=np.float64).reshape(-1, 2)  # copies
-            vectors = np.array(state.field_vectors, dtype=np.float64).reshape(-1, 2)
+            vectors = scaled_field(state.field_vectors, self._field_longest)
             self._fields.append((self._t, self._step, points, vectors))
             self._rows += 1
         self._count()
 
     def log_obstacles(self, obstacles: list[Obstacle]) -> None:
-        boxes, cyls = _obstacle_archetypes(obstacles, _COLOR["obstacle"], 0.3)
+        boxes, cyls = obstacle_archetypes(obstacles, COLOR["obstacle"], 0.3)
         self._log("map/obstacles/boxes", boxes)
         self._log("map/obstacles/cylinders", cyls)
 
     def log_event(self, kind: str, text: str) -> None:
-        level = "WARN" if kind in ("collision", "disturbance") else "INFO"
-        self._log("events", rr.TextLog(f"[{kind}] {text}", level=level))
+        """One marker per event, kept for the rest of the run, labelled with what the
+        runner says (kind, size, time); collisions red, every other kind purple."""
+        color = COLOR["collision"] if kind == "collision" else COLOR["disturbance"]
+        self._log("events", rr.TextLog(f"[{kind}] {text}", level="WARN", color=color))
         self._log(
-            f"map/events/{kind}",
+            f"map/events/{self._n_events:03d}",
             rr.Points3D(
-                [[self._car_xy[0], self._car_xy[1], 2 * _Z_TOP]],
-                radii=0.15,
-                colors=_COLOR["event"],
-                labels=kind,
+                [[self._car_xy[0], self._car_xy[1], Z_MARKER]],
+                radii=RADIUS["marker"],
+                colors=color,
+                labels=text,
+                show_labels=True,
             ),
         )
+        self._n_events += 1
 
     def log_scalars(self, values: dict[str, float]) -> None:
         names = self._scalar_names
@@ -563,7 +580,8 @@ class RerunRecorder:
         self._count()
 
     def close(self) -> None:
-        """Send what is buffered, then flush and finish the file (footer included).
+        """Send what is buffered, the layout again with the plots' data ranges, then
+        flush and finish the file (footer included).
 
         Idempotent; a Ctrl-C arriving meanwhile is delivered after the file is complete.
         """
@@ -573,26 +591,15 @@ class RerunRecorder:
             try:
                 if self._held_grid is not None:  # the final map, not one up to a period old
                     self._add_grid(*self._held_grid)
+                self._queue_trail()
                 self.flush()
+                self.rec.send_blueprint(
+                    default_blueprint(self._scene, start=self._start, series_ranges=self._ranges)
+                )
                 self.rec.flush()
                 self.rec.disconnect()  # drops the file sink: writes the footer
             finally:
                 self.closed = True
 
 
-def open_viewer(run_dir: Path) -> int:
-    """Open the Rerun viewer on ``run_dir/recording.rrd`` (or on an .rrd path); returns the
-    viewer's exit code."""
-    run_dir = Path(run_dir)
-    rrd = run_dir if run_dir.suffix == ".rrd" else run_dir / RRD_NAME
-    if not rrd.is_file():
-        raise UserInputError(
-            f"no Rerun recording at {rrd}: run the scenario with recording on "
-            "(record: {rerun: true}) or pass the run's output directory"
-        )
-    exe = shutil.which("rerun")
-    cmd = [exe, str(rrd)] if exe else [sys.executable, "-m", "rerun", str(rrd)]
-    return subprocess.call(cmd)
-
-
-__all__ = ["RerunRecorder", "default_blueprint", "open_viewer"]
+__all__ = ["RerunRecorder"]

@@ -93,6 +93,28 @@ def start_pose(scenario: Scenario, track: Any) -> Pose2D:
     return track.default_start
 
 
+def describe_disturbance(spec: Any, name: str, magnitude: float, t: float) -> str:
+    """An event label: the scenario's kind and its own parameters (any kind), then the
+    size the metrics measured, e.g. ``teleport dy=2 (translation 2.000) at t=8.000 s``."""
+    kind = getattr(spec, "kind", name)
+    if hasattr(spec, "model_dump"):
+        fields = spec.model_dump(exclude={"kind", "at", "trigger"}, exclude_defaults=True)
+    else:
+        fields = {"sign": getattr(spec, "sign", 1.0)}
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, dict):
+            v = tuple(v.values())
+        if isinstance(v, tuple | list):
+            return "(" + ", ".join(fmt(x) for x in v) + ")"
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    text = " ".join([kind, *(f"{k}={fmt(v)}" for k, v in fields.items())])
+    if magnitude:
+        text += f" ({name} {magnitude:.3f})"
+    return f"{text} at t={t:.3f} s"
+
+
 class SimRun:
     """One run. Build it, then call ``run()``; recorders are closed whatever happens.
 
@@ -290,7 +312,7 @@ class SimRun:
             self.world.remove_obstacle(spec.name)
         name, magnitude = magnitude_and_kind(spec, delta)
         self.metrics.on_disturbance(t, name, magnitude)
-        self.recorder.log_event("disturbance", f"{name} {magnitude:.3f} at t={t:.3f} s")
+        self.recorder.log_event("disturbance", describe_disturbance(spec, name, magnitude, t))
         if isinstance(spec, SpawnObstacle | MoveObstacle | RemoveObstacle):
             self.recorder.log_obstacles(self.world.obstacles())
         return delta is not None

@@ -11,7 +11,7 @@ import yaml
 
 from sbamp_twin.hardware.convert import ros2_typestore, scan_from_ros, stamp_to_time
 from sbamp_twin.messages import Pose2D
-from sbamp_twin.recording.mcap import TOPICS, McapRecorder
+from sbamp_twin.recording.mcap import SIM_EPOCH_S, TOPICS, McapRecorder
 
 EXPECTED_TYPES = {
     "/scan": "sensor_msgs/msg/LaserScan",
@@ -103,7 +103,7 @@ def test_scan_ranges_round_trip_including_inf(tmp_path: Path, scene, scan_factor
     back = scan_from_ros(msg)
     assert np.isinf(back.ranges).sum() == np.isinf(scan.ranges).sum() > 0
     np.testing.assert_array_equal(back.ranges, scan.ranges)
-    assert back.stamp == pytest.approx(0.5)
+    assert back.stamp == pytest.approx(SIM_EPOCH_S + 0.5)
 
 
 def test_mcap_ros2_reader_decodes_every_message(tmp_path: Path, frames, scene) -> None:
@@ -212,7 +212,7 @@ def test_every_recorded_message_has_the_bytes_of_rosbags_serializer(
     rng = np.random.default_rng(seed)
     ref = _Reference()
     cv, types = ref.cv, ref.types
-    rec = McapRecorder(tmp_path)
+    rec = McapRecorder(tmp_path, epoch_s=0)  # convert's messages carry raw sim time
     rec.FLUSH_MESSAGES = 37  # several batches and several chunks
     rec.begin(scene)
     t = 0.0
@@ -279,3 +279,22 @@ def test_summary_indexes_every_chunk_and_counts_every_message(tmp_path: Path, fr
     with (tmp_path / "run.mcap").open("rb") as f:  # streaming: checks the data-section CRC
         streamed = list(NonSeekingReader(f, validate_crcs=True).iter_messages())
     assert len(streamed) == stats.message_count
+
+
+def test_stamps_start_at_the_stated_epoch(tmp_path: Path, frames, scene) -> None:
+    from mcap.reader import make_reader
+
+    path, _ = _record(tmp_path, frames, scene, steps=20)
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert meta["sbamp_twin.time"]["epoch_unix_s"] == str(SIM_EPOCH_S)
+    assert meta["sbamp_twin.time"]["epoch_utc"] == "2000-01-01T00:00:00Z"
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_start_time == SIM_EPOCH_S * 1_000_000_000
+    assert all(c.compression == "zstd" for c in summary.chunk_indexes)
+    odom = _read_anyreader(path)["/odom"]
+    log_ns, first = odom[1]
+    assert first.header.stamp.sec == SIM_EPOCH_S  # t = 0.01 s
+    assert log_ns == SIM_EPOCH_S * 1_000_000_000 + 10_000_000

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.recording.rerun import RerunRecorder, open_viewer
+from sbamp_twin.recording.rerun import RerunRecorder
+from sbamp_twin.recording.viewer import open_viewer
 
 
 def _rows(path: Path) -> Counter[str]:
@@ -44,7 +45,7 @@ def test_rrd_has_the_expected_entities(tmp_path: Path, frames, scene) -> None:
         "/map/grid",
         "/map/plan/tree",
         "/map/plan/path",
-        "/map/trail",
+        "/map/trail/0000",
         "/map/waypoint",
         "/map/ds/segment",
         "/map/ds/attractor",
@@ -56,7 +57,9 @@ def test_rrd_has_the_expected_entities(tmp_path: Path, frames, scene) -> None:
         "/series/steering/cmd",
         "/series/lyapunov/V",
         "/series/scalars/clearance",
-        "/series/scalars/planner/latency_s",
+        "/series/planner/latency_ms",
+        "/series/planner/tree_size",
+        "/map/events/000",
     ):
         assert rows[entity] > 0, entity
     assert rows["/map/car"] == counts["odom"]
@@ -187,3 +190,92 @@ def test_small_batches_record_the_same_rows_as_one_batch(tmp_path: Path, frames,
     frames(rec, 100, np.random.default_rng(3))
     rec.close()
     assert _rows(tmp_path / "many" / "recording.rrd") == _rows(one)
+
+
+def test_every_event_keeps_its_own_labelled_marker(tmp_path: Path, scene) -> None:
+    from sbamp_twin.messages import Pose2D
+
+    rec = RerunRecorder(tmp_path)
+    rec.begin(scene)
+    rec.set_time(8.0, 8000)
+    rec.log_truth(Pose2D(7.0, 0.0, 0.0), 1.0, 0.0)
+    rec.log_event("disturbance", "teleport dy=2 at t=8.000 s")
+    rec.set_time(14.0, 14000)
+    rec.log_truth(Pose2D(9.0, 2.0, 0.0), 1.0, 0.0)
+    rec.log_event("collision", "collision at t=14.000 s")
+    rec.close()
+    from rerun.chunk import RrdReader
+
+    labels = {}
+    for chunk in RrdReader(tmp_path / "recording.rrd").stream().to_chunks():
+        if chunk.entity_path.startswith("/map/events/"):
+            batch = chunk.to_record_batch()
+            labels[chunk.entity_path] = batch.column("Points3D:labels").to_pylist()[0][0]
+    assert labels == {
+        "/map/events/000": "teleport dy=2 at t=8.000 s",
+        "/map/events/001": "collision at t=14.000 s",
+    }
+
+
+def test_trail_breaks_where_the_car_was_teleported(tmp_path: Path, scene) -> None:
+    from rerun.chunk import RrdReader
+
+    from sbamp_twin.messages import PlanResult, Pose2D
+
+    rec = RerunRecorder(tmp_path)
+    rec.TRAIL_PIECE = 8  # several full pieces too
+    rec.begin(scene)
+    for k in range(400):  # 100 Hz truth at 1 m/s, 2 m sideways at t = 2 s
+        t = 0.01 * k
+        rec.set_time(t, 10 * k)
+        rec.log_truth(Pose2D(t, 2.0 if t >= 2.0 else 0.0, 0.0), 1.0, 0.0)
+        if k % 25 == 0:
+            rec.log_plan(PlanResult(t, "no_path", None, np.zeros(2), 0, 0, 0.0, np.inf))
+    rec.close()
+    last: dict[str, np.ndarray] = {}
+    for chunk in RrdReader(tmp_path / "recording.rrd").stream().to_chunks():
+        if chunk.entity_path.startswith("/map/trail/") and not chunk.is_static:
+            strips = chunk.to_record_batch().column("LineStrips3D:strips").to_pylist()
+            last[chunk.entity_path] = np.asarray(strips[-1][0])
+    assert len(last) > 2
+    for strip in last.values():
+        steps = np.hypot(*np.diff(strip[:, :2], axis=0).T)
+        assert steps.max() < 0.5  # no segment across the 2 m jump
+    drawn = np.concatenate(list(last.values()))
+    assert drawn[:, 0].max() > 3.8 and {0.0, 2.0} == set(np.round(drawn[:, 1], 6))
+
+
+def test_ds_field_arrows_are_scaled_to_the_car(tmp_path: Path, scene) -> None:
+    from rerun.chunk import RrdReader
+
+    from sbamp_twin.messages import ControllerState, DriveCommand
+
+    rec = RerunRecorder(tmp_path)
+    rec.begin(scene)
+    vectors = np.array([[3.0, 0.0], [0.0, 1.5], [0.3, 0.4]])
+    state = ControllerState(0.0, "sbamp", True, field_points=np.zeros((3, 2)),
+                            field_vectors=vectors)
+    rec.log_command(DriveCommand(0.0, 1.0, 0.0), state)
+    rec.close()
+    for chunk in RrdReader(tmp_path / "recording.rrd").stream().to_chunks():
+        if chunk.entity_path == "/map/ds/field" and not chunk.is_static:
+            drawn = np.asarray(chunk.to_record_batch().column("Arrows3D:vectors").to_pylist()[0])
+    lengths = np.hypot(drawn[:, 0], drawn[:, 1])
+    assert lengths.max() == pytest.approx(0.5 * scene.car.length, rel=1e-5)
+    np.testing.assert_allclose(lengths / lengths.max(), [1.0, 0.5, 0.5 / 3], rtol=1e-5)
+
+
+def test_recording_is_named_after_the_scenario(tmp_path: Path, scene) -> None:
+    import dataclasses
+
+    from rerun.chunk import RrdReader
+
+    named = dataclasses.replace(scene, metadata={"scenario": "demo", "arm": "sbamp", "seed": "3"})
+    rec = RerunRecorder(tmp_path)
+    rec.begin(named)
+    rec.close()
+    props = [c for c in RrdReader(tmp_path / "recording.rrd").stream().to_chunks()
+             if c.entity_path == "/__properties"]
+    names = [v for c in props for col in c.to_record_batch().column_names if "name" in col
+             for v in c.to_record_batch().column(col).to_pylist()]
+    assert ["demo sbamp seed 3"] in names

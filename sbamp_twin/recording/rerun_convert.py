@@ -1,0 +1,107 @@
+"""Our messages as Rerun archetypes and Arrow columns, placed in the ``map`` frame.
+
+Rerun's conventions that matter here (rerun 0.41, read from its docs and viewer source):
+- ``GridMap``: ``translation`` / ``quaternion`` are the pose of the image's *lower-left*
+  corner, and image buffers are row-major with row 0 at the *top* (the viewer spans the
+  texture from local (0, height * cell) downwards; Rerun's own ROS importer flips
+  ``nav_msgs/OccupancyGrid`` rows for the same reason). ROS grids store row 0 at the
+  origin, the lowest y, so their rows are sent flipped (``grid_image_rows``).
+- ``Points3D`` / ``LineStrips3D`` / ``Arrows3D`` positions are in their entity's frame; the
+  map's entities carry no transform except ``map/car`` (the car's pose), so map-frame
+  points are drawn where they are.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+
+from sbamp_twin.messages import Obstacle, OccupancyGrid
+
+
+def xyz(xy: np.ndarray, z: float) -> np.ndarray:
+    """(N, 2) planar points as (N, 3) float32 at height ``z``."""
+    xy = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
+    return np.column_stack((xy, np.full(len(xy), z, dtype=np.float32)))
+
+
+def equal_strips(strips: np.ndarray) -> pa.Array:
+    """(S, K, 3) strips of K points each as an Arrow LineStrip3D array, built in one go
+    (rerun's own converter walks the strips in Python: ~1 us per strip)."""
+    s, k = strips.shape[:2]
+    dtype = rr.components.LineStrip3DBatch._ARROW_DATATYPE
+    inner = rr.components.Position3DBatch(strips.reshape(-1, 3)).as_arrow_array()
+    offsets = pa.array(np.arange(0, s * k + 1, k, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, inner, type=dtype)
+
+
+def quat_z(theta: float) -> list[float]:
+    """xyzw quaternion of a yaw ``theta``."""
+    return [0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)]
+
+
+def grid_image_rows(grid: OccupancyGrid) -> np.ndarray:
+    """The grid's cells as Rerun image bytes: top image row = the grid's last (highest-y)
+    row, so that with ``translation`` = the grid origin every cell is drawn where it is."""
+    return np.ascontiguousarray(grid.data[::-1]).view(np.uint8)
+
+
+def grid_map(grid: OccupancyGrid, z: float) -> dict[str, object]:
+    """Keyword arguments of ``rr.GridMap`` (or its ``columns``) for one grid."""
+    return {
+        "data": grid_image_rows(grid).reshape(-1),
+        "format": rr.components.ImageFormat(
+            width=grid.width, height=grid.height, color_model="L", channel_datatype="U8"
+        ),
+        "cell_size": grid.resolution,
+        "translation": [grid.origin.x, grid.origin.y, z],
+        "quaternion": quat_z(grid.origin.theta),
+    }
+
+
+def obstacle_archetypes(
+    obstacles: list[Obstacle], color: tuple[int, int, int], height: float
+) -> tuple[rr.Boxes3D, rr.Cylinders3D]:
+    """Boxes and cylinders standing on z = 0, ``height`` tall."""
+    boxes = [o for o in obstacles if o.shape != "cylinder"]
+    cyls = [o for o in obstacles if o.shape == "cylinder"]
+    return (
+        rr.Boxes3D(
+            centers=[[o.pose.x, o.pose.y, 0.5 * height] for o in boxes],
+            half_sizes=[[o.half_extents[0], o.half_extents[1], 0.5 * height] for o in boxes],
+            quaternions=[quat_z(o.pose.theta) for o in boxes],
+            colors=color,
+            fill_mode="solid",
+        ),
+        rr.Cylinders3D(
+            centers=[[o.pose.x, o.pose.y, 0.5 * height] for o in cyls],
+            radii=[o.half_extents[0] for o in cyls],
+            lengths=[height] * len(cyls),
+            colors=color,
+            fill_mode="solid",
+        ),
+    )
+
+
+def scaled_field(vectors: np.ndarray, longest: float) -> np.ndarray:
+    """DS field vectors scaled so the longest is ``longest`` metres (directions and ratios
+    kept; a field of zeros stays zero)."""
+    v = np.asarray(vectors, dtype=np.float64).reshape(-1, 2)
+    if not len(v):
+        return v
+    top = float(np.max(np.hypot(v[:, 0], v[:, 1])))
+    return v * (longest / top) if top > 0 else v
+
+
+__all__ = [
+    "equal_strips",
+    "grid_image_rows",
+    "grid_map",
+    "obstacle_archetypes",
+    "quat_z",
+    "scaled_field",
+    "xyz",
+]
