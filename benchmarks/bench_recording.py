@@ -11,8 +11,10 @@ as wall time, as a multiple of the same loop with a NullRecorder, and as a fract
 
 The real-run table is the measurement that matters: scenarios/straightaway.yaml for 20 s
 of sim, recorders off and on in the same process (best of ``--repeats`` each), with the
-time spent inside the recorders (opening them included). ``--baseline REV`` (default: the
-commit before the recorders were reworked) loads that revision's recorders from git and
+time spent inside the recorders (opening them included), the slowdown against recorders
+off, and the MB of each file per simulated second; "current" is the default (viewer rates),
+"full rate" records every sample (``record: {full_rate: true}``). ``--baseline REV``
+(default: main before issue 17's viewer work) loads that revision's recorders from git and
 measures them alongside, so the speed-up is measured on the same machine at the same time.
 The on-off wall difference also holds the runtime's own work for recording (building grid
 messages) and is noisy on a shared machine; the time inside is the recorders' own cost.
@@ -164,16 +166,19 @@ def recorder_sets(rev: str) -> dict[str, dict[str, RecorderSet]]:
     from sbamp_twin.recording.mcap import McapRecorder
     from sbamp_twin.recording.rerun import RerunRecorder
 
-    def sets(rerun_cls: type, mcap_cls: type) -> dict[str, RecorderSet]:
+    def sets(rerun_cls: type, mcap_cls: type, **kw: object) -> dict[str, RecorderSet]:
         return {
-            "rerun": lambda d: rerun_cls(d / "recording.rrd"),
-            "mcap": lambda d: mcap_cls(d / "run.mcap"),
+            "rerun": lambda d: rerun_cls(d / "recording.rrd", **kw),
+            "mcap": lambda d: mcap_cls(d / "run.mcap", **kw),
             "both": lambda d: MultiRecorder(
-                [rerun_cls(d / "recording.rrd"), mcap_cls(d / "run.mcap")]
+                [rerun_cls(d / "recording.rrd", **kw), mcap_cls(d / "run.mcap", **kw)]
             ),
         }
 
-    out = {"current": sets(RerunRecorder, McapRecorder)}
+    out = {
+        "current": sets(RerunRecorder, McapRecorder),
+        "full rate": sets(RerunRecorder, McapRecorder, full_rate=True),
+    }
     if rev:
         classes = []
         for name, cls in (("rerun", "RerunRecorder"), ("mcap", "McapRecorder")):
@@ -193,7 +198,8 @@ def recorder_sets(rev: str) -> dict[str, dict[str, RecorderSet]]:
 
 def real_run(scenario_path: str, duration: float, repeats: int, both: dict[str, RecorderSet]):
     """The same scenario run with recorders off and on (each recorder set), alternately,
-    in this process. Returns {label: (best wall s, time inside the recorders in that run)}.
+    in this process. Returns {label: (best wall s, time inside the recorders in that run,
+    MB of recording.rrd, MB of run.mcap)}.
     """
     import sbamp_twin.recording.factory as factory
     from sbamp_twin.runtime.sim_runner import run_scenario
@@ -201,7 +207,7 @@ def real_run(scenario_path: str, duration: float, repeats: int, both: dict[str, 
 
     sc = load_scenario(scenario_path).with_overrides(duration_s=duration, stop_at_end=False)
     original = factory.open_recorders
-    results: dict[str, list[tuple[float, float]]] = {"off": [], **{k: [] for k in both}}
+    results: dict[str, list[tuple[float, ...]]] = {"off": [], **{k: [] for k in both}}
     try:
         for _ in range(repeats):
             for label in results:
@@ -222,8 +228,12 @@ def real_run(scenario_path: str, duration: float, repeats: int, both: dict[str, 
                     t0 = time.perf_counter()
                     run_scenario(sc, Path(d), record=label != "off")
                     wall = time.perf_counter() - t0
+                    mb = [
+                        (Path(d) / f).stat().st_size / 1e6 if (Path(d) / f).exists() else 0.0
+                        for f in ("recording.rrd", "run.mcap")
+                    ]
                 factory.open_recorders = original
-                results[label].append((wall, timed[0].seconds if timed else 0.0))
+                results[label].append((wall, timed[0].seconds if timed else 0.0, *mb))
     finally:
         factory.open_recorders = original
     return {k: min(v) for k, v in results.items()}
@@ -241,7 +251,7 @@ def main() -> None:
     ap.add_argument("--real-duration", type=float, default=20.0)
     ap.add_argument(
         "--baseline",
-        default="00128e3",
+        default="054a72e",
         help="git revision whose recorders are measured alongside ('' for none)",
     )
     args = ap.parse_args()
@@ -285,15 +295,18 @@ def main() -> None:
         f"best of {args.repeats}: wall with recorders off {off:.2f} s"
     )
     print(
-        f"{'recorders':<12}{'wall s':>8}{'on-off s':>10}{'inside s':>10}{'ms/sim s':>10}"
-        f"{'share of wall':>15}"
+        f"{'recorders':<12}{'wall s':>8}{'on-off s':>10}{'slower':>8}{'inside s':>10}"
+        f"{'inside/off':>12}{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}"
     )
     for version in sets:
-        wall, inside = res[version]
+        wall, inside, rrd_mb, mcap_mb = res[version]
+        per_s = 1.0 / args.real_duration
         print(
-            f"{version:<12}{wall:8.2f}{wall - off:10.3f}{inside:10.3f}"
-            f"{inside / args.real_duration * 1e3:10.1f}{inside / wall:15.1%}"
+            f"{version:<12}{wall:8.2f}{wall - off:10.3f}{(wall - off) / off:8.1%}{inside:10.3f}"
+            f"{inside / off:12.1%}{rrd_mb * per_s:10.3f}{mcap_mb * per_s:11.3f}"
+            f"{(rrd_mb + mcap_mb) * per_s:10.3f}"
         )
+    print("budget (issue 14): recording <= 10% of a run's wall time, <= 0.15 MB per sim s")
     if "baseline" in res:
         print(
             f"time inside the recorders: {res['baseline'][1] / res['current'][1]:.1f}x less "

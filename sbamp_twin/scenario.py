@@ -147,6 +147,7 @@ class Record(_Model):
     rerun: bool = True
     mcap: bool = True
     every_n: int = Field(1, ge=1)
+    full_rate: bool = False  # every sample in the files, not the viewer rates (bigger, slower)
 
 
 class Sweep(_Model):

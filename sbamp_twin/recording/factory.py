@@ -24,13 +24,19 @@ MCAP_NAME = "run.mcap"
 
 
 def open_recorders(
-    out_dir: Path, *, rerun: bool = True, mcap: bool = True, every_n: int = 1
+    out_dir: Path,
+    *,
+    rerun: bool = True,
+    mcap: bool = True,
+    every_n: int = 1,
+    full_rate: bool = False,
 ) -> Recorder:
     """The recorders a run asked for, writing into ``out_dir`` (created if missing).
 
     Returns a ``NullRecorder`` when both are off, else a ``StagedRecorder`` around the
     recorder (one on) or a ``MultiRecorder`` of both: the files appear under their final
-    names when it closes. ``every_n`` thins scans, grids and DS fields (1 = all).
+    names when it closes. ``every_n`` thins scans, grids and DS fields (1 = all);
+    ``full_rate`` records every sample (default: the viewer rates of each recorder).
     """
     if every_n < 1:
         raise UserInputError(f"record.every_n must be >= 1, got {every_n}")
@@ -45,12 +51,12 @@ def open_recorders(
             from sbamp_twin.recording.rerun import RerunRecorder
 
             files.append((staged_path(out_dir / RRD_NAME), out_dir / RRD_NAME))
-            recorders.append(RerunRecorder(files[-1][0], every_n=every_n))
+            recorders.append(RerunRecorder(files[-1][0], every_n=every_n, full_rate=full_rate))
         if mcap:
             from sbamp_twin.recording.mcap import McapRecorder
 
             files.append((staged_path(out_dir / MCAP_NAME), out_dir / MCAP_NAME))
-            recorders.append(McapRecorder(files[-1][0], every_n=every_n))
+            recorders.append(McapRecorder(files[-1][0], every_n=every_n, full_rate=full_rate))
     except BaseException:
         for r in recorders:  # do not leak an open file when the second one fails
             r.close()

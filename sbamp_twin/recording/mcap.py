@@ -167,9 +167,15 @@ class McapRecorder:
         chunk_size: int = 1 << 20,
         epoch_s: int = SIM_EPOCH_S,
         compression: str = "zstd",
+        full_rate: bool = False,
+        grid_period_s: float = 1.0,
     ) -> None:
         """``epoch_s`` (whole Unix seconds) is added to every stamp and log time (0: raw sim
-        time); ``compression`` is the chunks' ("zstd", "lz4" or "")."""
+        time); ``compression`` is the chunks' ("zstd", "lz4" or ""). Every message is
+        recorded (a replay needs every scan and odometry) except occupancy grids: unless
+        ``full_rate``, a changed grid waits until ``grid_period_s`` of sim time has passed
+        since the last one (the latest waiting grid is written then, or at close), as
+        map servers publish maps; the planner's 4 Hz grids were 2/3 of the file."""
         path = Path(path)
         if path.is_dir():
             path = path / MCAP_NAME
@@ -210,6 +216,9 @@ class McapRecorder:
         self._lidar_z = F1TENTH.lidar_z
         self._n_scans = 0
         self._n_grids = 0
+        self.grid_period_s = 0.0 if full_rate else float(grid_period_s)
+        self._last_grid_t = -math.inf
+        self._held_grid: tuple[float, bytes] | None = None  # (log time, CDR) not yet written
         self.closed = False
 
     # ------------------------------------------------------------------ plumbing
@@ -380,7 +389,12 @@ class McapRecorder:
         _, _, qz, qw = cv.yaw_to_quaternion(grid.origin.theta)
         o = grid.origin
         values = (sec, nanosec, sec, nanosec, grid.resolution, o.x, o.y, qz, qw)
-        self._put_bytes("/occupancy_grid", enc.encode_with_tail(values, grid.data))
+        data = enc.encode_with_tail(values, grid.data)
+        if self._t - self._last_grid_t < self.grid_period_s - 1e-9:
+            self._held_grid = (self._t, data)
+            return
+        self._last_grid_t, self._held_grid = self._t, None
+        self._put_bytes("/occupancy_grid", data)
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
         row = (self._t, waypoint.stamp, waypoint.x, waypoint.y)
@@ -432,6 +446,10 @@ class McapRecorder:
         # the footer is written (nested deferrals forward to this one).
         with interrupt_deferred():
             try:
+                if self._held_grid is not None:  # the final map, at its own time
+                    t, data = self._held_grid
+                    self._pending.append((self._channels["/occupancy_grid"], t, data))
+                    self._held_grid = None
                 self.flush()
                 if self._file is not None:
                     try:

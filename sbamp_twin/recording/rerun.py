@@ -9,16 +9,27 @@ per sample); static things are logged once with ``static=True``; ``every_n`` thi
 grids and DS fields; an unchanged grid is not logged again, and grids are sent at most
 once per ``grid_period_s`` of sim time (the last one at close). The trail is sent in
 pieces of at most ``TRAIL_PIECE`` points, so its cost grows with the run, not its square.
+
+Rates: by default the file holds what a person can see at replay speed, not every sample
+(``VIEW_PERIODS``: scans at 5 Hz, trees at 2 Hz, the 100 Hz truth / odometry and 60 Hz
+command series at <= 50 Hz, DS fields at 10 Hz), and every stream keeps its first sample
+after an event (a disturbance or a collision is shown with the very next scan and tree);
+``full_rate=True`` records every sample. Scans and trees are ~90% of the bytes and cannot
+be made smaller without losing points (float32 positions of noisy hits do not compress;
+an RRT* tree is rewired almost entirely between cycles, so deltas do not help).
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections import defaultdict
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from sbamp_twin.messages import (
     ControllerState,
@@ -47,6 +58,7 @@ from sbamp_twin.recording.rerun_style import (
     FIELD_ARROW_OF_CAR_LENGTH,
     RADIUS,
     SERIES,
+    Z_CENTERLINE,
     Z_DS,
     Z_GRID,
     Z_MARKER,
@@ -61,6 +73,15 @@ _NAN2 = (math.nan,) * 2
 _NAN4 = (math.nan,) * 4
 
 
+def _short_label(kind: str, text: str, t: float) -> str:
+    """``teleport (translation 2.000) @ 8.00 s`` from the runner's text, for any kind: its
+    first word and its parenthesised size, if any."""
+    words = text.split()
+    head = words[0] if words and kind == "disturbance" else kind
+    size = re.search(r"\(([^()]*)\)", text)
+    return f"{head}{f' ({size.group(1)})' if size else ''} @ {t:.2f} s"
+
+
 class RerunRecorder:
     """Writes ``recording.rrd`` headless (``path`` may be the file or its directory)."""
 
@@ -72,6 +93,10 @@ class RerunRecorder:
     TRAIL_EVERY = 10  # truth samples per trail point (10 Hz at 100 Hz truth)
     TRAIL_PIECE = 64  # points per trail entity (a full piece is never sent again)
     TRAIL_JUMP_M = 0.25  # a step this much longer than driving allows breaks the trail
+    # Least sim time (s) between two recorded samples of a stream, unless ``full_rate``.
+    VIEW_PERIODS: ClassVar[dict[str, float]] = {
+        "scan": 0.2, "tree": 0.5, "truth": 0.02, "odom": 0.02, "cmd": 0.02, "field": 0.1
+    }
 
     def __init__(
         self,
@@ -81,18 +106,23 @@ class RerunRecorder:
         grid_period_s: float = 1.0,
         application_id: str = "sbamp-twin",
         recording_name: str | None = None,
+        full_rate: bool = False,
     ) -> None:
         """``every_n`` thins scans, grids and DS fields (1 = all); ``grid_period_s`` is the
         least sim time between two grids in the map view (a changed grid is held back
         until then, the last one is sent at close): a grid is ~100 kB and the planner
         updates it at 4 Hz, which made grids 2/3 of the recording's bytes and cost.
-        Without ``recording_name`` the recording is named after the scene's scenario."""
+        Without ``recording_name`` the recording is named after the scene's scenario;
+        ``full_rate`` records every sample instead of the viewer rates (``VIEW_PERIODS``)."""
         path = Path(path)
         if path.is_dir():
             path = path / RRD_NAME
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.every_n = max(1, int(every_n))
+        self.full_rate = bool(full_rate)
+        self.periods = {k: 0.0 if full_rate else p for k, p in self.VIEW_PERIODS.items()}
+        self._kept = dict.fromkeys(self.periods, -math.inf)  # sim time of the last kept
         self.rec = rr.RecordingStream(application_id)
         self.rec.save(path)  # the blueprint (with the scene's camera) is sent by begin()
         self._recording_name = recording_name
@@ -112,7 +142,6 @@ class RerunRecorder:
         self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []  # (K, 2) each
         self._scalar_names: dict[str, str] = {}
         self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
-        self._ranges: dict[str, tuple[float, float]] = {}  # series entity -> (min, max)
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
         self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
         self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray]] = []
@@ -122,12 +151,14 @@ class RerunRecorder:
         self._pieces: list[list[int]] = []
         self._piece_sent: list[int] = []  # end index last sent, per piece
         self._trail_rows: list[tuple[float, int, int, int, int]] = []  # t, step, piece, s, e
+        self._trail_styled = 0  # pieces whose static style is logged
         self._last_truth: tuple[float, float, float] | None = None  # t, x, y
         self._n_truth = 0
         self._n_events = 0
         self._bytes = 0
         self._rows = 0
         self._car_xy = np.zeros(2)
+        self._last_pose: tuple[float, float, float] | None = None
         self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * 0.58
         self._n_scans = self._n_grids = self._n_fields = 0
         self._last_grid: OccupancyGrid | None = None
@@ -283,11 +314,13 @@ class RerunRecorder:
 
     def _send_plans(self, plans: list) -> None:
         idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
-        trees = [p[2] for p in plans]
-        cols = rr.LineStrips3D.columns(strips=equal_strips(np.concatenate(trees))).partition(
-            [len(e) for e in trees]
-        )
-        self._send_rows("map/plan/tree", idx, cols)
+        with_tree = [p[2] is not None for p in plans]
+        if any(with_tree):
+            trees = [p[2] for p in plans if p[2] is not None]
+            cols = rr.LineStrips3D.columns(
+                strips=equal_strips(np.concatenate(trees))
+            ).partition([len(e) for e in trees])
+            self._send_rows("map/plan/tree", idx[with_tree], cols)
         # a plan without a path clears the drawn path (an empty row)
         paths = [p[3] for p in plans]
         cols = rr.LineStrips3D.columns(strips=[q for q in paths if q is not None]).partition(
@@ -306,6 +339,13 @@ class RerunRecorder:
         for row in rows:
             by_piece[row[2]].append(row)
         for piece, prow in by_piece.items():
+            if piece >= self._trail_styled:  # a new piece: its look, once
+                self._trail_styled = piece + 1
+                self.rec.log(
+                    f"map/trail/{piece:04d}",
+                    rr.LineStrips3D.from_fields(radii=RADIUS["trail"], colors=COLOR["trail"]),
+                    static=True,
+                )
             a = np.asarray(prow, dtype=np.float64)
             cols = rr.LineStrips3D.columns(strips=[trail[s:e] for _, _, _, s, e in prow])
             self._send_rows(f"map/trail/{piece:04d}", a, cols)
@@ -321,15 +361,18 @@ class RerunRecorder:
     def _send_scalars(self, entity: str, rows: np.ndarray, values: np.ndarray) -> None:
         ok = np.isfinite(values)  # NaN means "not defined here" (e.g. no reference)
         if ok.any():
-            v = values[ok]
-            key = "/" + entity
-            lo, hi = self._ranges.get(key, (math.inf, -math.inf))
-            self._ranges[key] = (min(lo, float(v.min())), max(hi, float(v.max())))
-            self._send_rows(entity, rows[ok], rr.Scalars.columns(scalars=v))
+            self._send_rows(entity, rows[ok], rr.Scalars.columns(scalars=values[ok]))
 
     def _scalar(self, entity: str, value: float) -> None:
         self._scalars[entity].append((self._t, self._step, value))
         self._rows += 1
+
+    def _due(self, stream: str) -> bool:
+        """Keep this sample of ``stream``? (at most one per ``periods[stream]`` of sim time)"""
+        if self._t + 1e-9 < self._kept[stream] + self.periods[stream]:
+            return False
+        self._kept[stream] = self._t
+        return True
 
     # ------------------------------------------------------------------ trail
 
@@ -386,7 +429,7 @@ class RerunRecorder:
         self._log(
             "map/centerline",
             rr.LineStrips3D(
-                [xyz(line, Z_TRAIL)], radii=RADIUS["centerline"], colors=COLOR["centerline"]
+                [xyz(line, Z_CENTERLINE)], radii=RADIUS["centerline"], colors=COLOR["centerline"]
             ),
             static=True,
         )
@@ -451,17 +494,22 @@ class RerunRecorder:
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         self._car_xy = pose.xy
+        self._last_pose = (pose.x, pose.y, pose.theta)
         self._trail_point(pose.x, pose.y, speed)
+        if not self._due("truth"):
+            return
         self._truth.append((self._t, self._step, pose.x, pose.y, pose.theta, speed, steering))
         self._count()
 
     def log_odometry(self, odom: Odometry) -> None:
+        if not self._due("odom"):
+            return
         self._odom.append((self._t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
         self._count()
 
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
         self._n_scans += 1
-        if (self._n_scans - 1) % self.every_n:
+        if (self._n_scans - 1) % self.every_n or not self._due("scan"):
             return
         lp = laser_pose
         self._scan_rows.append(
@@ -513,14 +561,17 @@ class RerunRecorder:
         self._count()
 
     def log_plan(self, result: PlanResult) -> None:
-        edges = np.asarray(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2)
-        strips = np.concatenate((edges, np.full((len(edges), 2, 1), Z_TREE, np.float32)), 2)
+        strips = None  # the tree at the viewer rate; path and goal of every plan
+        if self._due("tree"):
+            edges = np.asarray(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2)
+            z = np.full((len(edges), 2, 1), Z_TREE, np.float32)
+            strips = np.concatenate((edges, z), 2)
+            self._bytes += strips.nbytes
         path = None
         if result.path is not None and len(result.path) > 0:
             path = xyz(result.path.points, Z_PATH)
         goal = xyz(result.goal, Z_POINTS).reshape(-1, 3)[:1]
         self._plans.append((self._t, self._step, strips, path, goal))
-        self._bytes += strips.nbytes
         self._queue_trail()
         self._count()
         for key, value in (
@@ -536,11 +587,17 @@ class RerunRecorder:
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
         seg = _NAN4 if state.segment is None else tuple(np.ravel(state.segment).tolist())
         att = _NAN2 if state.attractor is None else tuple(np.ravel(state.attractor).tolist())
-        self._cmd.append(
-            (self._t, self._step, command.speed, command.steering_angle, state.lyapunov, *seg, *att)
-        )
+        if self._due("cmd"):
+            self._cmd.append(
+                (self._t, self._step, command.speed, command.steering_angle, state.lyapunov,
+                 *seg, *att)
+            )
         self._n_fields += 1
-        if len(state.field_points) and (self._n_fields - 1) % self.every_n == 0:
+        if (
+            len(state.field_points)
+            and (self._n_fields - 1) % self.every_n == 0
+            and self._due("field")
+        ):
             points = np.array(state.field_points, dtype=np.float64).reshape(-1, 2)  # copies
             vectors = scaled_field(state.field_vectors, self._field_longest)
             self._fields.append((self._t, self._step, points, vectors))
@@ -553,9 +610,11 @@ class RerunRecorder:
         self._log("map/obstacles/cylinders", cyls)
 
     def log_event(self, kind: str, text: str) -> None:
-        """One marker per event, kept for the rest of the run, labelled with what the
-        runner says (kind, size, time); collisions red, every other kind purple."""
+        """One marker per event, kept for the rest of the run (collisions red, every other
+        kind purple), on the ground under the car, labelled with the kind, the size and
+        the time; the events table has the runner's whole text."""
         color = COLOR["collision"] if kind == "collision" else COLOR["disturbance"]
+        self._kept = dict.fromkeys(self._kept, -math.inf)  # show the aftermath at once
         self._log("events", rr.TextLog(f"[{kind}] {text}", level="WARN", color=color))
         self._log(
             f"map/events/{self._n_events:03d}",
@@ -563,7 +622,7 @@ class RerunRecorder:
                 [[self._car_xy[0], self._car_xy[1], Z_MARKER]],
                 radii=RADIUS["marker"],
                 colors=color,
-                labels=text,
+                labels=_short_label(kind, text, self._t),
                 show_labels=True,
             ),
         )
@@ -579,9 +638,19 @@ class RerunRecorder:
             self._scalar(entity, float(value))
         self._count()
 
+    @property
+    def car_pose(self) -> tuple[float, float, float] | None:
+        """The last true pose logged (x, y, theta), if any."""
+        return self._last_pose
+
+    def final_blueprint(self) -> rrb.Blueprint | None:
+        """A layout to send at close in place of ``begin``'s (None: keep that one); e.g. the
+        screenshot script frames the car's last pose with it."""
+        return None
+
     def close(self) -> None:
-        """Send what is buffered, the layout again with the plots' data ranges, then
-        flush and finish the file (footer included).
+        """Send what is buffered (and ``final_blueprint``, if any), then flush and finish
+        the file (footer included).
 
         Idempotent; a Ctrl-C arriving meanwhile is delivered after the file is complete.
         """
@@ -593,9 +662,9 @@ class RerunRecorder:
                     self._add_grid(*self._held_grid)
                 self._queue_trail()
                 self.flush()
-                self.rec.send_blueprint(
-                    default_blueprint(self._scene, start=self._start, series_ranges=self._ranges)
-                )
+                final = self.final_blueprint()
+                if final is not None:
+                    self.rec.send_blueprint(final)
                 self.rec.flush()
                 self.rec.disconnect()  # drops the file sink: writes the footer
             finally:

@@ -42,12 +42,13 @@ COLOR: dict[str, Rgb] = {
 
 # Heights above z = 0 (the map view looks straight down): overlays stay above the grid.
 Z_GRID = -0.02
-Z_TRAIL = 0.005
+Z_CENTERLINE = 0.002
+Z_TRAIL = 0.006
 Z_TREE = 0.01
 Z_PATH = 0.02
 Z_DS = 0.03
 Z_POINTS = 0.04
-Z_MARKER = 0.08
+Z_MARKER = 0.0  # on the ground: the car and the tree stay visible over it
 
 # Radii (m) of points and lines on the map.
 RADIUS = {
@@ -62,7 +63,7 @@ RADIUS = {
     "waypoint": 0.08,
     "trail": 0.02,
     "centerline": 0.012,
-    "marker": 0.18,
+    "marker": 0.14,
 }
 
 # Longest DS field arrow, as a fraction of the car's length: the field shows directions

@@ -93,6 +93,10 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
                   bounds=track.bounds, seed=named_seeds(scenario.seed)["stack"])
     dt = scenario.rates.physics_dt
     driver = StackDriver(stack, scenario.rates, scenario.latency, NullRecorder())
+    # Replay in time since the log's first whole second: stamps near a Unix epoch (car logs,
+    # sbamp-twin's MCAPs) have ~1e-7 s float steps, which would shift tick decisions.
+    base = float(np.floor(events[0][0]))
+    events = [(s - base, order, msg) for s, order, msg in events]
     t0_tick = round(events[0][0] / dt)
     # The driver's clocks start at the log's first tick, as the sim's start at 0.
     driver.control_clock.offset_ticks = t0_tick
@@ -111,7 +115,8 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
         out = driver.tick(tick)
         if out is not None:
             cmd, state = out
-            rows.append((tick * dt, cmd.speed, cmd.steering_angle, int(state.valid_reference)))
+            rows.append((base + tick * dt, cmd.speed, cmd.steering_angle,
+                         int(state.valid_reference)))
         nxt = driver.next_tick()
         if i < n:
             nxt = min(nxt, round(events[i][0] / dt))

@@ -443,7 +443,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None, *, record: bool | Non
             from sbamp_twin.recording.factory import open_recorders
 
             sim.recorder = open_recorders(out_dir, rerun=rerun, mcap=mcap,
-                                          every_n=scenario.record.every_n)
+                                          every_n=scenario.record.every_n,
+                                          full_rate=scenario.record.full_rate)
     if stage is not None:
         stage("running")
     try:

@@ -28,7 +28,7 @@ EXPECTED_TYPES = {
 def _record(
     tmp_path: Path, frames, scene, steps: int = 120, every_n: int = 1
 ) -> tuple[Path, Counter[str]]:
-    rec = McapRecorder(tmp_path, every_n=every_n)
+    rec = McapRecorder(tmp_path, every_n=every_n, full_rate=True)
     rec.begin(scene)
     counts = frames(rec, steps, np.random.default_rng(3))
     rec.close()
@@ -212,7 +212,8 @@ def test_every_recorded_message_has_the_bytes_of_rosbags_serializer(
     rng = np.random.default_rng(seed)
     ref = _Reference()
     cv, types = ref.cv, ref.types
-    rec = McapRecorder(tmp_path, epoch_s=0)  # convert's messages carry raw sim time
+    # convert's messages carry raw sim time; every grid, as the reference has them all
+    rec = McapRecorder(tmp_path, epoch_s=0, full_rate=True)
     rec.FLUSH_MESSAGES = 37  # several batches and several chunks
     rec.begin(scene)
     t = 0.0
@@ -298,3 +299,16 @@ def test_stamps_start_at_the_stated_epoch(tmp_path: Path, frames, scene) -> None
     log_ns, first = odom[1]
     assert first.header.stamp.sec == SIM_EPOCH_S  # t = 0.01 s
     assert log_ns == SIM_EPOCH_S * 1_000_000_000 + 10_000_000
+
+
+def test_grids_wait_a_period_and_the_last_one_is_written_at_close(tmp_path: Path) -> None:
+    from sbamp_twin.messages import OccupancyGrid
+
+    rec = McapRecorder(tmp_path, grid_period_s=1.0)
+    for k in range(10):  # 4 Hz for 2.25 s, every grid different
+        rec.set_time(0.25 * k, k)
+        data = np.full((4, 6), k, dtype=np.int8)
+        rec.log_grid(OccupancyGrid(0.25 * k, 0.1, Pose2D(0.0, 0.0, 0.0), data))
+    rec.close()
+    grids = [m for _, m in _read_anyreader(tmp_path / "run.mcap")["/occupancy_grid"]]
+    assert [int(m.data[0]) for m in grids] == [0, 4, 8, 9]  # t = 0, 1, 2 s and the last

@@ -24,7 +24,7 @@ def _rows(path: Path) -> Counter[str]:
 
 
 def _record(tmp_path: Path, frames, scene, steps: int = 100, every_n: int = 1):
-    rec = RerunRecorder(tmp_path, every_n=every_n)
+    rec = RerunRecorder(tmp_path, every_n=every_n, full_rate=True)
     rec.begin(scene)
     counts = frames(rec, steps, np.random.default_rng(3))
     rec.close()
@@ -110,7 +110,7 @@ def test_unchanged_grid_is_logged_once(tmp_path: Path, scene) -> None:
 def test_close_in_keyboard_interrupt_handler_leaves_readable_file(
     tmp_path: Path, frames, scene
 ) -> None:
-    rec = RerunRecorder(tmp_path)
+    rec = RerunRecorder(tmp_path, full_rate=True)
     rec.begin(scene)
     counts: Counter[str] = Counter()
     with pytest.raises(KeyboardInterrupt):
@@ -155,7 +155,7 @@ def test_scan_hits_are_the_valid_beams_in_the_map_frame(tmp_path: Path, scene) -
     from sbamp_twin.messages import Pose2D, Scan
 
     rng = np.random.default_rng(4)
-    rec = RerunRecorder(tmp_path)
+    rec = RerunRecorder(tmp_path, full_rate=True)
     rec.begin(scene)
     want = []
     for k in range(6):
@@ -184,7 +184,7 @@ def test_small_batches_record_the_same_rows_as_one_batch(tmp_path: Path, frames,
     (tmp_path / "one").mkdir()
     (tmp_path / "many").mkdir()
     one, _ = _record(tmp_path / "one", frames, scene)
-    rec = RerunRecorder(tmp_path / "many")
+    rec = RerunRecorder(tmp_path / "many", full_rate=True)
     rec.FLUSH_ROWS = 40  # many flushes in the middle of the run
     rec.begin(scene)
     frames(rec, 100, np.random.default_rng(3))
@@ -199,7 +199,7 @@ def test_every_event_keeps_its_own_labelled_marker(tmp_path: Path, scene) -> Non
     rec.begin(scene)
     rec.set_time(8.0, 8000)
     rec.log_truth(Pose2D(7.0, 0.0, 0.0), 1.0, 0.0)
-    rec.log_event("disturbance", "teleport dy=2 at t=8.000 s")
+    rec.log_event("disturbance", "teleport dy=2 (translation 2.000) at t=8.000 s")
     rec.set_time(14.0, 14000)
     rec.log_truth(Pose2D(9.0, 2.0, 0.0), 1.0, 0.0)
     rec.log_event("collision", "collision at t=14.000 s")
@@ -212,8 +212,8 @@ def test_every_event_keeps_its_own_labelled_marker(tmp_path: Path, scene) -> Non
             batch = chunk.to_record_batch()
             labels[chunk.entity_path] = batch.column("Points3D:labels").to_pylist()[0][0]
     assert labels == {
-        "/map/events/000": "teleport dy=2 at t=8.000 s",
-        "/map/events/001": "collision at t=14.000 s",
+        "/map/events/000": "teleport (translation 2.000) @ 8.00 s",
+        "/map/events/001": "collision @ 14.00 s",
     }
 
 
@@ -279,3 +279,30 @@ def test_recording_is_named_after_the_scenario(tmp_path: Path, scene) -> None:
     names = [v for c in props for col in c.to_record_batch().column_names if "name" in col
              for v in c.to_record_batch().column(col).to_pylist()]
     assert ["demo sbamp seed 3"] in names
+
+
+def test_default_rates_thin_to_the_viewer_rates_and_keep_the_sample_after_an_event(
+    tmp_path: Path, scene, scan_factory
+) -> None:
+    from sbamp_twin.messages import Pose2D
+
+    rng = np.random.default_rng(0)
+    rec = RerunRecorder(tmp_path)
+    rec.begin(scene)
+    for k in range(30):  # 15 Hz scans for 2 s; an event at t = 1.0 s
+        t = k / 15
+        rec.set_time(t, k)
+        if k == 15:
+            rec.log_event("disturbance", "push")
+        rec.log_scan(scan_factory(t, rng), Pose2D(0.0, 0.0, 0.0))
+    rec.close()
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    times = []
+    for chunk in RrdReader(tmp_path / "recording.rrd").stream().to_chunks():
+        if chunk.entity_path == "/map/scan" and not chunk.is_static:
+            times += chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()
+    ks = sorted(round(t * 1e-9 * 15) for t in times)
+    assert ks == [0, 3, 6, 9, 12, 15, 18, 21, 24, 27]  # every 0.2 s, and the one at the event
+    assert 15 in ks
