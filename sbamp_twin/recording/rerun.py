@@ -7,11 +7,11 @@ Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) ar
 as columns and sent with ``send_columns`` in batches (one Arrow conversion per batch, not
 per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
 grids and DS fields; an unchanged grid is not logged again, and grids are sent at most
-once per ``grid_period_s`` of sim time (the last one at close). The trail is sent in
-pieces of at most ``TRAIL_PIECE`` points, so its cost grows with the run, not its square.
+once per ``grid_period_s`` of sim time (the last one at close). Columns are built by
+``rerun_send``, the trail by ``rerun_trail``.
 
 Rates: by default the file holds what a person can see at replay speed, not every sample
-(``VIEW_PERIODS``: scans at 5 Hz, trees at 2 Hz, the 100 Hz truth / odometry and 60 Hz
+(``VIEW_PERIODS``: scans at 4 Hz, trees at 1 Hz, the 100 Hz truth / odometry and 60 Hz
 command series at <= 50 Hz, DS fields at 10 Hz), and every stream keeps its first sample
 after an event (a disturbance or a collision is shown with the very next scan and tree);
 ``full_rate=True`` records every sample. Scans and trees are ~90% of the bytes and cannot
@@ -45,28 +45,31 @@ from sbamp_twin.messages import (
 from sbamp_twin.recording.base import StaticScene
 from sbamp_twin.recording.factory import RRD_NAME, interrupt_deferred
 from sbamp_twin.recording.rerun_convert import (
-    equal_strips,
-    grid_image_rows,
     obstacle_archetypes,
-    quat_z,
     scaled_field,
     xyz,
 )
-from sbamp_twin.recording.rerun_layout import FOLLOW_BOX, FOLLOW_ENTITY, default_blueprint
+from sbamp_twin.recording.rerun_layout import default_blueprint
+from sbamp_twin.recording.rerun_scene import log_scene
+from sbamp_twin.recording.rerun_send import (
+    send_commands,
+    send_grids,
+    send_plans,
+    send_rows,
+    send_scalars,
+    send_scans,
+)
 from sbamp_twin.recording.rerun_style import (
     COLOR,
     FIELD_ARROW_OF_CAR_LENGTH,
     RADIUS,
-    SERIES,
-    Z_CENTERLINE,
     Z_DS,
-    Z_GRID,
     Z_MARKER,
     Z_PATH,
     Z_POINTS,
-    Z_TRAIL,
     Z_TREE,
 )
+from sbamp_twin.recording.rerun_trail import Trail
 from sbamp_twin.recording.run_name import recording_name
 
 _NAN2 = (math.nan,) * 2
@@ -90,12 +93,9 @@ class RerunRecorder:
     # scans and trees bound the memory held meanwhile.
     FLUSH_ROWS = 16384
     FLUSH_BYTES = 32 << 20
-    TRAIL_EVERY = 10  # truth samples per trail point (10 Hz at 100 Hz truth)
-    TRAIL_PIECE = 64  # points per trail entity (a full piece is never sent again)
-    TRAIL_JUMP_M = 0.25  # a step this much longer than driving allows breaks the trail
     # Least sim time (s) between two recorded samples of a stream, unless ``full_rate``.
     VIEW_PERIODS: ClassVar[dict[str, float]] = {
-        "scan": 0.2, "tree": 0.5, "truth": 0.02, "odom": 0.02, "cmd": 0.02, "field": 0.1
+        "scan": 0.25, "tree": 1.0, "truth": 0.02, "odom": 0.02, "cmd": 0.02, "field": 0.1
     }
 
     def __init__(
@@ -145,15 +145,7 @@ class RerunRecorder:
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
         self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
         self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray]] = []
-        # The true path driven so far, 1 in TRAIL_EVERY truth samples, in pieces [start,
-        # end) of ``_trail`` (a continued piece repeats the previous piece's last point).
-        self._trail: list[tuple[float, float, float]] = []
-        self._pieces: list[list[int]] = []
-        self._piece_sent: list[int] = []  # end index last sent, per piece
-        self._trail_rows: list[tuple[float, int, int, int, int]] = []  # t, step, piece, s, e
-        self._trail_styled = 0  # pieces whose static style is logged
-        self._last_truth: tuple[float, float, float] | None = None  # t, x, y
-        self._n_truth = 0
+        self.trail = Trail()  # the path driven, for the map
         self._n_events = 0
         self._bytes = 0
         self._rows = 0
@@ -191,14 +183,12 @@ class RerunRecorder:
             scans, ranges = self._scan_rows, self._scan_ranges
             fields, scalars = self._fields, self._scalars
             grids, waypoints, plans = self._grids, self._waypoints, self._plans
-            trail_rows = self._trail_rows
             self._truth, self._odom, self._cmd, self._fields = [], [], [], []
             self._scan_rows, self._scan_ranges = [], []
             self._grids, self._waypoints, self._plans = [], [], []
-            self._trail_rows = []
             self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
             if grids:
-                self._send_grids(grids)
+                send_grids(self.rec, grids)
             if waypoints:
                 a = np.asarray(waypoints, dtype=np.float64)
                 positions = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
@@ -208,31 +198,30 @@ class RerunRecorder:
                     np.array([COLOR["waypoint"]]),
                 ).astype(np.uint8)
                 cols = rr.Points3D.columns(positions=positions, colors=colors)
-                self._send_rows("map/waypoint", a, cols)
+                send_rows(self.rec, "map/waypoint", a, cols)
             if plans:
-                self._send_plans(plans)
-            if trail_rows:
-                self._send_trail(trail_rows)
+                send_plans(self.rec, plans)
+            self.trail.send(self.rec)
             if truth:
                 a = np.asarray(truth, dtype=np.float64)
                 n = len(a)
                 half = 0.5 * a[:, 4]
                 quat = np.column_stack((np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)))
                 pos = np.column_stack((a[:, 2], a[:, 3], np.zeros(n)))
-                self._send_rows(
+                send_rows(self.rec,
                     "map/car", a, rr.Transform3D.columns(translation=pos, quaternion=quat)
                 )
-                self._send_scalars("series/speed/actual", a, a[:, 5])
-                self._send_scalars("series/steering/actual", a, a[:, 6])
+                send_scalars(self.rec, "series/speed/actual", a, a[:, 5])
+                send_scalars(self.rec, "series/steering/actual", a, a[:, 6])
             if odom:
                 a = np.asarray(odom, dtype=np.float64)
                 pos = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
-                self._send_rows("map/odom", a, rr.Points3D.columns(positions=pos))
-                self._send_scalars("series/speed/odom", a, a[:, 4])
+                send_rows(self.rec, "map/odom", a, rr.Points3D.columns(positions=pos))
+                send_scalars(self.rec, "series/speed/odom", a, a[:, 4])
             if cmd:
-                self._send_commands(np.asarray(cmd, dtype=np.float64))
+                send_commands(self.rec, np.asarray(cmd, dtype=np.float64))
             if scans:
-                self._send_scans(np.asarray(scans, dtype=np.float64), ranges)
+                send_scans(self.rec, np.asarray(scans, dtype=np.float64), ranges)
             if fields:
                 idx = np.array([(t, st) for t, st, _, _ in fields], dtype=np.float64)
                 origins = np.concatenate([o for _, _, o, _ in fields])
@@ -240,128 +229,10 @@ class RerunRecorder:
                 cols = rr.Arrows3D.columns(
                     origins=xyz(origins, Z_DS), vectors=xyz(vectors, 0.0)
                 ).partition([len(o) for _, _, o, _ in fields])
-                self._send_rows("map/ds/field", idx, cols)
+                send_rows(self.rec, "map/ds/field", idx, cols)
             for entity, rows in scalars.items():
                 a = np.asarray(rows, dtype=np.float64)
-                self._send_scalars(entity, a, a[:, 2])
-
-    def _send_commands(self, a: np.ndarray) -> None:
-        self._send_scalars("series/speed/cmd", a, a[:, 2])
-        self._send_scalars("series/steering/cmd", a, a[:, 3])
-        self._send_scalars("series/lyapunov/V", a, a[:, 4])
-        seg = a[:, 5:9]
-        ok = np.isfinite(seg).all(axis=1)
-        if ok.any():
-            z = np.full((int(ok.sum()), 2, 1), Z_DS)
-            strips = np.concatenate((seg[ok].reshape(-1, 2, 2), z), axis=2)
-            cols = rr.LineStrips3D.columns(strips=equal_strips(strips))
-            self._send_rows("map/ds/segment", a[ok], cols)
-        att = a[:, 9:11]
-        ok = np.isfinite(att).all(axis=1)
-        if ok.any():
-            pos = np.column_stack((att[ok], np.full(int(ok.sum()), Z_POINTS)))
-            self._send_rows("map/ds/attractor", a[ok], rr.Points3D.columns(positions=pos))
-
-    def _send_scans(self, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
-        """All scans of a batch at once: the hits in ``map`` (what
-        ``laser_pose.transform_points(scan.points())`` gives, in float32), as beam unit
-        vectors rotated by each laser pose; no trigonometry per beam when the scans share
-        their beam angles."""
-        lengths = {len(r) for r in ranges}
-        if len(lengths) == 1:
-            r = np.stack(ranges)  # (S, B) float32
-        else:  # beam counts differ: pad with NaN (not a hit)
-            r = np.full((len(ranges), max(lengths)), np.nan, dtype=np.float32)
-            for i, ri in enumerate(ranges):
-                r[i, : len(ri)] = ri
-        beam = np.arange(r.shape[1], dtype=np.float64)
-        if (rows[:, 5] == rows[0, 5]).all() and (rows[:, 6] == rows[0, 6]).all():
-            angle = rows[0, 5] + rows[0, 6] * beam  # (B,): one set of beams
-        else:
-            angle = rows[:, 5:6] + rows[:, 6:7] * beam  # (S, B)
-        cb, sb = np.cos(angle), np.sin(angle)
-        ct, st = np.cos(rows[:, 4:5]), np.sin(rows[:, 4:5])
-        with np.errstate(invalid="ignore"):
-            hit = np.isfinite(r) & (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
-        pos = np.empty((int(hit.sum()), 3), dtype=np.float32)
-        ux = (cb * ct - sb * st).astype(np.float32)
-        pos[:, 0] = (rows[:, 2:3].astype(np.float32) + r * ux)[hit]
-        uy = (sb * ct + cb * st).astype(np.float32)
-        pos[:, 1] = (rows[:, 3:4].astype(np.float32) + r * uy)[hit]
-        pos[:, 2] = Z_POINTS
-        cols = rr.Points3D.columns(positions=pos).partition(hit.sum(axis=1).tolist())
-        self._send_rows("map/scan", rows, cols)
-
-    def _send_grids(self, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
-        idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
-        data = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
-        if len({d.size for d in data}) == 1:
-            data = np.stack(data)  # one contiguous copy: rerun's fast path for equal blobs
-        fmt = [
-            rr.components.ImageFormat(
-                width=g.width, height=g.height, color_model="L", channel_datatype="U8"
-            )
-            for _, _, g in grids
-        ]
-        cols = rr.GridMap.columns(
-            data=data,
-            format=fmt,
-            cell_size=[g.resolution for _, _, g in grids],
-            translation=[[g.origin.x, g.origin.y, Z_GRID] for _, _, g in grids],
-            quaternion=[quat_z(g.origin.theta) for _, _, g in grids],
-        )
-        self._send_rows("map/grid", idx, cols)
-
-    def _send_plans(self, plans: list) -> None:
-        idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
-        with_tree = [p[2] is not None for p in plans]
-        if any(with_tree):
-            trees = [p[2] for p in plans if p[2] is not None]
-            cols = rr.LineStrips3D.columns(
-                strips=equal_strips(np.concatenate(trees))
-            ).partition([len(e) for e in trees])
-            self._send_rows("map/plan/tree", idx[with_tree], cols)
-        # a plan without a path clears the drawn path (an empty row)
-        paths = [p[3] for p in plans]
-        cols = rr.LineStrips3D.columns(strips=[q for q in paths if q is not None]).partition(
-            [0 if q is None else 1 for q in paths]
-        )
-        self._send_rows("map/plan/path", idx, cols)
-        goals = [p[4] for p in plans]
-        cols = rr.Points3D.columns(positions=np.concatenate(goals)).partition(
-            [len(g) for g in goals]
-        )
-        self._send_rows("map/plan/goal", idx, cols)
-
-    def _send_trail(self, rows: list[tuple[float, int, int, int, int]]) -> None:
-        trail = np.asarray(self._trail, dtype=np.float32).reshape(-1, 3)
-        by_piece: dict[int, list[tuple[float, int, int, int, int]]] = defaultdict(list)
-        for row in rows:
-            by_piece[row[2]].append(row)
-        for piece, prow in by_piece.items():
-            if piece >= self._trail_styled:  # a new piece: its look, once
-                self._trail_styled = piece + 1
-                self.rec.log(
-                    f"map/trail/{piece:04d}",
-                    rr.LineStrips3D.from_fields(radii=RADIUS["trail"], colors=COLOR["trail"]),
-                    static=True,
-                )
-            a = np.asarray(prow, dtype=np.float64)
-            cols = rr.LineStrips3D.columns(strips=[trail[s:e] for _, _, _, s, e in prow])
-            self._send_rows(f"map/trail/{piece:04d}", a, cols)
-
-    def _send_rows(self, entity: str, rows: np.ndarray, columns: object) -> None:
-        """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
-        idx = [
-            rr.TimeColumn("sim_time", duration=rows[:, 0]),
-            rr.TimeColumn("step", sequence=rows[:, 1].astype(np.int64)),
-        ]
-        self.rec.send_columns(entity, indexes=idx, columns=columns)
-
-    def _send_scalars(self, entity: str, rows: np.ndarray, values: np.ndarray) -> None:
-        ok = np.isfinite(values)  # NaN means "not defined here" (e.g. no reference)
-        if ok.any():
-            self._send_rows(entity, rows[ok], rr.Scalars.columns(scalars=values[ok]))
+                send_scalars(self.rec, entity, a, a[:, 2])
 
     def _scalar(self, entity: str, value: float) -> None:
         self._scalars[entity].append((self._t, self._step, value))
@@ -373,39 +244,6 @@ class RerunRecorder:
             return False
         self._kept[stream] = self._t
         return True
-
-    # ------------------------------------------------------------------ trail
-
-    def _trail_point(self, x: float, y: float, speed: float) -> None:
-        """One truth sample: extend the trail, or break it where the car jumped (a
-        teleport is not a drive)."""
-        t = self._t
-        last, self._last_truth = self._last_truth, (t, x, y)
-        jumped = False
-        if last is not None:
-            reach = 2.0 * max(abs(speed), 1.0) * (t - last[0])
-            jumped = math.hypot(x - last[1], y - last[2]) > self.TRAIL_JUMP_M + reach
-        keep = self._n_truth % self.TRAIL_EVERY == 0
-        self._n_truth += 1
-        if not (keep or jumped):
-            return
-        if jumped or not self._pieces:
-            self._pieces.append([len(self._trail), len(self._trail)])
-            self._piece_sent.append(0)
-        elif self._pieces[-1][1] - self._pieces[-1][0] >= self.TRAIL_PIECE:
-            end = self._pieces[-1][1]  # continue from the last point of the full piece
-            self._pieces.append([end - 1, end])
-            self._piece_sent.append(0)
-        self._trail.append((x, y, Z_TRAIL))
-        self._pieces[-1][1] = len(self._trail)
-
-    def _queue_trail(self) -> None:
-        """Queue a row for every piece grown since it was last sent (at plan rate)."""
-        for i, (s, e) in enumerate(self._pieces):
-            if e - s >= 2 and e != self._piece_sent[i]:
-                self._trail_rows.append((self._t, self._step, i, s, e))
-                self._piece_sent[i] = e
-                self._rows += 1
 
     # ------------------------------------------------------------------ Recorder
 
@@ -419,74 +257,9 @@ class RerunRecorder:
                 self.rec.send_recording_name(recording_name(scene))
         with interrupt_deferred():
             self.rec.send_blueprint(default_blueprint(scene, start=self._start))
-        self._log("map", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        boxes, cyls = obstacle_archetypes(scene.walls, COLOR["wall"], 0.25)
-        self._log("map/walls/boxes", boxes, static=True)
-        self._log("map/walls/cylinders", cyls, static=True)
-        line = np.asarray(scene.centerline, dtype=np.float64).reshape(-1, 2)
-        if scene.centerline_closed and len(line) > 1:
-            line = np.vstack((line, line[:1]))
-        self._log(
-            "map/centerline",
-            rr.LineStrips3D(
-                [xyz(line, Z_CENTERLINE)], radii=RADIUS["centerline"], colors=COLOR["centerline"]
-            ),
-            static=True,
-        )
-        car = scene.car
-        cx = 0.5 * car.length - car.rear_overhang  # footprint centre ahead of base_link
-        self._log(
-            "map/car/footprint",
-            rr.Boxes3D(
-                centers=[[cx, 0.0, 0.05]],
-                half_sizes=[[0.5 * car.length, car.half_width, 0.05]],
-                colors=COLOR["car"],
-                fill_mode="solid",
-            ),
-            rr.Arrows3D(
-                origins=[[0, 0, 0.12]],
-                vectors=[[car.length - car.rear_overhang, 0, 0]],
-                colors=(255, 255, 255),
-                radii=0.02,
-            ),
-            static=True,
-        )
-        # What the follow view tracks: Rerun frames a tracked entity by its bounding box, so
-        # this invisible pair of points sets the view to the car and ~6 m of track ahead.
-        self._log(
-            FOLLOW_ENTITY.removeprefix("/"),
-            rr.Points3D(FOLLOW_BOX, radii=1e-4, colors=(0, 0, 0, 0)),
-            static=True,
-        )
-        self._log(
-            "map/car/lidar",
-            rr.Points3D([[car.lidar_x, 0.0, 0.13]], radii=0.05, colors=(20, 20, 24)),
-            static=True,
-        )
-        for entity, (name, color, width) in SERIES.items():
-            self._log(entity, rr.SeriesLines(colors=color, names=name, widths=width), static=True)
-        # Styles of the columnar entities, once: static components join every row.
-        points = rr.Points3D.from_fields
-        lines = rr.LineStrips3D.from_fields
-        for entity, arch in (
-            ("map/scan", points(radii=RADIUS["scan"], colors=COLOR["scan"])),
-            ("map/odom", points(radii=RADIUS["odom"], colors=COLOR["odom"])),
-            ("map/ds/attractor", points(radii=RADIUS["attractor"], colors=COLOR["attractor"])),
-            ("map/ds/segment", lines(radii=RADIUS["segment"], colors=COLOR["segment"])),
-            (
-                "map/ds/field",
-                rr.Arrows3D.from_fields(radii=RADIUS["field"], colors=COLOR["field"]),
-            ),
-            ("map/plan/tree", lines(radii=RADIUS["tree"], colors=COLOR["tree"])),
-            ("map/plan/path", lines(radii=RADIUS["path"], colors=COLOR["path"])),
-            ("map/plan/goal", points(radii=RADIUS["goal"], colors=COLOR["path"])),
-            ("map/waypoint", points(radii=RADIUS["waypoint"])),
-            (
-                "map/grid",
-                rr.GridMap.from_fields(colormap=rr.components.Colormap.RvizMap, opacity=0.8),
-            ),
-        ):
-            self._log(entity, arch, static=True)
+        if not self.closed:
+            with interrupt_deferred():
+                log_scene(self.rec, scene)
 
     def set_time(self, t: float, step: int) -> None:
         self._t = float(t)
@@ -495,7 +268,7 @@ class RerunRecorder:
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         self._car_xy = pose.xy
         self._last_pose = (pose.x, pose.y, pose.theta)
-        self._trail_point(pose.x, pose.y, speed)
+        self.trail.add(self._t, pose.x, pose.y, speed)
         if not self._due("truth"):
             return
         self._truth.append((self._t, self._step, pose.x, pose.y, pose.theta, speed, steering))
@@ -572,7 +345,7 @@ class RerunRecorder:
             path = xyz(result.path.points, Z_PATH)
         goal = xyz(result.goal, Z_POINTS).reshape(-1, 3)[:1]
         self._plans.append((self._t, self._step, strips, path, goal))
-        self._queue_trail()
+        self._rows += self.trail.queue(self._t, self._step)
         self._count()
         for key, value in (
             ("latency_ms", 1e3 * result.compute_time_s),
@@ -660,7 +433,7 @@ class RerunRecorder:
             try:
                 if self._held_grid is not None:  # the final map, not one up to a period old
                     self._add_grid(*self._held_grid)
-                self._queue_trail()
+                self._rows += self.trail.queue(self._t, self._step)
                 self.flush()
                 final = self.final_blueprint()
                 if final is not None:

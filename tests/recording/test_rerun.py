@@ -223,7 +223,7 @@ def test_trail_breaks_where_the_car_was_teleported(tmp_path: Path, scene) -> Non
     from sbamp_twin.messages import PlanResult, Pose2D
 
     rec = RerunRecorder(tmp_path)
-    rec.TRAIL_PIECE = 8  # several full pieces too
+    rec.trail.PIECE = 8  # several full pieces too
     rec.begin(scene)
     for k in range(400):  # 100 Hz truth at 1 m/s, 2 m sideways at t = 2 s
         t = 0.01 * k
@@ -304,5 +304,5 @@ def test_default_rates_thin_to_the_viewer_rates_and_keep_the_sample_after_an_eve
         if chunk.entity_path == "/map/scan" and not chunk.is_static:
             times += chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()
     ks = sorted(round(t * 1e-9 * 15) for t in times)
-    assert ks == [0, 3, 6, 9, 12, 15, 18, 21, 24, 27]  # every 0.2 s, and the one at the event
+    assert ks == [0, 4, 8, 12, 15, 19, 23, 27]  # every 0.25 s, and the one at the event
     assert 15 in ks

@@ -1,0 +1,126 @@
+"""Buffered rows of a run as Rerun columns: one ``send_columns`` call per entity and batch.
+
+Rows are numpy arrays whose first two columns are the sim time (s) and the physics step;
+positions are placed by ``rerun_convert``'s conventions (map frame, z by ``rerun_style``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from sbamp_twin.messages import OccupancyGrid
+from sbamp_twin.recording.rerun_convert import equal_strips, grid_image_rows, quat_z
+from sbamp_twin.recording.rerun_style import Z_DS, Z_GRID, Z_POINTS
+
+
+def send_commands(rec: rr.RecordingStream, a: np.ndarray) -> None:
+    send_scalars(rec, "series/speed/cmd", a, a[:, 2])
+    send_scalars(rec, "series/steering/cmd", a, a[:, 3])
+    send_scalars(rec, "series/lyapunov/V", a, a[:, 4])
+    seg = a[:, 5:9]
+    ok = np.isfinite(seg).all(axis=1)
+    if ok.any():
+        z = np.full((int(ok.sum()), 2, 1), Z_DS)
+        strips = np.concatenate((seg[ok].reshape(-1, 2, 2), z), axis=2)
+        cols = rr.LineStrips3D.columns(strips=equal_strips(strips))
+        send_rows(rec, "map/ds/segment", a[ok], cols)
+    att = a[:, 9:11]
+    ok = np.isfinite(att).all(axis=1)
+    if ok.any():
+        pos = np.column_stack((att[ok], np.full(int(ok.sum()), Z_POINTS)))
+        send_rows(rec, "map/ds/attractor", a[ok], rr.Points3D.columns(positions=pos))
+
+
+def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
+    """All scans of a batch at once: the hits in ``map`` (what
+    ``laser_pose.transform_points(scan.points())`` gives, in float32), as beam unit
+    vectors rotated by each laser pose; no trigonometry per beam when the scans share
+    their beam angles."""
+    lengths = {len(r) for r in ranges}
+    if len(lengths) == 1:
+        r = np.stack(ranges)  # (S, B) float32
+    else:  # beam counts differ: pad with NaN (not a hit)
+        r = np.full((len(ranges), max(lengths)), np.nan, dtype=np.float32)
+        for i, ri in enumerate(ranges):
+            r[i, : len(ri)] = ri
+    beam = np.arange(r.shape[1], dtype=np.float64)
+    if (rows[:, 5] == rows[0, 5]).all() and (rows[:, 6] == rows[0, 6]).all():
+        angle = rows[0, 5] + rows[0, 6] * beam  # (B,): one set of beams
+    else:
+        angle = rows[:, 5:6] + rows[:, 6:7] * beam  # (S, B)
+    cb, sb = np.cos(angle), np.sin(angle)
+    ct, st = np.cos(rows[:, 4:5]), np.sin(rows[:, 4:5])
+    with np.errstate(invalid="ignore"):
+        hit = np.isfinite(r) & (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
+    pos = np.empty((int(hit.sum()), 3), dtype=np.float32)
+    ux = (cb * ct - sb * st).astype(np.float32)
+    pos[:, 0] = (rows[:, 2:3].astype(np.float32) + r * ux)[hit]
+    uy = (sb * ct + cb * st).astype(np.float32)
+    pos[:, 1] = (rows[:, 3:4].astype(np.float32) + r * uy)[hit]
+    pos[:, 2] = Z_POINTS
+    cols = rr.Points3D.columns(positions=pos).partition(hit.sum(axis=1).tolist())
+    send_rows(rec, "map/scan", rows, cols)
+
+
+def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
+    idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
+    data = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
+    if len({d.size for d in data}) == 1:
+        data = np.stack(data)  # one contiguous copy: rerun's fast path for equal blobs
+    fmt = [
+        rr.components.ImageFormat(
+            width=g.width, height=g.height, color_model="L", channel_datatype="U8"
+        )
+        for _, _, g in grids
+    ]
+    cols = rr.GridMap.columns(
+        data=data,
+        format=fmt,
+        cell_size=[g.resolution for _, _, g in grids],
+        translation=[[g.origin.x, g.origin.y, Z_GRID] for _, _, g in grids],
+        quaternion=[quat_z(g.origin.theta) for _, _, g in grids],
+    )
+    send_rows(rec, "map/grid", idx, cols)
+
+
+def send_plans(rec: rr.RecordingStream, plans: list) -> None:
+    idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
+    with_tree = [p[2] is not None for p in plans]
+    if any(with_tree):
+        trees = [p[2] for p in plans if p[2] is not None]
+        cols = rr.LineStrips3D.columns(
+            strips=equal_strips(np.concatenate(trees))
+        ).partition([len(e) for e in trees])
+        send_rows(rec, "map/plan/tree", idx[with_tree], cols)
+    # a plan without a path clears the drawn path (an empty row)
+    paths = [p[3] for p in plans]
+    cols = rr.LineStrips3D.columns(strips=[q for q in paths if q is not None]).partition(
+        [0 if q is None else 1 for q in paths]
+    )
+    send_rows(rec, "map/plan/path", idx, cols)
+    goals = [p[4] for p in plans]
+    cols = rr.Points3D.columns(positions=np.concatenate(goals)).partition(
+        [len(g) for g in goals]
+    )
+    send_rows(rec, "map/plan/goal", idx, cols)
+
+
+def send_rows(rec: rr.RecordingStream, entity: str, rows: np.ndarray, columns: object) -> None:
+    """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
+    idx = [
+        rr.TimeColumn("sim_time", duration=rows[:, 0]),
+        rr.TimeColumn("step", sequence=rows[:, 1].astype(np.int64)),
+    ]
+    rec.send_columns(entity, indexes=idx, columns=columns)
+
+
+def send_scalars(
+    rec: rr.RecordingStream, entity: str, rows: np.ndarray, values: np.ndarray
+) -> None:
+    ok = np.isfinite(values)  # NaN means "not defined here" (e.g. no reference)
+    if ok.any():
+        send_rows(rec, entity, rows[ok], rr.Scalars.columns(scalars=values[ok]))
+
+
+__all__ = ["send_commands", "send_grids", "send_plans", "send_rows", "send_scalars", "send_scans"]

@@ -1,0 +1,87 @@
+"""The path the car drove, for the map: thinned, in pieces, broken where the car jumped.
+
+A piece holds at most ``PIECE`` points and is re-sent (as its own entity) while it grows, so
+the trail costs O(run length) bytes, not O(length^2) as one ever-growing strip would; a
+continued piece starts at the previous piece's last point. A step much longer than driving
+allows (a teleport) starts a new piece without a segment across the jump.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+import rerun as rr
+
+from sbamp_twin.recording.rerun_send import send_rows
+from sbamp_twin.recording.rerun_style import COLOR, RADIUS, Z_TRAIL
+
+Row = tuple[float, int, int, int, int]  # sim time, step, piece, start, end
+
+
+class Trail:
+    EVERY = 10  # truth samples per trail point (10 Hz at 100 Hz truth)
+    PIECE = 64  # points per trail entity (a full piece is never sent again)
+    JUMP_M = 0.25  # a step this much longer than driving allows breaks the trail
+
+    def __init__(self) -> None:
+        self.points: list[tuple[float, float, float]] = []
+        self.pieces: list[list[int]] = []  # [start, end) into ``points``
+        self._sent: list[int] = []  # end index last queued, per piece
+        self._rows: list[Row] = []
+        self._styled = 0  # pieces whose static style is logged
+        self._last: tuple[float, float, float] | None = None  # t, x, y
+        self._n = 0
+
+    def add(self, t: float, x: float, y: float, speed: float) -> None:
+        """One truth sample: extend the trail, or break it where the car jumped."""
+        last, self._last = self._last, (t, x, y)
+        jumped = False
+        if last is not None:
+            reach = 2.0 * max(abs(speed), 1.0) * (t - last[0])
+            jumped = math.hypot(x - last[1], y - last[2]) > self.JUMP_M + reach
+        keep = self._n % self.EVERY == 0
+        self._n += 1
+        if not (keep or jumped):
+            return
+        if jumped or not self.pieces:
+            self.pieces.append([len(self.points), len(self.points)])
+            self._sent.append(0)
+        elif self.pieces[-1][1] - self.pieces[-1][0] >= self.PIECE:
+            end = self.pieces[-1][1]  # continue from the last point of the full piece
+            self.pieces.append([end - 1, end])
+            self._sent.append(0)
+        self.points.append((x, y, Z_TRAIL))
+        self.pieces[-1][1] = len(self.points)
+
+    def queue(self, t: float, step: int) -> int:
+        """Queue a row for every piece grown since it was last queued; returns how many."""
+        n = 0
+        for i, (s, e) in enumerate(self.pieces):
+            if e - s >= 2 and e != self._sent[i]:
+                self._rows.append((t, step, i, s, e))
+                self._sent[i] = e
+                n += 1
+        return n
+
+    def send(self, rec: rr.RecordingStream) -> None:
+        """Send the queued rows, one entity per piece (``map/trail/NNNN``)."""
+        rows, self._rows = self._rows, []
+        if not rows:
+            return
+        points = np.asarray(self.points, dtype=np.float32).reshape(-1, 3)
+        by_piece: dict[int, list[Row]] = defaultdict(list)
+        for row in rows:
+            by_piece[row[2]].append(row)
+        for piece, prow in by_piece.items():
+            entity = f"map/trail/{piece:04d}"
+            if piece >= self._styled:  # a new piece: its look, once
+                self._styled = piece + 1
+                style = rr.LineStrips3D.from_fields(radii=RADIUS["trail"], colors=COLOR["trail"])
+                rec.log(entity, style, static=True)
+            cols = rr.LineStrips3D.columns(strips=[points[s:e] for _, _, _, s, e in prow])
+            send_rows(rec, entity, np.asarray(prow, dtype=np.float64), cols)
+
+
+__all__ = ["Trail"]
