@@ -20,7 +20,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -88,6 +90,9 @@ def web_viewer(rrd: Path):
          "--port", str(grpc), "--renderer", "webgl", str(rrd)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        # The `rerun` launcher runs the viewer binary as its own child: give both a process
+        # group, so stopping the group leaves no orphaned server behind.
+        start_new_session=True,
     )
     try:
         deadline = time.monotonic() + 60
@@ -101,12 +106,19 @@ def web_viewer(rrd: Path):
                 time.sleep(0.5)
         yield f"http://127.0.0.1:{http}/", f"rerun+http://127.0.0.1:{grpc}/proxy"
     finally:
-        proc.terminate()
+        _stop_group(proc)
+
+
+def _stop_group(proc: subprocess.Popen[bytes]) -> None:
+    """SIGTERM the viewer's process group, SIGKILL it if it has not gone within 10 s."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, sig)
         try:
             proc.wait(timeout=10)
+            return
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+            continue
 
 
 def shoot(rrd: Path, path: Path, settle_s: float, max_wait_s: float = 300.0) -> Path:
