@@ -17,12 +17,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+
+Arm = Literal["sbamp", "rrt_pure_pursuit", "policy"]
+"""Which controller drives the car: SBAMP, the RRT* + pure-pursuit baseline, or an outside
+policy (``runtime/policy_arm.py``)."""
+PlanStatus = Literal["solved", "no_path", "start_in_collision", "goal_in_collision",
+                     "goal_off_map", "start_off_map"]
+"""Why a planning cycle ended as it did (see ``PlanResult``)."""
+ObstacleShape = Literal["box", "cylinder"]
 
 
 def wrap_angle(angle: float) -> float:
@@ -232,7 +240,7 @@ class PlanResult:
     """
 
     stamp: float
-    status: str
+    status: PlanStatus
     path: Path | None
     goal: FloatArray
     iterations: int = 0
@@ -256,7 +264,7 @@ class ControllerState:
     """
 
     stamp: float
-    arm: str
+    arm: Arm
     valid_reference: bool
     desired_velocity: FloatArray = field(default_factory=lambda: np.zeros(2))
     attractor: FloatArray | None = None
@@ -274,7 +282,7 @@ class Obstacle:
     (radius in ``half_extents[0]``), centred at ``pose``."""
 
     name: str
-    shape: str  # "box" | "cylinder"
+    shape: ObstacleShape
     pose: Pose2D
     half_extents: tuple[float, float]
 

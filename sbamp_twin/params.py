@@ -8,31 +8,58 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field, model_validator
+
+from sbamp_twin.config_model import ConfigModel
 
 
-@dataclass(frozen=True, slots=True)
-class CarParams:
-    """Geometry and limits of the car. ``base_link`` is the centre of the rear axle."""
+class CarParams(ConfigModel):
+    """Geometry and limits of the car. ``base_link`` is the centre of the rear axle.
 
-    mass: float = 3.74  # kg (f1tenth_gym m)
-    yaw_inertia: float = 0.04712  # kg m^2 (f1tenth_gym I_z)
-    lf: float = 0.15875  # m, CG to front axle (f1tenth_gym)
-    lr: float = 0.17145  # m, CG to rear axle (f1tenth_gym)
-    length: float = 0.58  # m, chassis footprint (f1tenth_gym length)
-    width: float = 0.31  # m, chassis footprint (f1tenth_gym width)
-    wheel_radius: float = 0.05  # m
-    track_width: float = 0.26  # m, wheel centre to wheel centre (F1/10 Traxxas chassis)
-    max_steer: float = 0.4189  # rad (f1tenth_gym s_max)
-    max_steer_rate: float = 3.2  # rad/s (f1tenth_gym sv_max)
-    max_accel: float = 9.51  # m/s^2 (f1tenth_gym a_max)
-    max_speed: float = 20.0  # m/s (f1tenth_gym v_max)
-    min_speed: float = -5.0  # m/s (f1tenth_gym v_min)
-    lidar_x: float = 0.275  # m ahead of base_link (f1tenth_gym_ros racecar URDF)
-    lidar_z: float = 0.12  # m above the ground
+    The one place every layer reads the car from: the grid's inflation and the waypoint
+    selector (half width), the controllers' limiters, the safety layer, the world (which
+    checks the MJCF car against these numbers). A scenario states it once as ``car:``.
+    """
+
+    mass: float = Field(3.74, gt=0.0, le=1000.0)
+    """kg (f1tenth_gym m)."""
+    yaw_inertia: float = Field(0.04712, gt=0.0, le=1000.0)
+    """kg m^2 (f1tenth_gym I_z)."""
+    lf: float = Field(0.15875, gt=0.0, le=10.0)
+    """m, CG to front axle (f1tenth_gym)."""
+    lr: float = Field(0.17145, gt=0.0, le=10.0)
+    """m, CG to rear axle (f1tenth_gym)."""
+    length: float = Field(0.58, gt=0.0, le=20.0)
+    """m, chassis footprint (f1tenth_gym length)."""
+    width: float = Field(0.31, gt=0.0, le=10.0)
+    """m, chassis footprint (f1tenth_gym width)."""
+    wheel_radius: float = Field(0.05, gt=0.0, le=2.0)
+    """m."""
+    track_width: float = Field(0.26, gt=0.0, le=10.0)
+    """m, wheel centre to wheel centre (F1/10 Traxxas chassis)."""
+    max_steer: float = Field(0.4189, gt=0.0, lt=math.pi / 2)
+    """rad (f1tenth_gym s_max)."""
+    max_steer_rate: float = Field(3.2, gt=0.0, le=100.0)
+    """rad/s (f1tenth_gym sv_max)."""
+    max_accel: float = Field(9.51, gt=0.0, le=100.0)
+    """m/s^2 (f1tenth_gym a_max)."""
+    max_speed: float = Field(20.0, ge=0.0, le=100.0)
+    """m/s (f1tenth_gym v_max)."""
+    min_speed: float = Field(-5.0, ge=-100.0, le=0.0)
+    """m/s, negative: reverse (f1tenth_gym v_min)."""
+    lidar_x: float = Field(0.275, ge=-10.0, le=10.0)
+    """m ahead of base_link (f1tenth_gym_ros racecar URDF)."""
+    lidar_z: float = Field(0.12, ge=0.0, le=10.0)
+    """m above the ground."""
+
+    @model_validator(mode="after")
+    def _axles_inside_chassis(self) -> CarParams:
+        if self.lf + self.lr > self.length:
+            raise ValueError("car: the wheelbase lf + lr must fit in the chassis length")
+        return self
 
     @property
     def wheelbase(self) -> float:

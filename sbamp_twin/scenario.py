@@ -1,48 +1,92 @@
-"""Scenario files: one YAML describes a run, validated on load.
+"""Scenario files: one YAML describes a run, validated on load into one typed tree.
 
 A scenario names the track, the start pose, the arm (``sbamp`` or ``rrt_pure_pursuit``),
-the duration and seed, the rates and latency model, parameter overrides for each module
-of the stack, timed disturbances, a random disturbance campaign and what to record.
+the duration and seed, the rates and latency model, the car, every module's config (each
+a typed model next to its module: ``planning/config.py``, ``controllers/config.py``,
+``sensors/config.py``, ``sim/config.py``, ``hardware/config.py``), timed disturbances, a
+random disturbance campaign and what to record. Values several modules read are stated
+once (``SCENARIO_SHARED``): the nominal speed may be written at the top or in any module
+section, and every module then uses it; two different values are an error naming both.
+Relative paths (``track:``, ``centerline:``, ``world.car_xml``) are relative to the file.
 Errors name the file and the field and say what is allowed (the CLI prints them on one
-line and exits with code 2).
+line and exits with code 2). ``sbamp-twin schema`` writes the JSON schema of this tree.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import json
 import math
-import types
 import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    Field,
+    Strict,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
-from sbamp_twin.errors import ScenarioError, UserInputError
+from sbamp_twin.config_model import (
+    ConfigModel,
+    FilePath,
+    FloatTuple,
+    Mirror,
+    Shared,
+    Vec2,
+    derived_paths,
+    drop_path,
+    unify,
+)
+from sbamp_twin.controllers.config import (
+    AckermannConfig,
+    PurePursuitConfig,
+    SafetyConfig,
+    SbampConfig,
+)
+from sbamp_twin.errors import ScenarioError
+from sbamp_twin.hardware.config import HardwareConfig
+from sbamp_twin.messages import Arm, ObstacleShape
+from sbamp_twin.params import CarParams
+from sbamp_twin.planning.config import GridConfig, RRTStarConfig, WaypointConfig
+from sbamp_twin.runtime.config import STACK_MIRRORS, StackConfig, shared_values
+from sbamp_twin.sensors.config import LidarConfig, OdometryConfig
+from sbamp_twin.sim.config import WorldConfig
 
-Arm = Literal["sbamp", "rrt_pure_pursuit", "policy"]
 ARMS: tuple[str, ...] = typing.get_args(Arm)
 
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+_Model = ConfigModel
+Trigger = Literal["time", "before_planning_cycle"]
+At = Annotated[float, Field(ge=0.0, le=86_400.0)]  # s of sim time
+Position = Annotated[float, Field(ge=-10_000.0, le=10_000.0)]  # m, map frame
+Heading = Annotated[float, Field(ge=-4.0 * math.pi, le=4.0 * math.pi)]  # rad
+Offset = Annotated[float, Field(ge=-100.0, le=100.0)]  # m, a teleport's displacement
 
 
 class PoseSpec(_Model):
-    x: float
-    y: float
-    theta: float = 0.0
+    """A pose in the map frame: m, m, rad (CCW from +x)."""
+
+    x: Position
+    y: Position
+    theta: Heading = 0.0
 
 
 class Rates(_Model):
     """Loop rates in sim time. Physics runs at 1 kHz (``physics_dt``)."""
 
     physics_dt: float = Field(0.001, gt=0, le=0.01)
+    """s, one physics step."""
     control_hz: float = Field(60.0, ge=10, le=500)
-    odometry_hz: float = Field(100.0, gt=0, le=1000)
+    """Hz, the control loop (every controller's control rate)."""
+    odometry_hz: float = Field(100.0, ge=1, le=1000)
+    """Hz, odometry measurements."""
     planner_period_s: float = Field(0.25, gt=0, le=5.0)
-    clearance_hz: float = Field(20.0, gt=0, le=1000)
+    """s between planning cycles (dt_G)."""
+    clearance_hz: float = Field(20.0, ge=1, le=1000)
+    """Hz at which the true clearance is measured for metrics."""
 
 
 class Latency(_Model):
@@ -57,53 +101,61 @@ class Latency(_Model):
     """
 
     mode: Literal["model", "wall"] = "model"
-    per_iteration_s: float = Field(2.0e-5, ge=0)
-    fixed_s: float = Field(0.005, ge=0)
+    per_iteration_s: float = Field(2.0e-5, ge=0, le=1.0)
+    """s of sim time per RRT* iteration."""
+    fixed_s: float = Field(0.005, ge=0, le=10.0)
+    """s of sim time per planning cycle on top."""
 
 
 class Teleport(_Model):
     kind: Literal["teleport"]
-    at: float = Field(ge=0)
-    trigger: Literal["time", "before_planning_cycle"] = "time"
-    dx: float = 0.0
-    dy: float = 0.0
-    dtheta: float = 0.0
+    at: At
+    trigger: Trigger = "time"
+    dx: Offset = 0.0
+    dy: Offset = 0.0
+    dtheta: Heading = 0.0
     frame: Literal["map", "track"] = "map"  # track: dx along the centerline, dy to its left
 
 
 class Push(_Model):
     kind: Literal["push"]
-    at: float = Field(ge=0)
-    trigger: Literal["time", "before_planning_cycle"] = "time"
-    impulse: tuple[float, float]  # N s in the map frame
-    angular_impulse: float = 0.0
+    at: At
+    trigger: Trigger = "time"
+    impulse: Annotated[tuple[Annotated[float, Field(ge=-100.0, le=100.0)],
+                             Annotated[float, Field(ge=-100.0, le=100.0)]], Strict(False)]
+    """N s in the map frame."""
+    angular_impulse: float = Field(0.0, ge=-100.0, le=100.0)
+    """N m s about the vertical."""
 
 
 class SpawnObstacle(_Model):
     kind: Literal["spawn_obstacle"]
-    at: float = Field(ge=0)
-    trigger: Literal["time", "before_planning_cycle"] = "time"
-    name: str
-    shape: Literal["box", "cylinder"] = "box"
+    at: At
+    trigger: Trigger = "time"
+    name: str = Field(min_length=1)
+    shape: ObstacleShape = "box"
     pose: PoseSpec
-    size: tuple[float, float] = (0.15, 0.15)  # half extents (box) or (radius, _) (cylinder)
+    size: Annotated[tuple[Annotated[float, Field(gt=0.0, le=100.0)],
+                          Annotated[float, Field(gt=0.0, le=100.0)]], Strict(False)] = (0.15, 0.15)
+    """m, half extents (box) or (radius, _) (cylinder)."""
 
 
 class MoveObstacle(_Model):
     kind: Literal["move_obstacle"]
-    at: float = Field(ge=0)
-    trigger: Literal["time", "before_planning_cycle"] = "time"
+    at: At
+    trigger: Trigger = "time"
     name: str
     pose: PoseSpec
 
 
 class RemoveObstacle(_Model):
     kind: Literal["remove_obstacle"]
-    at: float = Field(ge=0)
-    trigger: Literal["time", "before_planning_cycle"] = "time"
+    at: At
+    trigger: Trigger = "time"
     name: str
 
 
+# Add a new kind here: a model with a ``kind`` Literal, ``at`` and ``trigger``.
 Disturbance = Annotated[
     Teleport | Push | SpawnObstacle | MoveObstacle | RemoveObstacle, Field(discriminator="kind")
 ]
@@ -113,19 +165,22 @@ class Campaign(_Model):
     """Random disturbances drawn from the scenario's seed (the paper's third experiment)."""
 
     count: int = Field(ge=1, le=1000)
-    start_s: float = Field(5.0, ge=0)
-    min_spacing_s: float = Field(6.0, gt=0)
-    max_spacing_s: float = Field(9.0, gt=0)
-    kinds: tuple[Literal["translation", "rotation"], ...] = ("translation", "rotation")
-    translation_m: tuple[float, float] = (0.3, 0.8)  # lateral offset magnitude range
-    rotation_rad: tuple[float, float] = (0.3, 1.2)  # heading offset magnitude range
+    start_s: float = Field(5.0, ge=0, le=86_400.0)
+    min_spacing_s: float = Field(6.0, gt=0, le=3600.0)
+    max_spacing_s: float = Field(9.0, gt=0, le=3600.0)
+    kinds: Annotated[tuple[Literal["translation", "rotation"], ...], Strict(False)] = (
+        "translation", "rotation")
+    translation_m: Vec2 = (0.3, 0.8)
+    """m, [low, high] of the lateral offset's magnitude."""
+    rotation_rad: Vec2 = (0.3, 1.2)
+    """rad, [low, high] of the heading offset's magnitude."""
 
     @model_validator(mode="after")
     def _ranges(self) -> Campaign:
         for name in ("translation_m", "rotation_rad"):
             lo, hi = getattr(self, name)
-            if not 0 <= lo <= hi:
-                raise ValueError(f"{name} must be [low, high] with 0 <= low <= high")
+            if not 0 <= lo <= hi <= 100.0:
+                raise ValueError(f"{name} must be [low, high] with 0 <= low <= high <= 100")
         if self.max_spacing_s < self.min_spacing_s:
             raise ValueError("max_spacing_s must be >= min_spacing_s")
         return self
@@ -136,64 +191,106 @@ class Recovery(_Model):
     centerline (the line the planner's goals lie on) and ``progress_m`` further along it
     than at the disturbance, within ``timeout_s``, without a collision."""
 
-    distance_m: float = Field(0.5, gt=0)
-    progress_m: float = Field(0.5, ge=0)
-    timeout_s: float = Field(20.0, gt=0)
-    # Rates right after a disturbance are reported over this window (the paper's exp. 1).
-    window_s: float = Field(3.0, gt=0)
+    distance_m: float = Field(0.5, gt=0, le=100.0)
+    progress_m: float = Field(0.5, ge=0, le=1000.0)
+    timeout_s: float = Field(20.0, gt=0, le=3600.0)
+    window_s: float = Field(3.0, gt=0, le=3600.0)
+    """s; rates right after a disturbance are reported over this window (the paper's exp. 1)."""
 
 
 class Record(_Model):
     rerun: bool = True
     mcap: bool = True
-    every_n: int = Field(1, ge=1)
-    full_rate: bool = False  # every sample in the files, not the viewer rates (bigger, slower)
+    every_n: int = Field(1, ge=1, le=1_000_000)
+    """Record every n-th scan, odometry and control step."""
+    full_rate: bool = False
+    """Every sample in the files, not the viewer rates (bigger, slower)."""
 
 
 class Sweep(_Model):
     """What ``sbamp-twin sweep`` varies: ``trials`` seeds per condition and arm; each
     condition overrides one value, addressed by a dotted path into this file."""
 
-    trials: int = Field(1, ge=1)
-    arms: tuple[Arm, ...] = ("sbamp", "rrt_pure_pursuit")
-    parameter: str | None = None  # e.g. "disturbances.0.dy"
-    values: tuple[float, ...] = ()
-    label: str | None = None  # axis label for reports, e.g. "lateral teleport dd (m)"
+    trials: int = Field(1, ge=1, le=100_000)
+    arms: Annotated[tuple[Arm, ...], Strict(False)] = ("sbamp", "rrt_pure_pursuit")
+    parameter: str | None = None
+    """A dotted path into this file, e.g. "disturbances.0.dy"."""
+    values: FloatTuple = ()
+    label: str | None = None
+    """Axis label for reports, e.g. "lateral teleport dd (m)"."""
+
+
+SCENARIO_SHARED: tuple[Shared, ...] = (
+    *shared_values("rates.control_hz"),
+    Shared("the physics step", (("rates.physics_dt", 1.0), ("world.physics_dt", 1.0))),
+    Shared("the odometry rate", (("rates.odometry_hz", 1.0), ("odometry.rate_hz", 1.0))),
+)
+SCENARIO_MIRRORS: tuple[Mirror, ...] = (*STACK_MIRRORS, Mirror("world.car", "car", CarParams))
+_MAP_SUFFIXES = (".yaml", ".yml", ".xml")
 
 
 class Scenario(_Model):
-    name: str
+    """One run: where, which arm, how long, every module's config, what happens, what to
+    record. See the module docstring; ``sbamp-twin schema`` lists every field."""
+
+    name: str = Field(min_length=1)
     description: str = ""
-    track: str
-    centerline: str | None = None
+    track: str = Field(min_length=1)
+    """A built-in track name, a track world .xml or a ROS map_server .yaml (relative to
+    this file)."""
+    centerline: FilePath | None = None
+    """A centerline CSV (x_m, y_m, w_tr_right_m, w_tr_left_m), relative to this file."""
     start: PoseSpec | None = None
-    start_s: float | None = Field(None, ge=0)  # start at this arc length of the centerline
+    start_s: float | None = Field(None, ge=0, le=100_000.0)
+    """m; start at this arc length of the centerline."""
     arm: Arm = "sbamp"
     policy: str | None = None  # arm 'policy': the controller, "module:function" (envs docs)
     backend: Literal["sim", "hardware"] = "sim"
     duration_s: float = Field(gt=0, le=3600)
-    seed: int = Field(0, ge=0)
-    nominal_speed: float = Field(1.0, gt=0, le=10)
-    stop_at_end: bool = True  # end the run when the car reaches the end of an open centerline
+    """s of sim time."""
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+    nominal_speed: float = Field(1.0, gt=0, le=20)
+    """m/s, cruise speed of every controller (may be stated in one module section instead)."""
+    stop_at_end: bool = True
+    """End the run when the car reaches the end of an open centerline."""
     rates: Rates = Rates()
     latency: Latency = Latency()
-    grid: dict[str, Any] = {}
-    waypoint: dict[str, Any] = {}
-    planner: dict[str, Any] = {}
-    controller: dict[str, Any] = {}
-    pure_pursuit: dict[str, Any] = {}
-    ackermann: dict[str, Any] = {}
-    safety: dict[str, Any] = {}
-    lidar: dict[str, Any] = {}
-    odometry: dict[str, Any] = {}
-    world: dict[str, Any] = {}
-    hardware: dict[str, Any] = {}
-    disturbances: tuple[Disturbance, ...] = ()
+    car: CarParams = CarParams()
+    grid: GridConfig = GridConfig()
+    waypoint: WaypointConfig = WaypointConfig()
+    planner: RRTStarConfig = RRTStarConfig()
+    controller: SbampConfig = SbampConfig()
+    pure_pursuit: PurePursuitConfig = PurePursuitConfig()
+    ackermann: AckermannConfig = AckermannConfig()
+    safety: SafetyConfig = SafetyConfig()
+    lidar: LidarConfig = LidarConfig()
+    odometry: OdometryConfig = OdometryConfig()
+    world: WorldConfig = WorldConfig()
+    hardware: HardwareConfig = HardwareConfig()
+    disturbances: Annotated[tuple[Disturbance, ...], Strict(False)] = ()
     campaign: Campaign | None = None
     recovery: Recovery = Recovery()
     record: Record = Record()
     sweep: Sweep = Sweep()
-    source: str = ""  # the file it came from (set by load_scenario)
+    source: str = ""
+    """The file it came from (set by load_scenario)."""
+
+    shared_values = SCENARIO_SHARED
+    mirrored_sections = SCENARIO_MIRRORS
+
+    @model_validator(mode="before")
+    @classmethod
+    def _derive_shared(cls, data: Any) -> Any:
+        return unify(data, cls.shared_values, cls.mirrored_sections)
+
+    @field_validator("track")
+    @classmethod
+    def _track_path_relative_to_file(cls, value: str, info: ValidationInfo) -> str:
+        base = (info.context or {}).get("base_dir")
+        path = Path(value).expanduser()
+        if base is None or path.is_absolute() or path.suffix.lower() not in _MAP_SUFFIXES:
+            return value
+        return str(Path(base) / path)
 
     @model_validator(mode="after")
     def _control_faster_than_planner(self) -> Scenario:
@@ -201,62 +298,113 @@ class Scenario(_Model):
             raise ValueError("rates: the control period must be shorter than planner_period_s")
         return self
 
+    def stack_config(self) -> StackConfig:
+        """The Stack's config: this scenario's arm, car and module sections."""
+        return StackConfig(
+            arm=self.arm, nominal_speed=self.nominal_speed, control_hz=self.rates.control_hz,
+            planner_period_s=self.rates.planner_period_s, car=self.car, grid=self.grid,
+            waypoint=self.waypoint, planner=self.planner, controller=self.controller,
+            pure_pursuit=self.pure_pursuit, ackermann=self.ackermann, safety=self.safety)
+
     def with_overrides(self, **changes: Any) -> Scenario:
-        """A validated copy with top-level fields replaced (e.g. arm, seed)."""
-        data = self.model_dump()
-        data.update(changes)
-        return _validate(data, self.source or "<scenario>")
+        """A validated copy with top-level fields replaced (e.g. arm, seed); errors are
+        ``ScenarioError`` naming the field."""
+        return _validate(self.replaced_data(**changes), self.source or "<scenario>")
 
     def with_path_value(self, dotted: str, value: Any) -> Scenario:
-        """A validated copy with one nested value replaced, e.g. ``disturbances.0.dy``."""
-        data = self.model_dump()
+        """A validated copy with one nested value replaced, e.g. ``disturbances.0.dy``.
+
+        A shared value (e.g. ``controller.nominal_speed``) changes at all its places."""
+        src = self.source or "<scenario>"
+        for shared in self.shared_values:
+            factors = dict(shared.places)
+            if dotted in factors and isinstance(value, int | float):
+                dotted, value = shared.canonical, value / factors[dotted]
+        data = _thaw(self.model_dump())
+        for path in derived_paths(self.shared_values, self.mirrored_sections):
+            if dotted != path and not dotted.startswith(path + "."):
+                drop_path(data, path)
         node: Any = data
         parts = dotted.split(".")
-        for part in parts[:-1]:
-            node = node[int(part)] if isinstance(node, list | tuple) else node.get(part)
-            if node is None:
-                raise ScenarioError(f"{self.source}: sweep.parameter '{dotted}' does not exist")
-        last = parts[-1]
-        if isinstance(node, list):
-            node[int(last)] = value
-        elif isinstance(node, dict):
-            if last not in node:
-                raise ScenarioError(f"{self.source}: sweep.parameter '{dotted}' does not exist")
-            node[last] = value
-        else:
-            raise ScenarioError(f"{self.source}: sweep.parameter '{dotted}' is not a value")
-        return _validate(data, self.source or "<scenario>")
+        try:
+            for part in parts[:-1]:
+                node = node[int(part)] if isinstance(node, list) else node[part]
+            last = parts[-1]
+            if isinstance(node, list):
+                node[int(last)] = value
+            elif isinstance(node, dict) and last in node:
+                node[last] = value
+            else:
+                raise KeyError(last)
+        except (KeyError, IndexError, ValueError, TypeError):
+            raise ScenarioError(f"{src}: sweep.parameter '{dotted}' does not exist") from None
+        return _validate(data, src)
+
+
+def _thaw(node: Any) -> Any:
+    """A dump with lists for tuples, so a path can address an item."""
+    if isinstance(node, dict):
+        return {k: _thaw(v) for k, v in node.items()}
+    if isinstance(node, list | tuple):
+        return [_thaw(v) for v in node]
+    return node
+
+
+def _disturbance_tags() -> tuple[str, ...]:
+    union = typing.get_args(Disturbance)[0]
+    return tuple(typing.get_args(m.model_fields["kind"].annotation)[0]
+                 for m in typing.get_args(union))
+
+
+def _allowed_fields(loc: tuple[Any, ...]) -> str:
+    """The fields allowed where an unknown one was found (top level or a section)."""
+    model: Any = Scenario
+    for part in loc[:-1]:
+        field = model.model_fields.get(part) if isinstance(part, str) else None
+        if field is None:
+            return ""
+        inner = [a for a in (field.annotation, *typing.get_args(field.annotation))
+                 if isinstance(a, type) and issubclass(a, ConfigModel)]
+        if not inner:
+            return ""
+        model = inner[0]
+    return f" (allowed: {', '.join(sorted(model.model_fields))})"
 
 
 def _format_error(source: str, exc: ValidationError) -> str:
     err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"] if not str(p).startswith("function-"))
+    tags = _disturbance_tags()
     # Discriminated unions put the tag in the location; drop it for readability.
-    for tag in ("teleport", "push", "spawn_obstacle", "move_obstacle", "remove_obstacle"):
-        loc = loc.replace(f".{tag}.", ".").removesuffix(f".{tag}")
-    msg = err["msg"]
+    parts = tuple(p for i, p in enumerate(err["loc"])
+                  if not str(p).startswith("function-")
+                  and not (p in tags and i > 0 and isinstance(err["loc"][i - 1], int)))
+    loc = ".".join(str(p) for p in parts)
+    msg = str(err["msg"]).removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
-        msg = "unknown field"
+        msg = "unknown field" + _allowed_fields(parts)
     elif err["type"] == "missing":
         msg = "required field is missing"
     more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
-    return f"{source}: field '{loc or '<root>'}': {msg}{more}"
+    if not loc:  # a check across fields names them itself
+        return f"{source}: {msg}{more}"
+    return f"{source}: field '{loc}': {msg}{more}"
 
 
-def _validate(data: Any, source: str) -> Scenario:
+def _validate(data: Any, source: str, base_dir: Path | None = None) -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario must be a YAML mapping of fields")
     data = {**data, "source": source}
+    context = {"base_dir": base_dir} if base_dir is not None else None
     try:
-        scenario = Scenario.model_validate(data)
+        return Scenario.model_validate(data, context=context)
     except ValidationError as exc:
         raise ScenarioError(_format_error(source, exc)) from None
-    check_overrides(scenario)
-    return scenario
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; raises ScenarioError with a one-line message."""
+    """Read and validate a scenario file; raises ScenarioError with a one-line message.
+
+    Relative paths in the file are resolved against the file's directory."""
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"scenario file not found: {path}")
@@ -269,90 +417,17 @@ def load_scenario(path: str | Path) -> Scenario:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ScenarioError(f"{path}: not valid YAML{where}") from None
-    return _validate(data, str(path))
+    return _validate(data, str(path), path.resolve().parent)
 
 
-# -- module parameter sections -------------------------------------------------------------
-def _coerce(value: Any, annotation: Any) -> Any:
-    """Coerce a YAML value to a dataclass field's annotated type; ValueError says why not."""
-    origin = typing.get_origin(annotation)
-    args = typing.get_args(annotation)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        reasons = []
-        for arg in args:
-            if arg is type(None):
-                continue
-            try:
-                return _coerce(value, arg)
-            except ValueError as exc:
-                reasons.append(str(exc))
-        raise ValueError(reasons[0] if reasons else f"invalid value {value!r}")
-    if origin is Literal:
-        if value not in args:
-            allowed = ", ".join(repr(a) for a in args)
-            raise ValueError(f"{value!r} is not allowed (allowed: {allowed})")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            raise ValueError(f"expected a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0]) for v in value)
-        if len(value) != len(args):
-            raise ValueError(f"expected {len(args)} values, got {len(value)}")
-        return tuple(_coerce(v, a) for v, a in zip(value, args, strict=True))
-    if annotation is bool:
-        if not isinstance(value, bool):
-            raise ValueError(f"expected true or false, got {value!r}")
-        return value
-    if annotation is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"expected an integer, got {value!r}")
-        return value
-    if annotation is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"expected a number, got {value!r}")
-        if not math.isfinite(float(value)):
-            raise ValueError(f"expected a finite number, got {value!r}")
-        return float(value)
-    if annotation is str and not isinstance(value, str):
-        raise ValueError(f"expected text, got {value!r}")
-    return value
+def scenario_schema() -> dict[str, Any]:
+    """The JSON schema of scenario files (``sbamp-twin schema``), for editors."""
+    schema = Scenario.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "sbamp-twin scenario"
+    schema.get("properties", {}).pop("source", None)
+    return schema
 
 
-def apply_overrides(base: Any, overrides: dict[str, Any], path: str, source: str = "") -> Any:
-    """``dataclasses.replace`` with checked names and types; nested dataclasses merge.
-
-    Errors read ``SOURCE: field 'PATH.KEY': reason``.
-    """
-    if not overrides:
-        return base
-    fields = {f.name for f in dataclasses.fields(base)}
-    hints = typing.get_type_hints(type(base))
-    changes: dict[str, Any] = {}
-    for key, value in overrides.items():
-        where = f"{source}: field '{path}.{key}'"
-        if key not in fields:
-            raise ScenarioError(f"{where}: unknown field (allowed: {', '.join(sorted(fields))})")
-        current = getattr(base, key)
-        if dataclasses.is_dataclass(current) and isinstance(value, dict):
-            changes[key] = apply_overrides(current, value, f"{path}.{key}", source)
-            continue
-        try:
-            changes[key] = _coerce(value, hints[key])
-        except ValueError as exc:
-            raise ScenarioError(f"{where}: {exc}") from None
-    try:
-        return dataclasses.replace(base, **changes)
-    except ScenarioError:
-        raise
-    except (ValueError, TypeError, UserInputError) as exc:  # __post_init__ refused a value
-        raise ScenarioError(f"{source}: field '{path}': {exc}") from None
-
-
-def check_overrides(scenario: Scenario) -> None:
-    """Validate every module section against its config dataclass (at load time)."""
-    from sbamp_twin.runtime.config import stack_config_from_scenario
-
-    stack_config_from_scenario(scenario)
+def write_schema(path: Path) -> None:
+    path.write_text(json.dumps(scenario_schema(), indent=2) + "\n")

@@ -19,46 +19,13 @@ limit, speed within +-nominal speed (and the car's limits) and its acceleration 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.controllers.config import AckermannConfig
 from sbamp_twin.messages import DriveCommand, FloatArray, FreeSpace, Odometry, Pose2D, wrap_angle
 from sbamp_twin.params import F1TENTH, CarParams
-
-
-@dataclass(frozen=True)
-class AckermannConfig:
-    """Gains, speed shaping and reverse logic of the mapping."""
-
-    nominal_speed: float = 1.0  # m/s, cap on |speed| (the scenario's nominal speed)
-    heading_gain: float = 2.5  # 1/s, yaw rate commanded per rad of heading error
-    min_steer_speed: float = 0.3  # m/s, floor of v in atan(L omega / v): no blow-up at rest
-    min_heading_factor: float = 0.25  # speed factor at |e| >= 90 deg: keep creeping round
-    slow_clearance_m: float = 0.4  # footprint clearance below which speed is reduced
-    stop_clearance_m: float = 0.05  # footprint clearance counted as a collision
-    reverse_heading_rad: float = 1.0  # |e| above which reversing is considered (~57 deg)
-    forward_heading_rad: float = 0.35  # |e| below which a reverse manoeuvre ends (~20 deg)
-    check_distance_m: float = 0.8  # arc length of the "can I turn forward" check
-    immediate_distance_m: float = 0.12  # arc length that must be free to move at all
-    check_step_m: float = 0.06  # spacing of the poses checked along an arc
-    slow_horizon_s: float = 0.5  # s, clearance is checked this far ahead at the current speed
-    reverse_speed: float = 0.5  # m/s, |speed| while reversing
-    min_mode_time_s: float = 0.4  # hysteresis between forward and reverse
-    footprint_circles: int = 4  # circles covering the footprint (footprint_mode "circles")
-    footprint_mode: str = "outline"  # "outline": points on the footprint's perimeter
-    outline_spacing_m: float = 0.1  # spacing of those points
-
-    def __post_init__(self) -> None:
-        if self.nominal_speed <= 0 or self.reverse_speed <= 0:
-            raise UserInputError("AckermannConfig: nominal_speed and reverse_speed must be > 0")
-        if self.forward_heading_rad >= self.reverse_heading_rad:
-            raise UserInputError(
-                "AckermannConfig: forward_heading_rad must be < reverse_heading_rad "
-                "(it is the hysteresis band of the reverse logic)"
-            )
 
 
 def footprint_circles(car: CarParams, n: int) -> tuple[FloatArray, float]:

@@ -9,12 +9,11 @@ plan, or once the car has run past the end of its path it has no reference, so i
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from sbamp_twin.controllers.ackermann import CommandLimiter
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.controllers.config import PurePursuitConfig
 from sbamp_twin.messages import (
     ControllerState,
     DriveCommand,
@@ -24,21 +23,6 @@ from sbamp_twin.messages import (
     PlanResult,
 )
 from sbamp_twin.params import F1TENTH, CarParams
-
-
-@dataclass(frozen=True)
-class PurePursuitConfig:
-    """Parameters of the pure-pursuit baseline."""
-
-    lookahead_m: float = 0.8  # m, the authors' lookahead
-    nominal_speed: float = 1.0  # m/s, constant cruise speed (the paper's 1 m/s)
-    goal_reached_m: float = 0.2  # m, the path is used up this close to its end
-    slow_down_gain: float = 2.0  # 1/s, speed <= gain * distance to the path's end
-    control_rate_hz: float = 60.0
-
-    def __post_init__(self) -> None:
-        if self.lookahead_m <= 0 or self.nominal_speed <= 0:
-            raise UserInputError("PurePursuitConfig: lookahead_m and nominal_speed must be > 0")
 
 
 class PurePursuitController:

@@ -39,14 +39,13 @@ read ("AEB fired twice"), steps tell how long the layer overrode the controller
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from sbamp_twin.controllers.config import SafetyConfig
 from sbamp_twin.controllers.scan_check import (
-    LidarSpec,
     ScanVerdict,
     aeb_beams,
     check_odometry,
@@ -63,73 +62,6 @@ _TINY_CLOSING = 1e-6  # m/s; below this a beam is not approaching
 # Odometry refusals that stop the car at once (not after stale_timeout_s): a pose or twist
 # that is not a number says localisation has lost the car.
 _LOST = ("non_finite_pose", "non_finite_twist")
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    """Limits of the safety layer. The effective limits are the tighter of these and the
-    car's own (``CarParams``), so a config can only make the car more cautious."""
-
-    max_speed: float = 5.0
-    """m/s. Forward limit; the car could do 20 m/s but indoor testing rarely needs > 5."""
-    min_speed: float = -2.0
-    """m/s (negative: reverse). Reverse is slow on purpose: the lidar barely sees behind."""
-    max_steer: float = 0.4189
-    """rad, |steering angle| (f1tenth_gym s_max)."""
-    max_steer_rate: float = 3.2
-    """rad/s, |d steering / dt| (f1tenth_gym sv_max; the servo's real slew rate)."""
-    max_accel: float = 9.51
-    """m/s^2, |d speed / dt| of commands (f1tenth_gym a_max); emergency stops bypass it."""
-    rate_dt_cap_s: float = 0.1
-    """s. Rate limits use at most this much elapsed time, so a stalled control loop cannot
-    earn a large jump when it resumes."""
-    stale_timeout_s: float = 0.1
-    """s. Watchdog threshold on the age of the latest scan and odometry (message stamps).
-    With a 15 Hz lidar (SICK TIM781: 67 ms between scans) this leaves ~33 ms for transport
-    and localisation latency; raise it (e.g. 0.15) if the watchdog fires in normal driving."""
-    aeb_enabled: bool = True
-    """Automatic emergency braking from the scan's instantaneous time-to-collision."""
-    aeb_ttc_s: float = 0.4
-    """s. Brake when the smallest iTTC drops below this. At 1-3 m/s a zero-speed command
-    takes roughly 0.1-0.3 s to stop the car (a_max 9.51 m/s^2 plus the VESC's and the
-    control loop's latency of a few tens of ms), so 0.4 s stops it before contact without
-    firing in normal corridor driving (beams beside the car in a 2 m corridor at 1 m/s
-    have iTTC >= 2 s)."""
-    aeb_min_speed: float = 0.1
-    """m/s. Below this speed (measured and commanded) AEB stays quiet, so the car can stand
-    or creep next to a wall; at 0.1 m/s it still brakes within 4 cm of contact."""
-    lidar_x: float | None = None
-    """m ahead of base_link; None takes ``CarParams.lidar_x``. Ranges are measured from the
-    lidar; AEB subtracts the part of each beam inside the car's footprint (the bumper is
-    ~0.19 m ahead of the lidar) so the TTC is to contact, not to the sensor."""
-
-    min_valid_beam_fraction: float = 0.75
-    """A scan is usable only if at least this share of its beams, and of the beams within
-    ``front_sector_rad`` of straight ahead, hold a reading (not NaN, not a finite value
-    outside the range limits). 0.75 refuses a half-blind scan and a blind spot ahead
-    (e.g. a 0.3 m obstacle 1 m ahead read as NaN) but keeps a scan with a few dropouts."""
-    front_sector_rad: float = 0.5
-    """rad, half-angle of the sector ahead whose beams must be valid, too."""
-    max_future_stamp_s: float = 0.05
-    """s. Scans and odometry stamped further ahead of the control clock are dropped."""
-    lidar: LidarSpec | None = None
-    """The configured lidar: scans whose header (beam count, angles, range limits) differs
-    are refused. None checks only that the header is sane. The simulator sets it from the
-    scenario's ``lidar`` section; on the car, set it to the lidar's driver parameters."""
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.min_valid_beam_fraction <= 1.0:
-            raise ValueError("safety.min_valid_beam_fraction must be in [0, 1]")
-        if not 0.0 <= self.front_sector_rad <= math.pi or not self.max_future_stamp_s >= 0.0:
-            raise ValueError("safety.front_sector_rad must be in [0, pi] rad and "
-                             "max_future_stamp_s >= 0")
-        if not self.min_speed <= 0.0 <= self.max_speed:
-            raise ValueError("safety limits need min_speed <= 0 <= max_speed")
-        for name in ("max_steer", "max_steer_rate", "max_accel", "stale_timeout_s"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"safety.{name} must be > 0")
-        if self.aeb_ttc_s < 0.0 or self.aeb_min_speed < 0.0 or self.rate_dt_cap_s <= 0.0:
-            raise ValueError("safety.aeb_ttc_s, aeb_min_speed must be >= 0, rate_dt_cap_s > 0")
 
 
 def beam_exit_distance(

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sbamp_twin.controllers.ackermann import AckermannConfig, AckermannMapper
-from sbamp_twin.controllers.seds import DemoConfig, SegmentDS, fit
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.controllers.ackermann import AckermannMapper
+from sbamp_twin.controllers.config import AckermannConfig, DemoConfig, SbampConfig
+from sbamp_twin.controllers.seds import SegmentDS, fit
 from sbamp_twin.messages import (
     ControllerState,
     DriveCommand,
@@ -34,46 +34,6 @@ from sbamp_twin.messages import (
     PlanResult,
 )
 from sbamp_twin.params import F1TENTH, CarParams
-
-
-@dataclass(frozen=True)
-class SbampConfig:
-    """Parameters of the SBAMP controller."""
-
-    n_components: int = 2  # K, Gaussian components per segment
-    eps: float = 0.2  # 1/s, lambda_max(A_k + A_k^T) <= -eps: V decays at >= eps V
-    stability: str = "per_component"  # or "shared_lyapunov" (cvxpy, slower fits)
-    gmm: str = "em"  # "em" (built-in, < 1 ms) or "sklearn"
-    control_rate_hz: float = 60.0  # dt_C = 1/60 s
-    # tau_D = 0.15 s: 9 control steps at 60 Hz (>> dt_C, so a handoff is spread over many
-    # commands) and below the shortest planner period dt_G ~ 0.2 s (so a switch has settled
-    # before the next plan can arrive).
-    dwell_time_s: float = 0.15
-    nominal_speed: float = 1.0  # m/s, the scenario's cruise speed
-    demo_gain: float = 2.0  # 1/s, convergence rate of the pseudo-demos near the attractor
-    waypoint_reached_m: float = 0.35  # distance at which the attractor counts as reached
-    waypoint_passed_m: float = 1.0  # ... or past it along its segment and this close
-    max_velocity_jump: float = 0.1  # m/s, bound on |change of xi'_des| per control step
-    max_segments: int = 10  # segments fitted per plan (waypoints further on are dropped)
-    los_margin_m: float = 0.05  # m, clearance beyond the half width a sight line must keep
-    los_step_m: float = 0.05  # m, spacing of the points checked along a sight line
-    field_grid_n: int = 7  # the logged field is sampled on an n x n grid around the car
-    field_half_extent_m: float = 1.0  # half width of that grid
-    field_every_n_steps: int = 6  # sample the field every N steps (0: never)
-    ackermann: AckermannConfig | None = None  # None: defaults with this nominal_speed
-    demos: DemoConfig | None = None  # None: defaults with nominal_speed and demo_gain
-
-    def __post_init__(self) -> None:
-        dt_c = 1.0 / self.control_rate_hz
-        if self.dwell_time_s < 2.0 * dt_c:
-            raise UserInputError(
-                f"SbampConfig.dwell_time_s={self.dwell_time_s} must be >> the control period "
-                f"{dt_c:.4f} s (at least 2 steps); the paper requires dt_C << tau_D <= dt_G"
-            )
-        if self.max_velocity_jump <= 0 or self.waypoint_reached_m <= 0:
-            raise UserInputError(
-                "SbampConfig: max_velocity_jump and waypoint_reached_m must be > 0"
-            )
 
 
 def _smoothstep(u: float) -> float:

@@ -27,33 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from sbamp_twin.controllers.config import LidarSpec
 from sbamp_twin.messages import Odometry, Scan
 
 _REL_TOL = 1e-4  # relative tolerance of header fields against the configured lidar
 _ANGLE_TOL = 1e-4  # rad, tolerance of angle_min
-
-
-@dataclass(frozen=True)
-class LidarSpec:
-    """The lidar the car is configured with; scans whose header differs are refused.
-
-    Defaults: the SICK TIM781 of the simulated car (``sensors.lidar.LidarConfig``).
-    """
-
-    num_beams: int = 812
-    angle_min: float = -0.75 * math.pi
-    angle_increment: float = 1.5 * math.pi / 811
-    range_min: float = 0.05
-    range_max: float = 25.0
-
-    def __post_init__(self) -> None:
-        values = (self.angle_min, self.angle_increment, self.range_min, self.range_max)
-        if not all(math.isfinite(v) for v in values):
-            raise ValueError("safety.lidar fields must be finite numbers")
-        if self.num_beams < 1 or self.angle_increment == 0.0:
-            raise ValueError("safety.lidar needs num_beams >= 1 and angle_increment != 0")
-        if not 0.0 <= self.range_min < self.range_max:
-            raise ValueError("safety.lidar needs 0 <= range_min < range_max")
 
 
 @dataclass(frozen=True)

@@ -26,22 +26,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sbamp_twin.controllers.config import DemoConfig
 from sbamp_twin.controllers.hurwitz import project_negative_definite, project_shared_lyapunov
 from sbamp_twin.messages import FloatArray
 
 _LOG_2PI = math.log(2.0 * math.pi)
-
-
-@dataclass(frozen=True)
-class DemoConfig:
-    """How the pseudo-demonstrations of a segment are generated."""
-
-    nominal_speed: float = 1.0  # m/s, cruise speed of the demonstrations
-    gain: float = 2.0  # 1/s, linear convergence rate near the attractor
-    lateral_offsets_m: tuple[float, ...] = (-0.6, -0.3, 0.0, 0.3, 0.6)  # start offsets
-    longitudinal_offsets: tuple[float, ...] = (-0.3, 0.0, 0.4)  # fractions of segment length
-    lateral_convergence: float = 2.0  # lateral error ~ (distance to go)^this: >1 bends onto line
-    points_per_demo: int = 12
 
 
 @dataclass(frozen=True, eq=False)

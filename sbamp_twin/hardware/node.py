@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal, Protocol
 
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.hardware.config import HardwareConfig
 from sbamp_twin.hardware.convert import (
     ACKERMANN_DRIVE_STAMPED,
     LASER_SCAN,
@@ -39,43 +40,6 @@ Group = Literal["control", "planner"]
 LogLevel = Literal["debug", "info", "warn", "error"]
 
 MIN_CONTROL_HZ = 60.0  # the paper's control rate; the DS controller relies on it
-
-
-@dataclass(frozen=True)
-class HardwareConfig:
-    """The scenario's ``hardware:`` section: how the node meets the car's ROS graph."""
-
-    scan_topic: str = "/scan"
-    """sensor_msgs/LaserScan from the lidar driver (sensor-data QoS)."""
-    odom_topic: str = "/odom"
-    """nav_msgs/Odometry of base_link in map; "/pf/pose/odom" for the particle filter."""
-    drive_topic: str = "/drive"
-    """ackermann_msgs/AckermannDriveStamped out: ackermann_mux's navigation input."""
-    drive_frame_id: str = "base_link"
-    """header.frame_id of the published drive commands."""
-    qos_depth: int = 5
-    """History depth of the subscriptions and the publisher (the sensor-data profile's 5)."""
-    stale_timeout_s: float | None = None
-    """Overrides ``safety.stale_timeout_s`` on the car when set (sensor latency there is
-    real; e.g. 0.15 with a 15 Hz lidar and the particle filter)."""
-    stamp_source: Literal["header", "receive"] = "header"
-    """Which time the watchdog sees: the message header stamp, or the node's clock on
-    receipt ("receive"; use it when the lidar driver's clock is not the host's)."""
-    status_period_s: float = 5.0
-    """Seconds between one-line status logs (rates, plans, safety interventions)."""
-    node_name: str = "sbamp_twin"
-    """The ROS node name."""
-
-    def __post_init__(self) -> None:
-        for name in ("scan_topic", "odom_topic", "drive_topic"):
-            if not getattr(self, name):
-                raise ValueError(f"hardware.{name} must be a topic name")
-        if self.qos_depth < 1:
-            raise ValueError("hardware.qos_depth must be >= 1")
-        if self.stale_timeout_s is not None and not self.stale_timeout_s > 0:
-            raise ValueError("hardware.stale_timeout_s must be > 0")
-        if not self.status_period_s > 0:
-            raise ValueError("hardware.status_period_s must be > 0")
 
 
 class Publisher(Protocol):

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 from sbamp_twin.errors import HardwareUnavailableError, UserInputError
 
 if TYPE_CHECKING:
-    from sbamp_twin.hardware.node import HardwareConfig
+    from sbamp_twin.hardware.config import HardwareConfig
     from sbamp_twin.runtime.config import StackConfig
     from sbamp_twin.runtime.stack import Stack
     from sbamp_twin.scenario import Scenario
@@ -163,19 +163,13 @@ def build_hardware_stack(scenario: Scenario) -> tuple[HardwareConfig, StackConfi
 
     ``hardware.stale_timeout_s``, when set, replaces ``safety.stale_timeout_s``.
     """
-    from dataclasses import replace
-
-    from sbamp_twin.hardware.node import HardwareConfig
-    from sbamp_twin.runtime.config import stack_config_from_scenario
     from sbamp_twin.runtime.stack import Stack
-    from sbamp_twin.scenario import apply_overrides
     from sbamp_twin.sim.tracks import load_track
 
-    src = scenario.source or "<scenario>"
-    hw = apply_overrides(HardwareConfig(), scenario.hardware, "hardware", src)
-    config = stack_config_from_scenario(scenario)
+    hw = scenario.hardware
+    config = scenario.stack_config()
     if hw.stale_timeout_s is not None:
-        config = replace(config, safety=replace(config.safety, stale_timeout_s=hw.stale_timeout_s))
+        config = config.replace(safety=config.safety.replace(stale_timeout_s=hw.stale_timeout_s))
     track = load_track(scenario.track, centerline=scenario.centerline)
     stack = Stack(config, track.centerline, bounds=track.bounds, seed=scenario.seed)
     return hw, config, stack

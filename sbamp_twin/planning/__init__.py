@@ -1,19 +1,6 @@
 """Perception and global planning: occupancy grid, next waypoint, anytime RRT*.
 
 Pure numpy/scipy/numba; no MuJoCo or ROS import, so the simulator and the car share it.
+The package root imports nothing, so loading ``planning.config`` (a scenario does) does
+not compile the algorithms: import ``occupancy_grid``, ``next_waypoint``, ``rrt_star``.
 """
-
-from sbamp_twin.planning.collision_map import CollisionMap
-from sbamp_twin.planning.next_waypoint import NextWaypointSelector, WaypointConfig
-from sbamp_twin.planning.occupancy_grid import GridConfig, OccupancyGridMapper
-from sbamp_twin.planning.rrt_star import RRTStar, RRTStarConfig
-
-__all__ = [
-    "CollisionMap",
-    "GridConfig",
-    "NextWaypointSelector",
-    "OccupancyGridMapper",
-    "RRTStar",
-    "RRTStarConfig",
-    "WaypointConfig",
-]

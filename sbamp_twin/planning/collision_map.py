@@ -8,8 +8,6 @@ into a point, so a free segment means the car's footprint, slid along it, touche
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import convolve
@@ -17,10 +15,8 @@ from scipy.ndimage import convolve
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
 from sbamp_twin.planning.border_index import BorderIndex, border_cells
+from sbamp_twin.planning.config import GridConfig
 from sbamp_twin.planning.raycast import disk_offsets, segment_clear, segments_clear
-
-if TYPE_CHECKING:
-    from sbamp_twin.planning.occupancy_grid import GridConfig
 
 
 def inflate(occupied: NDArray[np.bool_], radius_m: float, res: float) -> NDArray[np.bool_]:
@@ -64,8 +60,6 @@ class CollisionMap:
     @classmethod
     def from_grid(cls, grid: OccupancyGrid, config: GridConfig | None = None) -> CollisionMap:
         """Build from an ``OccupancyGrid`` message (a prior map, a rasterised track, a test)."""
-        from sbamp_twin.planning.occupancy_grid import GridConfig
-
         cfg = config if config is not None else GridConfig()
         data = np.asarray(grid.data)
         occupied = data >= cfg.occupied_percent

@@ -12,30 +12,12 @@ paper's "waypoint misidentification" after a large rotation).
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, FreeSpace, Odometry, Waypoint, wrap_angle
-
-
-@dataclass(frozen=True)
-class WaypointConfig:
-    """Parameters of the next-waypoint selector."""
-
-    lookahead_m: float = 2.0  # arc length from the car's projection to the goal
-    relocalize_distance_m: float = 1.0  # a move larger than this between calls: global search
-    track_window_m: float = 3.0  # while tracking, search only this far (arc) around the last s
-    ambiguity_margin_m: float = 0.5  # another stretch within this of the nearest: ambiguous
-    ambiguity_separation_m: float = 3.0  # arc distance for a stretch to count as "another"
-    heading_ambiguity_rad: float = math.pi / 3  # heading off the line by more: ambiguous
-    skip_step_m: float = 0.1  # arc step when walking past blocked goal points
-    max_skip_m: float = 4.0  # give up skipping after this much arc length
-    lateral_step_m: float = 0.2  # lateral offsets tried at each arc length, in steps of this
-    car_half_width: float = 0.155  # lateral offsets keep this far inside the track widths
+from sbamp_twin.planning.config import WaypointConfig
 
 
 class NextWaypointSelector:

@@ -14,42 +14,16 @@ neither is known, a square rolling window re-centred on the car when it nears an
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import convolve
 
 from sbamp_twin.controllers.scan_check import check_header
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
 from sbamp_twin.planning.collision_map import CollisionMap, inflate
+from sbamp_twin.planning.config import GridConfig
 from sbamp_twin.planning.raycast import disk_offsets, fuse_scan
-
-
-@dataclass(frozen=True)
-class GridConfig:
-    """Parameters of the occupancy grid and of its inflated view."""
-
-    resolution: float = 0.05  # m per cell
-    car_half_width: float = 0.155  # m, F1TENTH.half_width
-    inflation_margin: float = 0.10  # m of extra safety added to the half width
-    rolling_window_m: float = 20.0  # m, side of the square window when no extent is known
-    l_hit: float = 1.5  # log-odds added to a beam's end cell (one hit marks it occupied)
-    l_miss: float = -0.45  # log-odds added to each cell a beam passes through
-    l_min: float = -1.0  # clamp: a free cell becomes occupied again after one hit
-    l_max: float = 2.0  # clamp: an occupied cell clears after 4 scans of misses
-    l_occupied: float = 0.4  # log-odds above which a cell counts as occupied
-    prior_occupied_logodds: float = 2.0  # log-odds of a prior map's occupied cells
-    prior_free_logodds: float = -0.45  # log-odds of a prior map's free cells
-    max_carve_range_m: float = 10.0  # m, beams clear free space this far at most (returns
-    # farther away still mark their end cell occupied)
-    carve_no_return: bool = True  # let +inf beams (no return within range_max) clear cells
-    unknown_is_free: bool = True  # the planner is optimistic about cells never seen
-    occupied_percent: int = 65  # an OccupancyGrid cell >= this is occupied (map_server 0.65)
-
-    @property
-    def inflation_radius(self) -> float:
-        """Radius (m) by which occupied cells are grown for point collision checks."""
-        return self.car_half_width + self.inflation_margin
 
 
 class OccupancyGridMapper:
@@ -99,8 +73,6 @@ class OccupancyGridMapper:
         k = int(max(np.abs(dr).max(), np.abs(dc).max()))
         kernel = np.zeros((2 * k + 1, 2 * k + 1), dtype=np.int32)
         kernel[dr + k, dc + k] = 1
-        from scipy.ndimage import convolve
-
         self._infl = convolve(self._occ.astype(np.int32), kernel, mode="constant", cval=0)
 
     def _load_prior(self, prior: OccupancyGrid) -> None:

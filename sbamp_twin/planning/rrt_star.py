@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -27,31 +26,9 @@ import numpy as np
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, Path, PlanResult, Pose2D
 from sbamp_twin.planning.collision_map import CollisionMap
+from sbamp_twin.planning.config import RRTStarConfig
 from sbamp_twin.planning.neighbor_grid import grid_build, grid_insert, grid_nearest, grid_within
 from sbamp_twin.planning.raycast import segment_clear
-
-
-@dataclass(frozen=True)
-class RRTStarConfig:
-    """Parameters of the anytime RRT*."""
-
-    step_size: float = 0.5  # m, longest edge grown towards a sample
-    goal_bias: float = 0.1  # probability of sampling the goal itself
-    gamma: float | None = None  # rewiring constant; None: 1.1 x the RRT* bound for the area
-    # being sampled (the free area, or the informed ellipse once a path is known)
-    eta: float = 1.5  # m, largest rewiring radius
-    max_iterations: int | None = 300  # samples per plan() call; None: time budget only
-    time_budget_s: float | None = None  # wall-clock budget per call; None: iterations only
-    goal_tolerance: float = 0.15  # m, a node this close to the goal (and seeing it) reaches it
-    reuse_tree: bool = True  # keep, re-root and prune the tree between calls
-    shortcut: bool = True  # greedy shortcutting of the best path, applied as tree rewires
-    informed: bool = True  # after a solution, sample the ellipse that can still improve it
-    max_nodes: int = 4000  # tree capacity; when full, nodes that cannot improve are pruned
-    prune_margin_m: float = 1.0  # each cycle, drop nodes whose cost-to-come plus distance to
-    # the goal exceeds the best path's cost by more (inf: prune only when the tree is full)
-    escape_radius: float = 0.5  # m, search radius for a free cell when the start is blocked
-    chunk_iterations: int = 64  # iterations between time-budget checks (and RNG draws)
-    report_tree_edges: bool = True  # fill PlanResult.tree_edges (visualisation only)
 
 
 # -- compiled tree kernels ------------------------------------------------------------------

@@ -19,7 +19,6 @@ from sbamp_twin.errors import UserInputError
 from sbamp_twin.hardware.convert import odometry_from_ros, scan_from_ros, stamp_to_time
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
-from sbamp_twin.runtime.config import stack_config_from_scenario
 from sbamp_twin.runtime.driver import StackDriver
 from sbamp_twin.runtime.sim_runner import named_seeds
 from sbamp_twin.runtime.stack import Stack
@@ -89,7 +88,7 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
     out_dir = check_out_dir(out_dir)
     events = read_sensor_log(log, scan_topic=scan_topic, odom_topic=odom_topic)
     track = load_track(scenario.track, centerline=scenario.centerline)
-    stack = Stack(stack_config_from_scenario(scenario), track.centerline,
+    stack = Stack(scenario.stack_config(), track.centerline,
                   bounds=track.bounds, seed=named_seeds(scenario.seed)["stack"])
     dt = scenario.rates.physics_dt
     driver = StackDriver(stack, scenario.rates, scenario.latency, NullRecorder())

@@ -10,7 +10,6 @@ scene.json for the part that ran.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Generator
@@ -20,14 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from sbamp_twin.controllers.scan_check import LidarSpec
+from sbamp_twin.controllers.config import LidarSpec
 from sbamp_twin.errors import ScenarioError, UserInputError
 from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
-from sbamp_twin.runtime.config import StackConfig, stack_config_from_scenario
+from sbamp_twin.runtime.config import StackConfig
 from sbamp_twin.runtime.disturbances import (
     CampaignDraw,
     Scheduled,
@@ -47,8 +46,8 @@ from sbamp_twin.scenario import (
     Scenario,
     SpawnObstacle,
     Teleport,
-    apply_overrides,
 )
+from sbamp_twin.sensors.config import LidarConfig
 
 ProgressFn = Callable[[float], None]
 StageFn = Callable[[str], None]  # told what the setup is doing ("loading track", ...)
@@ -72,10 +71,11 @@ def named_seeds(seed: int) -> dict[str, int]:
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
 
-def lidar_spec(cfg: Any) -> LidarSpec:
+def lidar_spec(cfg: LidarConfig) -> LidarSpec:
     """What the safety layer expects of the scans of a ``LidarConfig``."""
-    return LidarSpec(cfg.num_beams, cfg.angle_min, cfg.angle_increment, cfg.range_min,
-                     cfg.range_max)
+    return LidarSpec(num_beams=cfg.num_beams, angle_min=cfg.angle_min,
+                     angle_increment=cfg.angle_increment, range_min=cfg.range_min,
+                     range_max=cfg.range_max)
 
 
 def _pose(spec: PoseSpec) -> Pose2D:
@@ -127,40 +127,38 @@ class SimRun:
     def __init__(self, scenario: Scenario, recorder: Recorder | None = None,
                  progress: ProgressFn | None = None, *, record_fields: bool | None = None,
                  stage: StageFn | None = None) -> None:
-        from sbamp_twin.sensors.lidar import Lidar, LidarConfig
-        from sbamp_twin.sensors.odometry import OdometryConfig, OdometrySensor
+        from sbamp_twin.sensors.lidar import Lidar
+        from sbamp_twin.sensors.odometry import OdometrySensor
         from sbamp_twin.sim.tracks import load_track
-        from sbamp_twin.sim.world import World, WorldConfig
+        from sbamp_twin.sim.world import World
 
         say = stage or (lambda _: None)
         self.scenario = scenario
         src = scenario.source or "<scenario>"
-        self.config: StackConfig = stack_config_from_scenario(scenario)
+        self.config: StackConfig = scenario.stack_config()
         say(f"loading track {scenario.track}")
         self.track = load_track(scenario.track, centerline=scenario.centerline)
         check_grid_size(self.track, self.config, src)
         seeds = named_seeds(scenario.seed)
         rates = scenario.rates
-        world_cfg = apply_overrides(WorldConfig(physics_dt=rates.physics_dt), scenario.world,
-                                    "world", src)
-        lidar_cfg = apply_overrides(LidarConfig(), scenario.lidar, "lidar", src)
-        odom_cfg = apply_overrides(OdometryConfig(rate_hz=rates.odometry_hz), scenario.odometry,
-                                   "odometry", src)
+        # world, lidar and odometry are typed sections; their shared values (physics step,
+        # odometry rate, car) were derived from rates and car when the scenario loaded.
         say(f"building the world ({len(self.track.walls):,} wall boxes)")
-        self.world = build_world(World, self.track.xml_path, self.config, world_cfg, src)
+        self.world = build_world(World, self.track.xml_path, self.config, scenario.world, src)
         self.world.reset(start_pose(scenario, self.track))
         say("building sensors and stack")
-        self.lidar = Lidar(self.world, lidar_cfg, rng=np.random.default_rng(seeds["lidar"]))
-        self.odometry = OdometrySensor(self.world, odom_cfg,
+        self.lidar = Lidar(self.world, scenario.lidar,
+                           rng=np.random.default_rng(seeds["lidar"]))
+        self.odometry = OdometrySensor(self.world, scenario.odometry,
                                        rng=np.random.default_rng(seeds["odometry"]))
-        stack_cfg = dataclasses.replace(self.config, safety=dataclasses.replace(
-            self.config.safety, lidar=lidar_spec(lidar_cfg)))  # the safety layer checks scans
+        stack_cfg = self.config.replace(safety=self.config.safety.replace(
+            lidar=lidar_spec(scenario.lidar)))  # the safety layer checks scans
         if record_fields is None:
             record_fields = recorder is not None
         if not record_fields and stack_cfg.controller.field_every_n_steps:
             # The sampled vector field only feeds the recorders; without one, skip sampling.
-            stack_cfg = dataclasses.replace(stack_cfg, controller=dataclasses.replace(
-                stack_cfg.controller, field_every_n_steps=0))
+            stack_cfg = stack_cfg.replace(
+                controller=stack_cfg.controller.replace(field_every_n_steps=0))
         self.stack: Stack | PolicyStack
         if scenario.arm == "policy":  # an outside controller in place of the stack
             self.stack = PolicyStack(stack_cfg, scenario.policy, self.observe)

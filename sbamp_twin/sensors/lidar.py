@@ -24,74 +24,17 @@ keep the exact cast, bit for bit.
 
 from __future__ import annotations
 
-import math
 import weakref
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import Scan
+from sbamp_twin.sensors.config import LidarConfig
 from sbamp_twin.sensors.obstacle_rays import ObstacleRays
 from sbamp_twin.sensors.wall_field import WallField, build_wall_field, wall_footprints
 from sbamp_twin.sim.world import World
-
-MODES = ("auto", "exact", "hybrid")
-
-
-@dataclass(frozen=True)
-class LidarConfig:
-    """Beam layout, rate, range and noise. Defaults: SICK TIM781 (270 deg, 0.333 deg,
-    15 Hz, 0.05-25 m)."""
-
-    num_beams: int = 812  # beams per sweep (270 deg / 0.333 deg + 1)
-    fov: float = math.radians(270.0)  # rad, first to last beam, centred on +x
-    rate_hz: float = 15.0  # sweeps per second
-    range_min: float = 0.05  # m, closer returns read -inf
-    range_max: float = 25.0  # m, no return within this reads +inf
-    noise_std: float = 0.02  # m, Gaussian range noise (0 for exact tests)
-    frame_id: str = "laser"
-    mode: str = "auto"  # "exact" (mj_multiRay), "hybrid" (distance field + obstacles), "auto"
-    hybrid_above_walls: int = 64  # auto: hybrid when the track has more static wall geoms
-    # m, grid pitch of the hybrid's wall field; None = the walls' own lattice (exact on
-    # imported maps), else 0.05 m
-    field_resolution: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise UserInputError(f"lidar mode must be one of {MODES}, got {self.mode!r}")
-        if self.field_resolution is not None and not self.field_resolution > 0.0:
-            raise UserInputError(
-                f"lidar field_resolution must be > 0 m or None, got {self.field_resolution}")
-        if self.num_beams < 2:
-            raise UserInputError(f"lidar num_beams must be >= 2, got {self.num_beams}")
-        if not (0.0 < self.fov <= 2.0 * math.pi):
-            raise UserInputError(f"lidar fov must be in (0, 2 pi] rad, got {self.fov}")
-        if not (0.0 <= self.range_min < self.range_max):
-            raise UserInputError(
-                f"lidar needs 0 <= range_min < range_max, got {self.range_min}, {self.range_max}"
-            )
-        if self.rate_hz <= 0.0 or self.noise_std < 0.0:
-            raise UserInputError("lidar rate_hz must be > 0 and noise_std >= 0")
-
-    @property
-    def angle_min(self) -> float:
-        return -0.5 * self.fov
-
-    @property
-    def angle_increment(self) -> float:
-        return self.fov / (self.num_beams - 1)
-
-    @property
-    def period(self) -> float:
-        """Seconds between sweeps."""
-        return 1.0 / self.rate_hz
-
-    def angles(self) -> NDArray[np.float64]:
-        return self.angle_min + self.angle_increment * np.arange(self.num_beams)
-
 
 # Cast only against group 0 (walls + obstacles): never the floor (1) or the car (2, 3).
 GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)

@@ -9,46 +9,12 @@ by default (perfect odometry, as from the particle filter on a good map).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import Odometry, Pose2D, Twist2D, wrap_angle
+from sbamp_twin.sensors.config import OdometryConfig
 from sbamp_twin.sim.world import World
-
-
-@dataclass(frozen=True)
-class OdometryConfig:
-    """Rate, noise and drift of the odometry source."""
-
-    rate_hz: float = 100.0  # measurements per second
-    position_noise_std: float = 0.0  # m, white noise on x and y
-    yaw_noise_std: float = 0.0  # rad, white noise on the heading
-    speed_noise_std: float = 0.0  # m/s, white noise on vx and vy
-    yaw_rate_noise_std: float = 0.0  # rad/s, white noise on the yaw rate
-    drift_rate: float = 0.0  # m/sqrt(s), random-walk drift of the position offset
-    yaw_drift_rate: float = 0.0  # rad/sqrt(s), random-walk drift of the heading offset
-    frame_id: str = "map"
-    child_frame_id: str = "base_link"
-
-    def __post_init__(self) -> None:
-        if self.rate_hz <= 0.0:
-            raise UserInputError(f"odometry rate_hz must be > 0, got {self.rate_hz}")
-        stds = (self.position_noise_std, self.yaw_noise_std, self.speed_noise_std,
-                self.yaw_rate_noise_std, self.drift_rate, self.yaw_drift_rate)
-        if any(s < 0.0 for s in stds):
-            raise UserInputError("odometry noise and drift values must be >= 0")
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.rate_hz
-
-    @property
-    def noisy(self) -> bool:
-        return any(s > 0.0 for s in (self.position_noise_std, self.yaw_noise_std,
-                                     self.speed_noise_std, self.yaw_rate_noise_std,
-                                     self.drift_rate, self.yaw_drift_rate))
 
 
 class OdometrySensor:

@@ -14,7 +14,6 @@ Tyre curves (per axle, per unit normal load, scaled by ``mu``):
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Literal
 
@@ -118,9 +117,8 @@ class CarProfile(_Strict):
     def car_params(self, base: CarParams) -> CarParams:
         """``base`` (the chassis geometry) with this profile's mass, inertia, CG and limits."""
         lr = self.lr(base.wheelbase)
-        return dataclasses.replace(base, mass=self.mass, yaw_inertia=self.yaw_inertia,
-                                   lr=lr, lf=base.wheelbase - lr,
-                                   max_accel=self.drivetrain.max_accel)
+        return base.replace(mass=self.mass, yaw_inertia=self.yaw_inertia,
+                            lr=lr, lf=base.wheelbase - lr, max_accel=self.drivetrain.max_accel)
 
     def peak_lateral_accel(self) -> float:
         """m/s^2: both axles at their peak lateral force under the static loads."""

@@ -18,7 +18,6 @@ tyres' contype, see ``models/roboracer.xml``), and the obstacle slots are added.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -26,8 +25,9 @@ import numpy as np
 
 from sbamp_twin.errors import TrackError, UserInputError
 from sbamp_twin.messages import DriveCommand, Obstacle, Pose2D, Twist2D, wrap_angle
-from sbamp_twin.params import F1TENTH, CarParams
-from sbamp_twin.sim.car_profile import DEFAULT_PROFILE, CarProfile, load_profile
+from sbamp_twin.params import CarParams
+from sbamp_twin.sim.car_profile import CarProfile, load_profile
+from sbamp_twin.sim.config import WorldConfig
 from sbamp_twin.sim.model_files import models_dir
 from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
 from sbamp_twin.sim.tyre_forces import tyre_step
@@ -38,37 +38,6 @@ CAR_XML = models_dir() / "roboracer.xml"
 CAR_PREFIX = "car/"
 _TYRE_BIT = 4  # contype of the tyres; only the floor's conaffinity carries it
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """How the world is built and how the car's actuators behave."""
-
-    physics_dt: float = 0.001  # s, physics step (1 kHz)
-    max_accel: float = F1TENTH.max_accel  # m/s^2, ramp of the wheel-speed set point
-    max_steer_rate: float = F1TENTH.max_steer_rate  # rad/s, ramp of the bicycle angle
-    obstacle_slots: int = 8  # pre-allocated run-time obstacles
-    max_obstacle_half_extent: float = 2.0  # m, largest box half side / cylinder radius
-    obstacle_height: float = 0.5  # m, tall enough for the lidar (0.12 m) to see
-    keep_velocity_on_teleport: bool = True  # keep the body-frame velocity across a teleport
-    clearance_cutoff: float = 10.0  # m, clearance() never reports more than this
-    # s without contact that ends a collision episode: a car pressed against a wall
-    # chatters in and out of contact, and that must count as one collision, not dozens.
-    collision_release_s: float = 0.2
-    car: CarParams = field(default_factory=CarParams)  # geometry and limits (F1TENTH)
-    car_xml: Path = CAR_XML  # the MJCF car; its numbers must match ``car``
-    # car profile (tyres, drivetrain, steering, mass): a built-in name (models/cars/) or a
-    # YAML file of one's own, e.g. written by ``sbamp-twin calibrate``
-    profile: str = DEFAULT_PROFILE
-
-    def __post_init__(self) -> None:
-        if not (0.0 < self.physics_dt <= 0.01):
-            raise UserInputError(f"physics_dt must be in (0, 0.01] s, got {self.physics_dt}")
-        if self.max_accel <= 0.0 or self.max_steer_rate <= 0.0:
-            raise UserInputError("max_accel and max_steer_rate must be positive")
-        if self.obstacle_slots < 0:
-            raise UserInputError(f"obstacle_slots must be >= 0, got {self.obstacle_slots}")
-        load_profile(self.profile)  # a bad profile fails where the config is read
 
 
 def compose(track_xml: str | Path, config: WorldConfig,
@@ -82,7 +51,7 @@ def compose(track_xml: str | Path, config: WorldConfig,
         spec = mujoco.MjSpec.from_file(str(track_xml))
     except ValueError as exc:
         raise TrackError(f"{track_xml}: not a loadable MJCF track: {exc}") from None
-    car = mujoco.MjSpec.from_file(str(config.car_xml))
+    car = mujoco.MjSpec.from_file(str(config.car_xml or CAR_XML))
     # The car file is standalone-loadable: drop its own floor and light before attaching.
     car.delete(car.geom("floor"))
     for light in list(car.lights):
@@ -127,7 +96,12 @@ class World:
         car: CarParams | None = None,
     ) -> None:
         config = config or WorldConfig()
-        self.config = replace(config, car=car) if car is not None else config
+        car = car if car is not None else config.car
+        # Fill what the config leaves to the car and the packaged model: one source each.
+        self.config = config.replace(
+            car=car, car_xml=config.car_xml or CAR_XML,
+            max_accel=config.max_accel or car.max_accel,
+            max_steer_rate=config.max_steer_rate or car.max_steer_rate)
         self.track_xml = Path(track_xml)
         self.profile: CarProfile = load_profile(self.config.profile)
         self.spec = compose(track_xml, self.config, self.profile)

@@ -2,8 +2,9 @@ import numpy as np
 import pytest
 from controller_worlds import BoxWorld, KinematicCar, failed_plan, plan
 
-from sbamp_twin.controllers import Controller, PurePursuitConfig, PurePursuitController
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.controllers.base import Controller
+from sbamp_twin.controllers.config import PurePursuitConfig
+from sbamp_twin.controllers.pure_pursuit import PurePursuitController
 from sbamp_twin.messages import Odometry, Pose2D
 from sbamp_twin.params import F1TENTH
 
@@ -73,5 +74,5 @@ def test_steers_towards_a_lookahead_point_on_the_left():
 
 
 def test_bad_config_is_rejected_with_a_message():
-    with pytest.raises(UserInputError, match="lookahead_m"):
+    with pytest.raises(ValueError, match="lookahead_m"):
         PurePursuitConfig(lookahead_m=0.0)

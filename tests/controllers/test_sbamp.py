@@ -5,8 +5,9 @@ import pytest
 from controller_worlds import BoxWorld, EmptyPlane, KinematicCar, failed_plan, plan
 
 import sbamp_twin.controllers.sbamp as sbamp_module
-from sbamp_twin.controllers import Controller, SbampConfig, SbampController
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.controllers.base import Controller
+from sbamp_twin.controllers.config import SbampConfig
+from sbamp_twin.controllers.sbamp import SbampController
 from sbamp_twin.messages import Odometry, Pose2D
 
 DT = 1.0 / 60.0
@@ -117,7 +118,7 @@ def test_dwell_time_blend_alone_spreads_the_handoff_over_many_steps():
 
 
 def test_dwell_time_must_be_well_above_the_control_period():
-    with pytest.raises(UserInputError, match="dwell_time_s"):
+    with pytest.raises(ValueError, match="dwell_time_s"):
         SbampConfig(dwell_time_s=0.01)
 
 

@@ -72,7 +72,7 @@ def test_auto_mode_is_exact_on_few_walls_and_hybrid_on_an_imported_curved_map(
 
 
 def test_unknown_mode_is_refused():
-    with pytest.raises(UserInputError, match="mode"):
+    with pytest.raises(ValueError, match="mode"):
         LidarConfig(mode="fast")
 
 

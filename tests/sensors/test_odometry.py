@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.sensors.odometry import OdometryConfig, OdometrySensor
 from sbamp_twin.sim.world import World
@@ -70,5 +69,5 @@ def test_drift_wanders_as_a_random_walk_in_time(moving_world: World):
 def test_noisy_odometry_without_a_generator_is_refused(moving_world: World):
     with pytest.raises(ValueError, match="Generator"):
         OdometrySensor(moving_world, OdometryConfig(position_noise_std=0.1))
-    with pytest.raises(UserInputError, match=">= 0"):
+    with pytest.raises(ValueError, match="speed_noise_std"):
         OdometryConfig(speed_noise_std=-1.0)

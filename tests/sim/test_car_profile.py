@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from sbamp_twin.scenario import apply_overrides
+from sbamp_twin.scenario import load_scenario
 from sbamp_twin.sim.car_profile import (
     DEFAULT_PROFILE,
     ProfileError,
@@ -45,16 +45,25 @@ def test_a_users_profile_file_drives_the_world(open_floor_xml: Path, tmp_path: P
     assert world.model.body_subtreemass[world.base_body] == pytest.approx(4.5)
 
 
-def test_a_scenario_names_its_profile_in_the_world_section():
-    cfg = apply_overrides(WorldConfig(), {"profile": "f1tenth_gym"}, "world", "s.yaml")
-    assert cfg.profile == "f1tenth_gym"
+def test_a_scenario_names_its_profile_in_the_world_section(tmp_path: Path):
+    path = tmp_path / "s.yaml"
+    path.write_text("name: t\ntrack: corridor_5x2\nduration_s: 1.0\n"
+                    "world: {profile: f1tenth_gym}\n")
+    assert load_scenario(path).world.profile == "f1tenth_gym"
+    (tmp_path / "cars").mkdir()
+    path.write_text("name: t\ntrack: corridor_5x2\nduration_s: 1.0\n"
+                    "world: {profile: cars/mine.yaml}\n")
+    assert load_scenario(path).world.profile == str(tmp_path / "cars" / "mine.yaml")
 
 
-def test_a_scenario_naming_an_unknown_profile_fails_at_load_with_the_field_named():
+def test_a_scenario_naming_an_unknown_profile_fails_at_load_with_the_field_named(
+        tmp_path: Path):
     from sbamp_twin.errors import ScenarioError
 
-    with pytest.raises(ScenarioError, match=r"field 'world'.*no such built-in profile"):
-        apply_overrides(WorldConfig(), {"profile": "nope"}, "world", "s.yaml")
+    path = tmp_path / "s.yaml"
+    path.write_text("name: t\ntrack: corridor_5x2\nduration_s: 1.0\nworld: {profile: nope}\n")
+    with pytest.raises(ScenarioError, match=r"field 'world.profile'.*no such built-in profile"):
+        load_scenario(path)
 
 
 def test_bad_profiles_fail_with_the_field_named(tmp_path: Path):

@@ -286,11 +286,9 @@ def test_non_finite_command_is_rejected(corridor_xml: Path):
 
 
 def test_car_params_override_limits_and_must_match_the_model_geometry(open_floor_xml: Path):
-    from dataclasses import replace
-
-    gentle = replace(F1TENTH, max_steer=0.2)
+    gentle = F1TENTH.replace(max_steer=0.2)
     world = World(open_floor_xml, car=gentle)
     drive(world, 0.5, 0.4, 0.5)
     assert world.setpoints[1] == pytest.approx(0.2)
     with pytest.raises(UserInputError, match="wheelbase"):
-        World(open_floor_xml, car=replace(F1TENTH, lf=0.2))
+        World(open_floor_xml, car=F1TENTH.replace(lf=0.2))
