@@ -96,7 +96,7 @@ def f110_scenario(map: str | Path | None, *, num_agents: int = 1, timestep: floa
                         "period; physics runs at 1 kHz)")
     base = resolve_scenario(scenario) if scenario is not None else _validate(
         {**DEFAULT, "name": "f110", "duration_s": 3600.0}, "<f110 environment>")
-    data = base.model_dump()
+    data = base.replaced_data()  # the fields as stated (shared values once)
     if map is not None:
         track = _map_yaml(map)
         data["track"] = str(track)
@@ -104,7 +104,7 @@ def f110_scenario(map: str | Path | None, *, num_agents: int = 1, timestep: floa
                               if isinstance(track, Path) else centerline)
         data["start"], data["start_s"] = None, None
     rates = dict(data["rates"], control_hz=1.0 / timestep)
-    if "profile" not in data["world"]:  # f1tenth_gym's car unless the scenario names one
+    if "profile" not in base.world.model_fields_set:  # f1tenth_gym's car unless named
         data["world"] = {**data["world"], "profile": F1TENTH_PROFILE}
     data.update(rates=rates, **fields)
     return _validate(data, base.source or "<f110 environment>")

@@ -28,18 +28,15 @@ import numpy as np
 from gymnasium import spaces
 
 from sbamp_twin.envs.scenarios import resolve_scenario
-from sbamp_twin.runtime.config import stack_config_from_scenario
 from sbamp_twin.runtime.policy_arm import Observation, PolicyStack
 from sbamp_twin.runtime.sim_runner import SimRun
-from sbamp_twin.scenario import Scenario, apply_overrides
+from sbamp_twin.scenario import Scenario
 
 _BIG = 1e6  # finite bounds (gymnasium warns on infinite ones); no track is that large
 
 
 def observation_space(scenario: Scenario) -> spaces.Dict:
-    from sbamp_twin.sensors.lidar import LidarConfig
-
-    lidar = apply_overrides(LidarConfig(), scenario.lidar, "lidar", scenario.source)
+    lidar = scenario.lidar
 
     def box(n: int) -> spaces.Box:
         return spaces.Box(-_BIG, _BIG, shape=(n,), dtype=np.float64)
@@ -58,7 +55,7 @@ def action_limits(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """(steering, speed) bounds: the safety layer's, i.e. the tighter of its and the car's."""
     from sbamp_twin.controllers.safety import SafetyLayer
 
-    cfg = stack_config_from_scenario(scenario)
+    cfg = scenario.stack_config()
     layer = SafetyLayer(cfg.safety, cfg.car)
     return (np.array([-layer.max_steer, layer.min_speed]),
             np.array([layer.max_steer, layer.max_speed]))

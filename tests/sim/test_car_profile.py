@@ -51,6 +51,7 @@ def test_a_scenario_names_its_profile_in_the_world_section(tmp_path: Path):
                     "world: {profile: f1tenth_gym}\n")
     assert load_scenario(path).world.profile == "f1tenth_gym"
     (tmp_path / "cars").mkdir()
+    (tmp_path / "cars" / "mine.yaml").write_text(load_profile(DEFAULT_PROFILE).to_yaml())
     path.write_text("name: t\ntrack: corridor_5x2\nduration_s: 1.0\n"
                     "world: {profile: cars/mine.yaml}\n")
     assert load_scenario(path).world.profile == str(tmp_path / "cars" / "mine.yaml")
