@@ -14,6 +14,7 @@ import numpy as np
 
 from sbamp_twin.errors import TrackError
 from sbamp_twin.messages import FloatArray
+from sbamp_twin.planning.polyline_kernels import project_on
 
 
 @dataclass(frozen=True)
@@ -118,9 +119,7 @@ class Centerline:
         say), the whole line is searched.
         """
         # The compiled kernel does the numpy arithmetic of the original expressions
-        # (bit-identical); imported here so that reading a centerline needs no numba.
-        from sbamp_twin.planning.polyline_kernels import project_on
-
+        # (bit-identical).
         p = np.asarray(xy, dtype=np.float64).reshape(2)
         px, py = float(p[0]), float(p[1])
         a_all, seg_all, arc = self._a, self._seg, self._s  # type: ignore[attr-defined]

@@ -284,6 +284,31 @@ def calibrate(
 
 
 @app.command()
+def schema(
+    out: Annotated[Path | None, typer.Argument(
+        help="Where to write the JSON schema (default: print it).")] = None,
+    metrics: Annotated[bool, typer.Option(
+        "--metrics", help="The schema of metrics.json instead of scenario files.")] = False,
+) -> None:
+    """Write the JSON schema of scenario files, for completion and validation in an editor:
+    put '# yaml-language-server: $schema=PATH' at the top of a scenario (see README)."""
+    import json
+
+    from sbamp_twin.metrics_report import metrics_schema
+    from sbamp_twin.scenario import scenario_schema
+
+    text = json.dumps(metrics_schema() if metrics else scenario_schema(), indent=2) + "\n"
+    if out is None:
+        sys.stdout.write(text)
+        return
+    try:
+        out.write_text(text)
+    except OSError as exc:
+        raise UserInputError(f"{out}: cannot write the schema ({exc.strerror or exc})") from None
+    console.print(f"wrote {out}", highlight=False)
+
+
+@app.command()
 def tracks() -> None:
     """List the built-in tracks."""
     from sbamp_twin.sim.tracks import list_tracks

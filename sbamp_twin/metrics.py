@@ -16,6 +16,7 @@ import numpy as np
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.messages import ControllerState, DriveCommand, FloatArray, PlanResult, Pose2D
 from sbamp_twin.outputs import write_json
+from sbamp_twin.planning.polyline_kernels import distance_to_polyline
 
 WALL_CLOCK_KEYS = ("wall_time_s", "real_time_factor", "planner_compute_p50_s",
                    "planner_compute_p95_s")
@@ -25,8 +26,6 @@ def point_to_polyline_distance(p: FloatArray, line: FloatArray) -> float:
     """Distance from a point to a polyline of (N, 2) vertices."""
     if len(line) == 1:
         return float(np.linalg.norm(p - line[0]))
-    from sbamp_twin.planning.polyline_kernels import distance_to_polyline
-
     line = np.ascontiguousarray(line, dtype=np.float64)
     return float(distance_to_polyline(float(p[0]), float(p[1]), line))
 

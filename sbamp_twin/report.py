@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import t as student_t
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.outputs import write_text
@@ -60,8 +61,6 @@ def mean_ci(values: list[float]) -> tuple[float, float, int]:
     mean = float(np.mean(values))
     if n == 1:
         return mean, math.nan, 1
-    from scipy.stats import t as student_t
-
     half = float(student_t.ppf(0.975, n - 1) * np.std(values, ddof=1) / math.sqrt(n))
     return mean, half, n
 
@@ -175,10 +174,11 @@ def _cond_sort_key(summary: dict[str, Any], cond: str) -> tuple[float, str]:
 def _plots(sweep_dir: Path, summary: dict[str, Any],
            groups: dict[tuple[str, str], list[dict[str, Any]]], conditions: list[str],
            arms: list[str]) -> list[Path]:
+    # lazy: matplotlib only for the plots, its Agg backend set first
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is chosen
 
     out: list[Path] = []
     if summary.get("parameter"):

@@ -11,6 +11,7 @@ summary.
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import time
@@ -25,6 +26,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from sbamp_twin.errors import ScenarioError, UserInputError
 from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.outputs import check_out_dir, make_out_dir, write_json
+from sbamp_twin.runtime.sim_runner import run_scenario
 from sbamp_twin.scenario import ARMS, Scenario, _validate
 
 MAX_TRIALS = 100_000  # a plan this large is a typo (and its list alone would fill memory)
@@ -138,8 +140,6 @@ def _run_trial(scenario_data: dict[str, Any], source: str, trial: Trial,
                record: bool) -> dict[str, Any]:
     """Worker entry point (top level so it pickles). ``record`` True records both files;
     False none (a sweep ignores the scenario's record: section)."""
-    from sbamp_twin.runtime.sim_runner import run_scenario
-
     sc = trial_scenario(_validate(scenario_data, source), trial)
     return run_scenario(sc, Path(trial.out_dir), record=record).metrics
 
@@ -267,13 +267,12 @@ def _run_ray(data: dict[str, Any], source: str, planned: list[Trial], todo: list
     """Trials as Ray tasks: on the cluster at $RAY_ADDRESS if set, else on a local Ray
     instance with ``workers`` CPUs."""
     try:
+        # lazy: Ray is optional (the sweep's cluster executor)
         import ray
     except ImportError:
         raise UserInputError(
             "executor 'ray' needs Ray: pip install 'sbamp-twin[ray]' (or use --executor local)"
         ) from None
-    import os
-
     if not ray.is_initialized():
         if os.environ.get("RAY_ADDRESS"):
             ray.init(log_to_driver=False)

@@ -42,6 +42,7 @@ _CLARABEL_TOLS = (
 
 def _solve_tight(prob, var) -> FloatArray:
     """Solve with the tightest Clarabel settings that succeed; the variable's value."""
+    # lazy: cvxpy (optional shared-Lyapunov fits, ~1 s to import)
     import cvxpy as cp
 
     status = "not solved"
@@ -142,6 +143,7 @@ def estimate_shared_lyapunov(
     Maximises t s.t. A_hat_k^T P + P A_hat_k <= -t I for all k. Returns (P, t); if t >= eps
     the A_hat_k are already eps-stable for V = (xi - x*)^T P (xi - x*).
     """
+    # lazy: cvxpy (optional shared-Lyapunov fits, ~1 s to import)
     import cvxpy as cp
 
     _check_eps(eps)
@@ -172,6 +174,7 @@ def project_shared_lyapunov(
     fixed, min sum_k |A_k - A_hat_k|_F^2 s.t. lambda_max(A_k^T P + P A_k) <= -eps.
     With P = I this is exactly ``project_negative_definite``. Returns (A, P).
     """
+    # lazy: cvxpy (optional shared-Lyapunov fits, ~1 s to import)
     import cvxpy as cp
 
     _check_eps(eps)

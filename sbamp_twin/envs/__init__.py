@@ -17,6 +17,7 @@ __all__ = ["DEFAULT", "F110Env", "SbampTwinEnv", "default_scenario", "make_dm_en
 
 def register_envs() -> None:
     """Register the gymnasium ids (idempotent; importing this package calls it)."""
+    # lazy: gymnasium loads when an environment API is first used
     import gymnasium
 
     known = gymnasium.registry
@@ -33,6 +34,7 @@ def register_envs() -> None:
 
 def make_dm_env(scenario: Any = None, **kwargs: Any) -> Any:
     """The twin as a ``dm_control.rl.control.Environment`` (the default scenario if none)."""
+    # lazy: dm_control loads only for the dm_env face
     from sbamp_twin.envs.dm_task import make_dm_env as make
 
     return make(scenario, **kwargs)
@@ -40,10 +42,12 @@ def make_dm_env(scenario: Any = None, **kwargs: Any) -> Any:
 
 def __getattr__(name: str) -> Any:
     if name == "SbampTwinEnv":
+        # lazy: the environments (MuJoCo) load on first use
         from sbamp_twin.envs.gym_env import SbampTwinEnv
 
         return SbampTwinEnv
     if name in ("F110Env", "F1TenthEnv"):
+        # lazy: the environments (MuJoCo) load on first use
         from sbamp_twin.envs import f110
 
         return getattr(f110, name)

@@ -91,6 +91,7 @@ class TwinPhysics(control.Physics):
         self._started = True
 
     def render(self, height: int = 240, width: int = 320) -> np.ndarray:
+        # lazy: offscreen rendering (OpenGL) only when rendering
         from sbamp_twin.sim.offscreen import ChaseCamera
 
         assert self.env.sim is not None, "render() after reset()"

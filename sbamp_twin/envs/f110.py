@@ -38,6 +38,7 @@ from sbamp_twin.envs.gym_env import SbampTwinEnv
 from sbamp_twin.envs.scenarios import DEFAULT, resolve_scenario
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.scenario import Scenario, _validate
+from sbamp_twin.sim.tracks import list_tracks
 
 F1TENTH_MAPS = ("vegas", "berlin", "skirk", "levine", "Spielberg")
 LAPS_TO_FINISH = 2  # f1tenth_gym's episode ends after two laps
@@ -52,8 +53,6 @@ class F110Error(UserInputError):
 
 def _map_yaml(map_arg: str | Path) -> Path | str:
     """f1tenth_gym's ``map``: a path without (or with) ``.yaml``, or one of our tracks."""
-    from sbamp_twin.sim.tracks import list_tracks
-
     text = str(map_arg)
     if text in list_tracks():
         return text

@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sbamp_twin.controllers.safety import SafetyLayer
 from sbamp_twin.envs.scenarios import resolve_scenario
 from sbamp_twin.runtime.policy_arm import Observation, PolicyStack
 from sbamp_twin.runtime.sim_runner import SimRun
@@ -53,8 +54,6 @@ def observation_space(scenario: Scenario) -> spaces.Dict:
 
 def action_limits(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """(steering, speed) bounds: the safety layer's, i.e. the tighter of its and the car's."""
-    from sbamp_twin.controllers.safety import SafetyLayer
-
     cfg = scenario.stack_config()
     layer = SafetyLayer(cfg.safety, cfg.car)
     return (np.array([-layer.max_steer, layer.min_speed]),
@@ -161,6 +160,7 @@ class SbampTwinEnv(gym.Env[Observation, np.ndarray]):
         if self.sim is None:
             raise RuntimeError("call reset() before render()")
         if self._camera is None:
+            # lazy: offscreen rendering (OpenGL) only when rendering
             from sbamp_twin.sim.offscreen import ChaseCamera
 
             self._camera = ChaseCamera(self.sim.world, *self._size)

@@ -14,6 +14,7 @@ from typing import Any
 
 def run_hardware(scenario: Path | str | Any) -> int:
     """Run a scenario (path or loaded ``Scenario``) on the car; see ``rclpy_adapter``."""
+    # lazy: the ROS 2 adapter (rclpy) loads only for --hardware
     from sbamp_twin.hardware.rclpy_adapter import run_hardware as _run
 
     return _run(scenario)

@@ -25,6 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("scenario", type=Path, help="a scenario YAML file (see scenarios/)")
     args = parser.parse_args(argv)
+    # lazy: the ROS 2 adapter (rclpy) loads only when run
     from sbamp_twin.hardware.rclpy_adapter import run_hardware
 
     try:

@@ -26,11 +26,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sbamp_twin.errors import HardwareUnavailableError, UserInputError
+from sbamp_twin.hardware.convert import RclpyTypes
+from sbamp_twin.hardware.node import StackNode
+from sbamp_twin.runtime.stack import Stack
+from sbamp_twin.scenario import load_scenario
+from sbamp_twin.sim.tracks import load_track
 
 if TYPE_CHECKING:
     from sbamp_twin.hardware.config import HardwareConfig
     from sbamp_twin.runtime.config import StackConfig
-    from sbamp_twin.runtime.stack import Stack
     from sbamp_twin.scenario import Scenario
 
 RCLPY_MISSING = (
@@ -83,6 +87,7 @@ class RclpyInterface:
 
     def __init__(self, node_name: str = "sbamp_twin", *, qos_depth: int = 5) -> None:
         rclpy = require_rclpy()
+        # lazy: rclpy is optional (a sourced ROS 2)
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
         from rclpy.signals import SignalHandlerOptions
@@ -140,6 +145,7 @@ class RclpyInterface:
 
     def spin(self) -> None:
         """Run the callbacks until Ctrl-C (KeyboardInterrupt propagates to the caller)."""
+        # lazy: rclpy is optional (a sourced ROS 2)
         from rclpy.executors import MultiThreadedExecutor
 
         # One thread per callback group is enough; more only add contention for the GIL.
@@ -163,9 +169,6 @@ def build_hardware_stack(scenario: Scenario) -> tuple[HardwareConfig, StackConfi
 
     ``hardware.stale_timeout_s``, when set, replaces ``safety.stale_timeout_s``.
     """
-    from sbamp_twin.runtime.stack import Stack
-    from sbamp_twin.sim.tracks import load_track
-
     hw = scenario.hardware
     config = scenario.stack_config()
     if hw.stale_timeout_s is not None:
@@ -188,14 +191,9 @@ def run_hardware(scenario: Path | str | Scenario) -> int:
         if not path.is_file():
             raise UserInputError(f"scenario file not found: {path}")
         require_rclpy()
-        from sbamp_twin.scenario import load_scenario
-
         scenario = load_scenario(path)
     else:
         require_rclpy()
-
-    from sbamp_twin.hardware.convert import RclpyTypes
-    from sbamp_twin.hardware.node import StackNode
 
     hw, config, stack = build_hardware_stack(scenario)
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)

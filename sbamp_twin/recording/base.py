@@ -28,6 +28,9 @@ from sbamp_twin.messages import (
 from sbamp_twin.outputs import commit, discard
 from sbamp_twin.params import CarParams
 
+RRD_NAME = "recording.rrd"  # the Rerun recording of a run
+MCAP_NAME = "run.mcap"  # the ROS 2 log of a run
+
 
 @dataclass(frozen=True)
 class StaticScene:

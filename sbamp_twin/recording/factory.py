@@ -17,10 +17,14 @@ from pathlib import Path
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.outputs import discard, staged_path
-from sbamp_twin.recording.base import MultiRecorder, NullRecorder, Recorder, StagedRecorder
-
-RRD_NAME = "recording.rrd"
-MCAP_NAME = "run.mcap"
+from sbamp_twin.recording.base import (
+    MCAP_NAME,
+    RRD_NAME,
+    MultiRecorder,
+    NullRecorder,
+    Recorder,
+    StagedRecorder,
+)
 
 
 def open_recorders(
@@ -48,11 +52,13 @@ def open_recorders(
     files: list[tuple[Path, Path]] = []
     try:
         if rerun:
+            # lazy: the rerun SDK (the viewer's format) loads only when a run records
             from sbamp_twin.recording.rerun import RerunRecorder
 
             files.append((staged_path(out_dir / RRD_NAME), out_dir / RRD_NAME))
             recorders.append(RerunRecorder(files[-1][0], every_n=every_n, full_rate=full_rate))
         if mcap:
+            # lazy: the MCAP writer and its ROS schemas load only when a run records
             from sbamp_twin.recording.mcap import McapRecorder
 
             files.append((staged_path(out_dir / MCAP_NAME), out_dir / MCAP_NAME))

@@ -28,6 +28,7 @@ import numpy as np
 import yaml
 
 from sbamp_twin.hardware import convert as cv
+from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.messages import (
     ControllerState,
     DriveCommand,
@@ -42,9 +43,8 @@ from sbamp_twin.messages import (
 )
 from sbamp_twin.messages import Path as PlanPath
 from sbamp_twin.params import F1TENTH
-from sbamp_twin.recording.base import StaticScene
+from sbamp_twin.recording.base import MCAP_NAME, StaticScene
 from sbamp_twin.recording.cdr import FixedLayoutCdr, serialize_cdr
-from sbamp_twin.recording.factory import MCAP_NAME, interrupt_deferred
 from sbamp_twin.recording.mcap_writer import McapBatchWriter
 from sbamp_twin.recording.run_name import recording_name
 

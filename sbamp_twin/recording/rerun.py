@@ -31,6 +31,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.messages import (
     ControllerState,
     DriveCommand,
@@ -42,8 +43,7 @@ from sbamp_twin.messages import (
     Scan,
     Waypoint,
 )
-from sbamp_twin.recording.base import StaticScene
-from sbamp_twin.recording.factory import RRD_NAME, interrupt_deferred
+from sbamp_twin.recording.base import RRD_NAME, StaticScene
 from sbamp_twin.recording.rerun_convert import (
     obstacle_archetypes,
     scaled_field,

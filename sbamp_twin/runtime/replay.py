@@ -14,15 +14,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rosbags.highlevel import AnyReader
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware.convert import odometry_from_ros, scan_from_ros, stamp_to_time
+from sbamp_twin.hardware.convert import (
+    odometry_from_ros,
+    ros2_typestore,
+    scan_from_ros,
+    stamp_to_time,
+)
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
 from sbamp_twin.runtime.driver import StackDriver
 from sbamp_twin.runtime.sim_runner import named_seeds
 from sbamp_twin.runtime.stack import Stack
 from sbamp_twin.scenario import Scenario
+from sbamp_twin.sim.tracks import load_track
 
 SCAN_TOPIC = "/scan"
 ODOM_TOPICS = ("/odom", "/pf/pose/odom", "/ego_racecar/odom")
@@ -32,10 +39,6 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
                     odom_topic: str | None = None) -> list[tuple[float, int, Any]]:
     """(stamp, order, message) for every scan (order 1) and odometry (order 0) message,
     sorted by header stamp, odometry first within a stamp (as the simulator feeds them)."""
-    from rosbags.highlevel import AnyReader
-
-    from sbamp_twin.hardware.convert import ros2_typestore
-
     if not log.is_file():
         raise UserInputError(f"log not found: {log}")
     events: list[tuple[float, int, Any]] = []
@@ -83,8 +86,6 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
                odom_topic: str | None = None, scan_topic: str = SCAN_TOPIC) -> dict[str, Any]:
     """Replay ``log`` through the scenario's stack; writes ``out_dir``/commands.csv and
     metrics.json (checked, loaded and computed before anything is written)."""
-    from sbamp_twin.sim.tracks import load_track
-
     out_dir = check_out_dir(out_dir)
     events = read_sensor_log(log, scan_topic=scan_topic, odom_topic=odom_topic)
     track = load_track(scenario.track, centerline=scenario.centerline)

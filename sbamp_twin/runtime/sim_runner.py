@@ -24,8 +24,10 @@ from sbamp_twin.errors import ScenarioError, UserInputError
 from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
+from sbamp_twin.metrics_report import RunMetricsReport
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
+from sbamp_twin.recording.factory import open_recorders
 from sbamp_twin.runtime.config import StackConfig
 from sbamp_twin.runtime.disturbances import (
     CampaignDraw,
@@ -48,6 +50,10 @@ from sbamp_twin.scenario import (
     Teleport,
 )
 from sbamp_twin.sensors.config import LidarConfig
+from sbamp_twin.sensors.lidar import Lidar
+from sbamp_twin.sensors.odometry import OdometrySensor
+from sbamp_twin.sim.tracks import distance_to_walls, load_track
+from sbamp_twin.sim.world import World
 
 ProgressFn = Callable[[float], None]
 StageFn = Callable[[str], None]  # told what the setup is doing ("loading track", ...)
@@ -60,8 +66,15 @@ RECORDING_NAMES = ("recording.rrd", "run.mcap")
 
 @dataclass
 class RunResult:
+    """What ``run_scenario`` returns: the metrics (as written to metrics.json) and where."""
+
     metrics: dict[str, Any]
     out_dir: Path | None
+
+    @property
+    def report(self) -> RunMetricsReport:
+        """The metrics as a typed model (``docs/metrics.md``)."""
+        return RunMetricsReport.model_validate(self.metrics)
 
 
 def named_seeds(seed: int) -> dict[str, int]:
@@ -127,11 +140,6 @@ class SimRun:
     def __init__(self, scenario: Scenario, recorder: Recorder | None = None,
                  progress: ProgressFn | None = None, *, record_fields: bool | None = None,
                  stage: StageFn | None = None) -> None:
-        from sbamp_twin.sensors.lidar import Lidar
-        from sbamp_twin.sensors.odometry import OdometrySensor
-        from sbamp_twin.sim.tracks import load_track
-        from sbamp_twin.sim.world import World
-
         say = stage or (lambda _: None)
         self.scenario = scenario
         src = scenario.source or "<scenario>"
@@ -317,8 +325,6 @@ class SimRun:
 
     def _clearance_at(self, pose: Pose2D) -> float:
         """Exact planar clearance of the car's footprint at a hypothetical pose."""
-        from sbamp_twin.sim.tracks import distance_to_walls
-
         outline = pose.transform_points(self._outline)
         return float(distance_to_walls(outline, [*self.track.walls,
                                                  *self.world.obstacles()]).min())
@@ -438,8 +444,6 @@ def run_scenario(scenario: Scenario, out_dir: Path | None, *, record: bool | Non
     if out_dir is not None:
         make_out_dir(out_dir)
         if rerun or mcap:
-            from sbamp_twin.recording.factory import open_recorders
-
             sim.recorder = open_recorders(out_dir, rerun=rerun, mcap=mcap,
                                           every_n=scenario.record.every_n,
                                           full_rate=scenario.record.full_rate)

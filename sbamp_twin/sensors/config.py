@@ -62,7 +62,8 @@ class LidarConfig(ConfigModel):
         return 1.0 / self.rate_hz
 
     def angles(self) -> NDArray[np.float64]:
-        return self.angle_min + self.angle_increment * np.arange(self.num_beams)
+        return self.angle_min + self.angle_increment * np.arange(self.num_beams,
+                                                                 dtype=np.float64)
 
 
 class OdometryConfig(ConfigModel):

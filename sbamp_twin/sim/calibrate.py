@@ -23,8 +23,11 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
+from rosbags.highlevel import AnyReader
+from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.hardware.convert import ros2_typestore
 from sbamp_twin.params import F1TENTH, CarParams
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
@@ -63,10 +66,6 @@ class Fit:
 
 
 def read_drive_log(path: Path, odom_topic: str | None = None) -> DriveLog:
-    from rosbags.highlevel import AnyReader
-
-    from sbamp_twin.hardware.convert import ros2_typestore
-
     if not path.is_file():
         raise UserInputError(f"log not found: {path}")
     cmds: list[tuple[float, float, float]] = []
@@ -197,8 +196,6 @@ def _rms(problem: _Problem, p: np.ndarray) -> dict[str, float]:
 def calibrate(log: DriveLog, base: CarProfile, car: CarParams = F1TENTH,
               name: str = "calibrated", source: str = "") -> Fit:
     """Fit ``NAMES`` of ``base`` to ``log``; returns the fitted profile and its quality."""
-    from scipy.optimize import least_squares
-
     p0 = st.params_from_profile(base, car.wheelbase)
     problem = _Problem(log, p0, car)
     if problem.samples < 50:

@@ -18,6 +18,8 @@ import numpy as np
 
 from sbamp_twin.messages import ControllerState, DriveCommand, Odometry, Pose2D
 from sbamp_twin.params import F1TENTH
+from sbamp_twin.recording.base import StaticScene
+from sbamp_twin.recording.mcap import McapRecorder
 from sbamp_twin.sim.world import World
 
 # (duration s, speed m/s, steering rad): each held for its duration
@@ -79,9 +81,6 @@ def write_csv(path: Path) -> None:
 def record_twin(world: World, out: Path, rate_hz: float = 50.0) -> None:
     """Drive ``world`` through the manoeuvre from rest, writing /drive and /odom (true
     twist of base_link, as a well-tuned odometry gives) to the MCAP ``out``."""
-    from sbamp_twin.recording.base import StaticScene
-    from sbamp_twin.recording.mcap import McapRecorder
-
     world.reset(Pose2D(0.0, 0.0, 0.0))
     rec = McapRecorder(out)
     rec.begin(StaticScene("excitation", [], np.zeros((0, 2)), False, F1TENTH,

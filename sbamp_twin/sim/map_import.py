@@ -29,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 from numpy.typing import NDArray
+from PIL import Image, UnidentifiedImageError
+from scipy import ndimage
 
 from sbamp_twin.errors import MapImportError, UserInputError
 from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
@@ -255,8 +257,6 @@ def image_size(path: Path) -> tuple[int, int]:
     if path.suffix.lower() in (".pgm", ".pnm") or head[:2] in (b"P2", b"P5"):
         _, width, height, _, _ = _netpbm_header(head, path)
         return width, height
-    from PIL import Image, UnidentifiedImageError
-
     try:
         with Image.open(path) as img:  # reads the header only
             width, height = img.size
@@ -296,11 +296,6 @@ def read_image(path: str | Path, *, with_alpha_in_mean: bool = True
         magic = fh.read(2)
     if path.suffix.lower() in (".pgm", ".pnm") or magic in (b"P2", b"P5"):
         return _read_netpbm(path), None
-    try:
-        from PIL import Image, UnidentifiedImageError
-    except ImportError:  # pragma: no cover - Pillow is a dependency
-        raise MapImportError(f"{path}: reading this image needs Pillow (pip install pillow)"
-                             ) from None
     try:
         with Image.open(path) as img:
             _check_pixels(path, *img.size)
@@ -417,8 +412,6 @@ def drop_specks(mask: NDArray[np.bool_], min_cells: int) -> NDArray[np.bool_]:
     """Remove 8-connected groups of fewer than ``min_cells`` occupied cells (scan noise)."""
     if min_cells <= 1:
         return mask
-    from scipy import ndimage
-
     labels, n = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
     if n == 0:
         return mask

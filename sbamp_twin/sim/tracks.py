@@ -26,6 +26,7 @@ import numpy as np
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import TrackError
 from sbamp_twin.messages import FloatArray, Obstacle, OccupancyGrid, Pose2D
+from sbamp_twin.sim import map_import
 from sbamp_twin.sim.model_files import models_dir as models_dir  # re-exported
 from sbamp_twin.sim.model_files import tracks_dir
 
@@ -130,8 +131,6 @@ def cache_dir() -> Path:
 
 def _load_map_yaml(yaml_path: Path, centerline: str | Path | None) -> Track:
     # Imported lazily: map_import needs Pillow only for .png maps.
-    from sbamp_twin.sim import map_import
-
     if centerline is None:
         raise TrackError(
             f"{yaml_path}: a map_server map has no centerline; pass centerline=PATH to a "

@@ -17,6 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from sbamp_twin.errors import UserInputError
 
@@ -63,8 +64,6 @@ class MessageTypes(Protocol):
 @functools.cache
 def ros2_typestore() -> Any:
     """rosbags' ROS 2 Humble typestore with ackermann_msgs registered (cached)."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
     store = get_typestore(Stores.ROS2_HUMBLE)
     types: dict[str, Any] = {}
     for name, text in EXTRA_MSG_DEFS.items():
