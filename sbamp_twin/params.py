@@ -46,6 +46,12 @@ class CarParams(ConfigModel):
     """rad/s (f1tenth_gym sv_max)."""
     max_accel: float = Field(9.51, gt=0.0, le=100.0)
     """m/s^2 (f1tenth_gym a_max)."""
+    max_decel: float = Field(9.51, gt=0.0, le=100.0)
+    """m/s^2, braking (f1tenth_gym brakes at a_max too). The g-g limits every layer plans
+    and brakes with (this, ``max_accel`` and ``max_lateral_accel``) come from the
+    scenario's car profile (``Scenario.stack_config``, ``sim/car_profile.profile_limits``)."""
+    max_lateral_accel: float = Field(10.29, gt=0.0, le=100.0)
+    """m/s^2, peak cornering (f1tenth_gym mu g = 1.0489 g)."""
     max_speed: float = Field(20.0, ge=0.0, le=100.0)
     """m/s (f1tenth_gym v_max)."""
     min_speed: float = Field(-5.0, ge=-100.0, le=0.0)

@@ -215,6 +215,65 @@ def _plots(sweep_dir: Path, summary: dict[str, Any],
         plt.close(fig)
         out.append(path)
     out += _trajectory_plots(sweep_dir, groups, conditions, arms, plt)
+    out += _lap_speed_plots(sweep_dir, groups, conditions, arms, plt)
+    return out
+
+
+def _lap_speed_plots(sweep_dir: Path, groups: dict[tuple[str, str], list[dict[str, Any]]],
+                     conditions: list[str], arms: list[str], plt: Any) -> list[Path]:
+    """Speed along the centerline over each trial's last completed lap (closed tracks),
+    one panel per condition with a line per arm: where each arm is fast and where slow."""
+    fig, axes = plt.subplots(len(conditions), 1, figsize=(10, 2.6 * len(conditions)),
+                             squeeze=False)
+    drew = False
+    for ax, c in zip(axes[:, 0], conditions, strict=True):
+        for a in arms:
+            for k, tr in enumerate(groups.get((c, a), [])[:1]):
+                laps = tr["metrics"].get("laps") or []
+                traj = Path(tr["out_dir"]) / "trajectory.csv"
+                scene = Path(tr["out_dir"]) / "scene.json"
+                if not laps or not traj.is_file() or not scene.is_file():
+                    continue
+                lap = laps[-1]
+                data = np.loadtxt(traj, delimiter=",", skiprows=1, ndmin=2)
+                # laps follow each other from the first sample (older runs lack start_s)
+                t0 = lap.get("start_s", sum(x["lap_time_s"] for x in laps[:-1]))
+                t1 = t0 + lap["lap_time_s"]
+                data = data[(data[:, 0] >= t0) & (data[:, 0] <= t1)]
+                cl = np.array(json.loads(scene.read_text())["centerline"])
+                s = _arc_lengths(cl, data[:, 1:3])
+                order = np.argsort(s)
+                ax.plot(s[order], data[order, 4], lw=1.2, label=f"{a} ({lap['lap_time_s']:.1f} s)",
+                        ls="-" if a == "sbamp" else "--")
+                drew = drew or k == 0
+        ax.set_title(f"{c}: speed over the last lap", fontsize=10)
+        ax.set_xlabel("centerline arc length (m)")
+        ax.set_ylabel("speed (m/s)")
+        ax.grid(alpha=0.3)
+        if ax.get_lines():
+            ax.legend(fontsize=8)
+    out = []
+    if drew:
+        fig.tight_layout()
+        path = sweep_dir / "lap_speed.png"
+        fig.savefig(path, dpi=110)
+        out.append(path)
+    plt.close(fig)
+    return out
+
+
+def _arc_lengths(line: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Arc length along the closed polyline ``line`` of the nearest point to each of ``pts``."""
+    a = line
+    d = np.roll(line, -1, axis=0) - a
+    seglen = np.hypot(d[:, 0], d[:, 1])
+    cum = np.concatenate(([0.0], np.cumsum(seglen)[:-1]))
+    out = np.empty(len(pts))
+    for i, p in enumerate(pts):
+        u = np.clip(((p - a) * d).sum(1) / np.maximum(seglen**2, 1e-12), 0.0, 1.0)
+        dist = np.hypot(*(a + u[:, None] * d - p).T)
+        j = int(np.argmin(dist))
+        out[i] = cum[j] + u[j] * seglen[j]
     return out
 
 

@@ -51,9 +51,15 @@ from sbamp_twin.errors import ScenarioError
 from sbamp_twin.hardware.config import HardwareConfig
 from sbamp_twin.messages import Arm, ObstacleShape
 from sbamp_twin.params import CarParams
-from sbamp_twin.planning.config import GridConfig, RRTStarConfig, WaypointConfig
+from sbamp_twin.planning.config import (
+    GridConfig,
+    RRTStarConfig,
+    SpeedProfileConfig,
+    WaypointConfig,
+)
 from sbamp_twin.runtime.config import STACK_MIRRORS, StackConfig, shared_values
 from sbamp_twin.sensors.config import LidarConfig, OdometryConfig
+from sbamp_twin.sim.car_profile import load_profile, profile_limits
 from sbamp_twin.sim.config import WorldConfig
 
 ARMS: tuple[str, ...] = typing.get_args(Arm)
@@ -263,6 +269,7 @@ class Scenario(_Model):
     pure_pursuit: PurePursuitConfig = PurePursuitConfig()
     ackermann: AckermannConfig = AckermannConfig()
     safety: SafetyConfig = SafetyConfig()
+    speed_profile: SpeedProfileConfig = SpeedProfileConfig()
     lidar: LidarConfig = LidarConfig()
     odometry: OdometryConfig = OdometryConfig()
     world: WorldConfig = WorldConfig()
@@ -299,12 +306,16 @@ class Scenario(_Model):
         return self
 
     def stack_config(self) -> StackConfig:
-        """The Stack's config: this scenario's arm, car and module sections."""
+        """The Stack's config: this scenario's arm, car and module sections. The car's g-g
+        limits (drive, brake, lateral) come from the scenario's car profile, as plain
+        numbers: every layer plans and brakes with them, in sim, replay and on the car."""
+        car = profile_limits(self.car, load_profile(self.world.profile))
         return StackConfig(
             arm=self.arm, nominal_speed=self.nominal_speed, control_hz=self.rates.control_hz,
-            planner_period_s=self.rates.planner_period_s, car=self.car, grid=self.grid,
+            planner_period_s=self.rates.planner_period_s, car=car, grid=self.grid,
             waypoint=self.waypoint, planner=self.planner, controller=self.controller,
-            pure_pursuit=self.pure_pursuit, ackermann=self.ackermann, safety=self.safety)
+            pure_pursuit=self.pure_pursuit, ackermann=self.ackermann, safety=self.safety,
+            speed_profile=self.speed_profile)
 
     def with_overrides(self, **changes: Any) -> Scenario:
         """A validated copy with top-level fields replaced (e.g. arm, seed); errors are

@@ -33,6 +33,7 @@ class Rect:
     y1: float
     shape: str = "box"
     comment: str = ""
+    yaw: float = 0.0  # rad about the centre (boxes only): the walls of curved tracks
 
     @property
     def center(self) -> tuple[float, float]:
@@ -144,7 +145,82 @@ def indoor_loop() -> TrackSpec:
     )
 
 
-SPECS = (corridor_5x2, straightaway, indoor_loop)
+# Control points of the race circuit (m): a 25 m main straight, a 3 m-radius hairpin, an
+# S-bend through the infield and a long sweeping left-hander back to the straight.
+RACE_POINTS = ((0.0, 0.0), (12.0, 0.0), (24.0, 0.0), (31.0, 0.8), (34.5, 4.0), (33.0, 8.5),
+               (28.0, 10.0), (24.0, 9.0), (20.0, 10.5), (15.0, 13.0), (11.0, 18.0),
+               (5.0, 21.0), (-2.0, 20.0), (-7.0, 16.0), (-9.0, 10.0), (-8.0, 5.0), (-5.0, 1.2))
+RACE_WIDTH = 3.5  # m between the walls' inner faces
+RACE_SAGITTA = 0.02  # m: a straight wall piece departs at most this far from the curve
+
+
+def _periodic_spline(points: tuple[tuple[float, float], ...], spacing: float) -> np.ndarray:
+    """A closed C2 curve through ``points`` (periodic cubic spline in chord length),
+    resampled every ~``spacing`` m of arc length."""
+    from scipy.interpolate import CubicSpline
+
+    q = np.vstack((points, points[:1]))
+    d = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))))
+    spline = CubicSpline(d, q, bc_type="periodic")
+    u = np.linspace(0.0, d[-1], 40001)
+    xy = spline(u)
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))))
+    n = round(s[-1] / spacing)
+    return spline(np.interp(np.arange(n) * s[-1] / n, s, u))
+
+
+def _wall_pieces(curve: np.ndarray, name: str) -> list[Rect]:
+    """Oriented boxes along a closed curve (the wall's inner face), each piece as long as
+    keeps the curve within RACE_SAGITTA of it, overlapping at the joints."""
+    seg = np.roll(curve, -1, axis=0) - curve
+    head = np.arctan2(seg[:, 1], seg[:, 0])
+    turn = np.abs((np.roll(head, -1) - head + math.pi) % (2 * math.pi) - math.pi)
+    kappa = turn / np.maximum(np.hypot(*seg.T), 1e-9)
+    walls, i, n = [], 0, len(curve)
+    while i < n:
+        j, length = i, 0.0
+        while j < i + n // 4:  # grow the piece while the sagitta allows
+            nxt = float(np.hypot(*seg[j % n]))
+            k = float(kappa[i % n:j % n + 1].max()) if j % n >= i % n else float(kappa.max())
+            if length > 0 and (length + nxt) ** 2 * k / 8.0 > RACE_SAGITTA:
+                break
+            length += nxt
+            j += 1
+        a, b = curve[i % n], curve[j % n]
+        c, ab = 0.5 * (a + b), b - a
+        yaw = math.atan2(ab[1], ab[0])
+        normal = np.array([-math.sin(yaw), math.cos(yaw)])  # left of the piece
+        c = c - 0.5 * WALL_THICKNESS * normal  # the box lies right of the face
+        hx = 0.5 * float(np.hypot(*ab)) + 0.5 * WALL_THICKNESS
+        hy = 0.5 * WALL_THICKNESS
+        walls.append(Rect(f"{name}_{len(walls):03d}", c[0] - hx, c[1] - hy, c[0] + hx,
+                          c[1] + hy, yaw=yaw))
+        i = j
+    return walls
+
+
+def race_circuit() -> TrackSpec:
+    line = _periodic_spline(RACE_POINTS, SPACING)
+    seg = np.roll(line, -1, axis=0) - line
+    left = np.column_stack((-seg[:, 1], seg[:, 0])) / np.hypot(*seg.T)[:, None]
+    half = 0.5 * RACE_WIDTH
+    # The outer wall runs counter-clockwise with the track on its left, the inner one
+    # clockwise: each piece's box sits on the side away from the track.
+    outer = line - half * left
+    inner = (line + half * left)[::-1]
+    walls = _wall_pieces(outer, "wall_outer") + _wall_pieces(inner, "wall_inner")
+    return TrackSpec(
+        "race_circuit",
+        "A race-like closed circuit for racing speeds: ~109 m, 3.5 m wide, a 25 m main "
+        "straight, a 3 m-radius hairpin, an S-bend and a long sweeping left-hander; walls "
+        "are oriented boxes along the offset curves. Closed CCW centerline (left = inside).",
+        walls,
+        line,
+        closed=True,
+    )
+
+
+SPECS = (corridor_5x2, straightaway, indoor_loop, race_circuit)
 
 
 def _ray_to_walls(p: np.ndarray, d: np.ndarray, walls: list[Rect]) -> float:
@@ -174,6 +250,25 @@ def _ray_to_walls(p: np.ndarray, d: np.ndarray, walls: list[Rect]) -> float:
     return best
 
 
+def _ray_to_oriented(p: np.ndarray, d: np.ndarray, walls: list[Rect]) -> float:
+    """``_ray_to_walls`` for boxes with a yaw, all boxes at once (slab test in each box's
+    frame)."""
+    c = np.array([w.center for w in walls])
+    h = np.array([w.half for w in walls])
+    yaw = np.array([w.yaw for w in walls])
+    cos, sin = np.cos(yaw), np.sin(yaw)
+    rel = p - c
+    lp = np.column_stack((cos * rel[:, 0] + sin * rel[:, 1], -sin * rel[:, 0] + cos * rel[:, 1]))
+    ld = np.column_stack((cos * d[0] + sin * d[1], -sin * d[0] + cos * d[1]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (-h - lp) / ld
+        t1 = (h - lp) / ld
+    tmin = np.nanmax(np.minimum(t0, t1), axis=1)
+    tmax = np.nanmin(np.maximum(t0, t1), axis=1)
+    hit = tmax >= np.maximum(tmin, 0.0)
+    return float(np.maximum(tmin[hit], 0.0).min()) if hit.any() else math.inf
+
+
 def centerline_rows(spec: TrackSpec) -> np.ndarray:
     pts = spec.centerline
     nxt = np.roll(pts, -1, axis=0) if spec.closed else np.vstack((pts[1:], 2 * pts[-1] - pts[-2]))
@@ -182,7 +277,8 @@ def centerline_rows(spec: TrackSpec) -> np.ndarray:
     for (x, y), h in zip(pts, heading, strict=True):
         left = np.array([-math.sin(h), math.cos(h)])
         p = np.array([x, y])
-        rows.append((x, y, _ray_to_walls(p, -left, spec.walls), _ray_to_walls(p, left, spec.walls)))
+        ray = _ray_to_oriented if any(w.yaw for w in spec.walls) else _ray_to_walls
+        rows.append((x, y, ray(p, -left, spec.walls), ray(p, left, spec.walls)))
     return np.asarray(rows)
 
 
@@ -228,6 +324,8 @@ def track_xml(spec: TrackSpec) -> str:
         else:
             geom = (f'type="box" pos="{_f(wx)} {_f(wy)} {_f(hz)}"'
                     f' size="{_f(whx)} {_f(why)} {_f(hz)}"')
+            if w.yaw:
+                geom += f' euler="0 0 {_f(w.yaw)}"'
         lines.append(f'    <geom name="{w.name}" {geom} group="0" contype="1" conaffinity="3"'
                      f' material="{mat}"/>')
     lines += ["  </worldbody>", "</mujoco>", ""]

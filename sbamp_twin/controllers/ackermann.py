@@ -84,12 +84,16 @@ def _footprint_along_arc(x0: float, y0: float, th0: float, k: float, distance: f
 
 
 class CommandLimiter:
-    """Clamps and rate-limits commands: steering, steering rate, speed, acceleration."""
+    """Clamps and rate-limits commands: steering, steering rate, speed, acceleration, and
+    (with ``lateral_accel``) the speed to what the commanded curvature allows:
+    v^2 tan(delta) / L <= lateral_accel, so no controller asks for more grip than planned."""
 
-    def __init__(self, nominal_speed: float, car: CarParams = F1TENTH) -> None:
+    def __init__(self, nominal_speed: float, car: CarParams = F1TENTH,
+                 lateral_accel: float | None = None) -> None:
         self.car = car
         self.v_max = min(nominal_speed, car.max_speed)
         self.v_min = max(-nominal_speed, car.min_speed)
+        self.lateral_accel = lateral_accel
         self.reset()
 
     def reset(self) -> None:
@@ -104,6 +108,10 @@ class CommandLimiter:
         speed = min(max(speed, self.speed - dv), self.speed + dv)
         steer = min(max(steer, -c.max_steer), c.max_steer)
         steer = min(max(steer, self.steer - ds), self.steer + ds)
+        if self.lateral_accel is not None and abs(steer) > 1e-6:
+            # braking for the curvature is allowed beyond the acceleration limit above
+            v_lat = math.sqrt(self.lateral_accel * c.wheelbase / abs(math.tan(steer)))
+            speed = min(max(speed, -v_lat), v_lat)
         self.speed, self.steer = speed, steer
         return DriveCommand(stamp=t, speed=speed, steering_angle=steer)
 
@@ -111,10 +119,11 @@ class CommandLimiter:
 class AckermannMapper:
     """Maps a desired map-frame velocity to a limited ``DriveCommand`` (with reverse)."""
 
-    def __init__(self, config: AckermannConfig = AckermannConfig(), car: CarParams = F1TENTH):
+    def __init__(self, config: AckermannConfig = AckermannConfig(), car: CarParams = F1TENTH,
+                 lateral_accel: float | None = None):
         self.config = config
         self.car = car
-        self.limiter = CommandLimiter(config.nominal_speed, car)
+        self.limiter = CommandLimiter(config.nominal_speed, car, lateral_accel)
         if config.footprint_mode == "outline":
             # Circles along the axis stick out ~0.1 m past the bumpers and would make a car
             # parked nose-to-wall look stuck in every direction; the outline is exact.

@@ -149,8 +149,11 @@ class PurePursuitConfig(ConfigModel):
     """m/s, constant cruise speed (the paper's 1 m/s; the scenario's nominal speed)."""
     goal_reached_m: float = Field(0.2, ge=0.0, le=100.0)
     """m; the path is used up this close to its end."""
-    slow_down_gain: float = Field(2.0, gt=0.0, le=100.0)
-    """1/s; speed <= gain x distance to the path's end."""
+    slow_down_gain: float | None = Field(None, gt=0.0, le=100.0)
+    """1/s; speed <= gain x distance to the path's end. None: the plan's speed profile
+    alone (it brakes to the path's end at the car's braking)."""
+    lookahead_time_s: float = Field(0.5, ge=0.0, le=10.0)
+    """s; the lookahead is at least this times the speed (stable pure pursuit at speed)."""
     control_rate_hz: float = Field(60.0, ge=10.0, le=1000.0)
     """Hz (the scenario's ``rates.control_hz``)."""
 
@@ -204,11 +207,20 @@ class SafetyConfig(ConfigModel):
     aeb_enabled: bool = True
     """Automatic emergency braking from the scan's instantaneous time-to-collision."""
     aeb_ttc_s: float = Field(0.4, ge=0.0, le=10.0)
-    """s. Brake when the smallest iTTC drops below this. At 1-3 m/s a zero-speed command
-    takes roughly 0.1-0.3 s to stop the car (a_max 9.51 m/s^2 plus the VESC's and the
-    control loop's latency of a few tens of ms), so 0.4 s stops it before contact without
+    """s. Brake when the smallest iTTC drops below this or below the speed-dependent
+    ``SafetyLayer.aeb_threshold`` (whichever is larger; at speed the latter). At 1-3 m/s a
+    zero-speed command takes roughly 0.1-0.3 s to stop the car (a_max 9.51 m/s^2 plus the
+    VESC's and the control loop's latency of a few tens of ms), so 0.4 s stops it before
+    contact without
     firing in normal corridor driving (beams beside the car in a 2 m corridor at 1 m/s
     have iTTC >= 2 s)."""
+    aeb_latency_s: float = Field(0.1, ge=0.0, le=10.0)
+    """s from an obstacle entering the scan to the brakes acting: up to one lidar period
+    (15 Hz: 67 ms) of scan age, a control period (17 ms) and the VESC speed loop (the
+    profile's 10 ms time constant). With the car's braking (``CarParams.max_decel``, from
+    the car profile) it sets the speed-dependent threshold ``aeb_threshold``."""
+    aeb_margin_s: float = Field(0.05, ge=0.0, le=10.0)
+    """s added to the stopping time in the speed-dependent threshold."""
     aeb_min_speed: float = Field(0.1, ge=0.0, le=100.0)
     """m/s. Below this speed (measured and commanded) AEB stays quiet, so the car can stand
     or creep next to a wall; at 0.1 m/s it still brakes within 4 cm of contact."""

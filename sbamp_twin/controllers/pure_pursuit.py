@@ -4,6 +4,11 @@ It tracks the latest *valid* path only: before the first solved plan, after a fa
 plan, or once the car has run past the end of its path it has no reference, so it stops
 (speed 0, ``valid_reference=False``). Commands pass the same ``CommandLimiter`` as SBAMP's
 (steering, steering rate, speed and acceleration limits). It never reverses.
+
+Speed: the plan's speed profile (``planning/speed_profile.py``, the car's g-g limits over
+the path's curvature, braking to the path's end) at the car's position, the same profile
+SBAMP follows. The lookahead distance grows with speed (``lookahead_time_s``), as pure
+pursuit needs to stay stable at racing speed; at the paper's 1 m/s it is ``lookahead_m``.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from sbamp_twin.messages import (
     PlanResult,
 )
 from sbamp_twin.params import F1TENTH, CarParams
+from sbamp_twin.planning.config import SpeedProfileConfig
+from sbamp_twin.planning.speed_profile import PathSpeedProfile, plan_limits, speed_at
 
 
 class PurePursuitController:
@@ -30,16 +37,21 @@ class PurePursuitController:
 
     arm = "rrt_pure_pursuit"
 
-    def __init__(self, config: PurePursuitConfig = PurePursuitConfig(), car: CarParams = F1TENTH):
+    def __init__(self, config: PurePursuitConfig = PurePursuitConfig(), car: CarParams = F1TENTH,
+                 *, speed_profile: SpeedProfileConfig | None = None):
         self.config = config
         self.car = car
-        self.limiter = CommandLimiter(config.nominal_speed, car)
+        self.speed_profile = speed_profile or SpeedProfileConfig()
+        v_cap = min(config.nominal_speed, car.max_speed)
+        self._limits = plan_limits(self.speed_profile, car, v_cap)
+        self.limiter = CommandLimiter(config.nominal_speed, car, self._limits.lateral)
         self.reset()
 
     def reset(self) -> None:
         self.limiter.reset()
         self._path: FloatArray | None = None
         self._cum: FloatArray | None = None
+        self._speeds: PathSpeedProfile | None = None
         self._last_t: float | None = None
 
     def on_plan(self, result: PlanResult, free: FreeSpace | None) -> None:
@@ -50,6 +62,7 @@ class PurePursuitController:
         P = np.asarray(result.path.points, dtype=np.float64)
         self._path = P
         self._cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))))
+        self._speeds = PathSpeedProfile(P, self._limits, self.speed_profile.spacing_m)
 
     def _point_at(self, s: float) -> FloatArray:
         assert self._path is not None and self._cum is not None
@@ -89,14 +102,18 @@ class PurePursuitController:
         if self._path is None:
             cmd = self.limiter.apply(0.0, self.limiter.steer, t, dt)
             return cmd, ControllerState(stamp=t, arm=self.arm, valid_reference=False)
-        target = self._point_at(s + cfg.lookahead_m)
+        v_now = abs(self.limiter.speed)
+        target = self._point_at(s + max(cfg.lookahead_m, cfg.lookahead_time_s * v_now))
         th = odom.pose.theta
         dx, dy = target - x
         # Target in base_link: lateral offset y_l and distance ld -> curvature 2 y_l / ld^2.
         y_l = -math.sin(th) * dx + math.cos(th) * dy
         ld2 = max(dx * dx + dy * dy, 1e-6)
         steer = math.atan(2.0 * self.car.wheelbase * y_l / ld2)
-        speed = min(cfg.nominal_speed, cfg.slow_down_gain * to_end)
+        assert self._speeds is not None
+        speed = min(cfg.nominal_speed, speed_at(s, self._speeds.s, self._speeds.v))
+        if cfg.slow_down_gain is not None:
+            speed = min(speed, cfg.slow_down_gain * to_end)
         cmd = self.limiter.apply(speed, steer, t, dt)
         vel = np.array([math.cos(th), math.sin(th)]) * cmd.speed
         state = ControllerState(

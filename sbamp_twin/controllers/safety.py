@@ -247,8 +247,9 @@ class SafetyLayer:
         if stop is None and self.config.aeb_enabled:
             ttc = self._aeb_ttc(speed)
             self.last_min_ttc = ttc
-            if ttc < self.config.aeb_ttc_s:
-                stop = ("aeb", f"AEB: time to collision {ttc:.2f} s < {self.config.aeb_ttc_s} s")
+            limit = self.aeb_threshold(max(abs(speed), abs(self._measured_speed_or_zero())))
+            if ttc < limit:
+                stop = ("aeb", f"AEB: time to collision {ttc:.2f} s < {limit:.2f} s")
                 kind = "aeb"
         stop_reason = None
         if stop is not None:
@@ -340,6 +341,14 @@ class SafetyLayer:
                 f"last usable {t - self._odom.stamp:.3f} s ago (> {limit} s)")
             return key, f"watchdog: {key.replace('_', ' ')} ({age})"
         return None
+
+    def aeb_threshold(self, speed: float) -> float:
+        """s: the iTTC below which AEB brakes at ``speed``: the time to stop at the car's
+        braking after the latency (iTTC = range / v, stopping needs range >= v t_latency +
+        v^2 / (2 a)), plus a margin; never below ``aeb_ttc_s`` (the low-speed floor)."""
+        cfg = self.config
+        stop = cfg.aeb_latency_s + abs(speed) / (2.0 * self.car.max_decel) + cfg.aeb_margin_s
+        return max(cfg.aeb_ttc_s, stop)
 
     def _aeb_ttc(self, commanded_speed: float) -> float:
         """Smallest iTTC over the measured and the commanded speed.

@@ -12,6 +12,14 @@
   condition dt_C << tau_D <= dt_G), and over tau_D the commanded velocity is blended from
   the old field to the new one with a smoothstep; on top, the desired velocity may change
   by at most ``max_velocity_jump`` per control step, so handoffs are continuous.
+- Speed: the field's direction is followed at the plan's speed profile
+  (``planning/speed_profile.py``: the car's g-g limits over the path's curvature, braking
+  to the path's end), the same profile pure pursuit follows. The command is
+  sigma(x) f(x) with a scalar sigma > 0, so dV/dt = sigma (x - x*)^T (A + A^T) (x - x*)
+  < 0 still holds for every projected component: scaling a field by a positive factor
+  changes how fast the car moves along it, never where it converges. Within the reach
+  radius of an attractor sigma stops growing, so the command fades with the field, and at
+  a held attractor sigma <= 1 (the field's own convergence, capped by the profile).
 """
 
 from __future__ import annotations
@@ -34,6 +42,12 @@ from sbamp_twin.messages import (
     PlanResult,
 )
 from sbamp_twin.params import F1TENTH, CarParams
+from sbamp_twin.planning.config import SpeedProfileConfig
+from sbamp_twin.planning.speed_profile import PathSpeedProfile, plan_limits
+
+# m/s: below this field speed (at the very attractor, or with a zero reach radius) the profile
+# factor stops growing, so the command fades with the field instead of jumping.
+_MIN_FIELD_SPEED = 0.1
 
 
 def _smoothstep(u: float) -> float:
@@ -46,6 +60,7 @@ class _ActivePlan:
     points: FloatArray  # (N, 2)
     models: list[SegmentDS]  # models[j - 1] converges on points[j]
     stamp: float
+    speeds: PathSpeedProfile | None = None
     index: int = 1  # index of the attractor in points
     held: bool = False
 
@@ -69,13 +84,17 @@ class SbampController:
     arm = "sbamp"
 
     def __init__(
-        self, config: SbampConfig = SbampConfig(), car: CarParams = F1TENTH, *, seed: int = 0
+        self, config: SbampConfig = SbampConfig(), car: CarParams = F1TENTH, *, seed: int = 0,
+        speed_profile: SpeedProfileConfig | None = None,
     ) -> None:
         self.config = config
         self.car = car
         self.seed = seed
+        self.speed_profile = speed_profile or SpeedProfileConfig()
+        v_cap = min(config.nominal_speed, car.max_speed)
+        self._limits = plan_limits(self.speed_profile, car, v_cap)
         ack = config.ackermann or AckermannConfig(nominal_speed=config.nominal_speed)
-        self.mapper = AckermannMapper(ack, car)
+        self.mapper = AckermannMapper(ack, car, lateral_accel=self._limits.lateral)
         self._demos = config.demos or DemoConfig(
             nominal_speed=config.nominal_speed, gain=config.demo_gain
         )
@@ -101,7 +120,9 @@ class SbampController:
         if path is None or len(path) < 2:
             self.stats.plans_failed += 1
             return
-        pts = np.asarray(path.points, dtype=np.float64)[: self.config.max_segments + 1]
+        full = np.asarray(path.points, dtype=np.float64)
+        pts = full[: self.config.max_segments + 1]
+        speeds = PathSpeedProfile(full, self._limits, self.speed_profile.spacing_m)
         t0 = time.perf_counter()
         models = [
             fit(
@@ -118,7 +139,7 @@ class SbampController:
         ]
         self.stats.fit_time_s += time.perf_counter() - t0
         self.stats.fits += len(models)
-        self._pending = _ActivePlan(points=pts, models=models, stamp=result.stamp)
+        self._pending = _ActivePlan(points=pts, models=models, stamp=result.stamp, speeds=speeds)
 
     # -- attractor logic -------------------------------------------------------------
     def _reachable(self, x: FloatArray, target: FloatArray, free: FreeSpace | None) -> bool:
@@ -163,10 +184,12 @@ class SbampController:
         ``waypoint_passed_m``: a car cannot orbit into a point beside it (turning radius)."""
         wp = plan.points[plan.index]
         dist = float(np.linalg.norm(x - wp))
-        if dist < self.config.waypoint_reached_m:
+        # At speed the car covers more than the radii within a dwell time: they grow with it.
+        run = float(np.hypot(*self._last_v)) * self.config.dwell_time_s
+        if dist < max(self.config.waypoint_reached_m, run):
             return True
         d = wp - plan.points[plan.index - 1]
-        return bool(d @ (x - wp) > 0.0 and dist < self.config.waypoint_passed_m)
+        return bool(d @ (x - wp) > 0.0 and dist < max(self.config.waypoint_passed_m, 2.0 * run))
 
     def _switch_to(self, ds: SegmentDS, t: float) -> None:
         if self._ds is not None and ds is not self._ds:
@@ -203,14 +226,31 @@ class SbampController:
 
     def _field(self, x: FloatArray, t: float) -> FloatArray:
         assert self._ds is not None
-        v = self._ds.velocity(x)
+        # Each field is scaled to the profile before blending, so the handoff stays a
+        # smoothstep between two commands of the profile's speed.
+        v = self._profiled(self._ds.velocity(x), x)
         if self._old_ds is not None:
             a = _smoothstep((t - self._switch_t) / self.config.dwell_time_s)
             if a >= 1.0:
                 self._old_ds = None
             else:
-                v = (1.0 - a) * self._old_ds.velocity(x) + a * v
+                v = (1.0 - a) * self._profiled(self._old_ds.velocity(x), x) + a * v
         return v
+
+    def _profiled(self, v: FloatArray, x: FloatArray) -> FloatArray:
+        """The field scaled by a positive factor to the plan's profile speed at ``x``."""
+        plan = self._plan
+        if plan is None or plan.speeds is None:
+            return v
+        n = math.hypot(v[0], v[1])
+        target = plan.speeds.speed_at(x)
+        # Within the reach radius the field's own speed (gain x distance) falls below the
+        # floor and the command fades with it: the last waypoint is still converged on.
+        floor = max(self.config.demo_gain * self.config.waypoint_reached_m, _MIN_FIELD_SPEED)
+        sigma = target / max(n, floor)
+        if plan.held:  # withheld progress: no faster than the field itself
+            sigma = min(sigma, 1.0)
+        return v * sigma
 
     # -- control side ----------------------------------------------------------------
     def compute(

@@ -130,3 +130,23 @@ class RRTStarConfig(ConfigModel):
         if self.max_iterations is None and self.time_budget_s is None:
             raise ValueError("planner needs max_iterations or time_budget_s (or both)")
         return self
+
+
+class SpeedProfileConfig(ConfigModel):
+    """How much of the car's g-g limits the plans' speed profile uses, and how far ahead
+    the plans reach (``planning/speed_profile.py``). Both arms read the same profile, so
+    they differ only in how they follow the path."""
+
+    lateral_fraction: float = Field(0.8, gt=0.0, le=1.0)
+    """Share of the car's peak lateral acceleration (the rest is tracking slack)."""
+    accel_fraction: float = Field(1.0, gt=0.0, le=1.0)
+    """Share of the car's drive acceleration."""
+    brake_fraction: float = Field(0.6, gt=0.0, le=1.0)
+    """Share of the car's braking: the profile never plans the hardest stop; AEB keeps the
+    rest."""
+    reaction_s: float = Field(0.35, ge=0.0, le=10.0)
+    """s driven before a newer plan takes over: a planner period (0.25 s) and its latency."""
+    horizon_margin_m: float = Field(1.0, ge=0.0, le=100.0)
+    """m beyond the stopping and reaction distances."""
+    spacing_m: float = Field(0.1, gt=0.0, le=5.0)
+    """m between profile points along a path."""

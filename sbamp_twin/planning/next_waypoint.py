@@ -125,19 +125,23 @@ class NextWaypointSelector:
         s_grid = np.broadcast_to(s[:, None], valid.shape)
         return cand[valid], s_grid[valid]
 
-    def select(self, odom: Odometry, free: FreeSpace | None = None) -> Waypoint:
-        """The goal for this cycle. A non-finite pose keeps the last goal, flagged ambiguous."""
+    def select(self, odom: Odometry, free: FreeSpace | None = None,
+               horizon_m: float = 0.0) -> Waypoint:
+        """The goal for this cycle, ``max(lookahead_m, horizon_m)`` ahead along the line (the
+        caller's ``horizon_m`` grows with speed: the stopping distance plus a margin). A
+        non-finite pose keeps the last goal, flagged ambiguous."""
         cfg = self.config
+        lookahead = max(cfg.lookahead_m, horizon_m)
         pose = odom.pose
         if not pose.is_finite():
             s = self._last_s if self._last_s is not None else 0.0
-            p = self._frame_at(np.array([s + cfg.lookahead_m]))[0][0]
+            p = self._frame_at(np.array([s + lookahead]))[0][0]
             return Waypoint(odom.stamp, float(p[0]), float(p[1]),
-                            self._index_at(s + cfg.lookahead_m), ambiguous=True)
+                            self._index_at(s + lookahead), ambiguous=True)
         xy = pose.xy
         s_car, ambiguous = self._localize(xy, pose.theta)
         self._last_s, self._last_xy = s_car, xy
-        s_goal = s_car + cfg.lookahead_m
+        s_goal = s_car + lookahead
         if not self.centerline.closed:
             s_goal = min(s_goal, self.centerline.length)
         if free is None:

@@ -24,7 +24,12 @@ from sbamp_twin.controllers.config import (
 )
 from sbamp_twin.messages import Arm
 from sbamp_twin.params import CarParams
-from sbamp_twin.planning.config import GridConfig, RRTStarConfig, WaypointConfig
+from sbamp_twin.planning.config import (
+    GridConfig,
+    RRTStarConfig,
+    SpeedProfileConfig,
+    WaypointConfig,
+)
 
 
 def shared_values(control_rate: str) -> tuple[Shared, ...]:
@@ -67,6 +72,8 @@ class StackConfig(ConfigModel):
     pure_pursuit: PurePursuitConfig = PurePursuitConfig()
     ackermann: AckermannConfig = AckermannConfig()
     safety: SafetyConfig = SafetyConfig()
+    speed_profile: SpeedProfileConfig = SpeedProfileConfig()
+    """How much of the car's g-g limits the plans' speed profile uses (both arms)."""
 
     shared_values = STACK_SHARED
     mirrored_sections = STACK_MIRRORS

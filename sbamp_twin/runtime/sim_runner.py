@@ -22,6 +22,7 @@ import numpy as np
 from sbamp_twin.controllers.config import LidarSpec
 from sbamp_twin.errors import ScenarioError, UserInputError
 from sbamp_twin.interrupts import interrupt_deferred
+from sbamp_twin.laps import LapMetrics
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
 from sbamp_twin.metrics_report import RunMetricsReport
@@ -180,6 +181,9 @@ class SimRun:
                                   recovery_progress_m=scenario.recovery.progress_m,
                                   recovery_timeout_s=scenario.recovery.timeout_s,
                                   window_s=scenario.recovery.window_s)
+        # Lap times, speeds, lateral acceleration and AEB per lap on closed tracks.
+        self.laps = (LapMetrics(self.track.centerline.length)
+                     if self.track.centerline.closed else None)
         self.recorder: Recorder = recorder or NullRecorder()
         self.progress = progress
         self.dt = rates.physics_dt
@@ -239,9 +243,13 @@ class SimRun:
                 if out is not None:
                     self.world.apply(out[0])
                     self.metrics.on_command(self.world.pose(), *out)
+                    if self.laps is not None:
+                        self.laps.on_aeb_episodes(self.stack.safety.episodes["aeb"])
                 if clearance_clock.due(tick):
                     clearance = self.world.clearance()
                     self.metrics.on_clearance(clearance)
+                    if self.laps is not None:
+                        self.laps.on_clearance(clearance)
                     self.recorder.log_scalars({"clearance_m": clearance})
                     clearance_clock.advance(tick)
                 if self._reached_end():
@@ -258,6 +266,8 @@ class SimRun:
                 while collisions_seen < self.world.collision_count:
                     collisions_seen += 1
                     self.metrics.on_collision(tick * dt)
+                    if self.laps is not None:
+                        self.laps.on_collision()
                     self.recorder.set_time(tick * dt, tick)
                     self.recorder.log_event("collision", f"collision at t={tick * dt:.3f} s")
                 if self.progress is not None:
@@ -286,6 +296,9 @@ class SimRun:
         pose = self.world.pose()
         self.metrics.on_pose(t, pose)
         self.trajectory.append((t, pose.x, pose.y, pose.theta, self.world.speed))
+        if self.laps is not None:
+            self.laps.on_sample(t, self.metrics.progress_m, self.metrics.distance_m,
+                                self.world.speed, self.world.twist().omega)
         self.recorder.log_odometry(odom)
         self.recorder.log_truth(pose, self.world.speed, self.world.steering_angle)
 
@@ -377,6 +390,8 @@ class SimRun:
         )
         if self.scenario.policy is not None and self.scenario.arm == "policy":
             out["policy"] = self.scenario.policy
+        if self.laps is not None:
+            out.update(self.laps.summary())
         return out
 
 

@@ -36,6 +36,7 @@ from sbamp_twin.messages import (
 from sbamp_twin.planning.next_waypoint import NextWaypointSelector
 from sbamp_twin.planning.occupancy_grid import CollisionMap, OccupancyGridMapper
 from sbamp_twin.planning.rrt_star import RRTStar
+from sbamp_twin.planning.speed_profile import plan_horizon
 from sbamp_twin.runtime.config import StackConfig
 
 
@@ -50,10 +51,13 @@ class PlanRequest:
 
 
 def make_controller(config: StackConfig, seed: int) -> Controller:
+    """The arm's controller; both arms follow the same speed profile along the plan."""
     if config.arm == "sbamp":
-        return SbampController(config.controller, config.car, seed=seed)
+        return SbampController(config.controller, config.car, seed=seed,
+                               speed_profile=config.speed_profile)
     if config.arm == "rrt_pure_pursuit":
-        return PurePursuitController(config.pure_pursuit, config.car)
+        return PurePursuitController(config.pure_pursuit, config.car,
+                                     speed_profile=config.speed_profile)
     raise ValueError(f"unknown arm {config.arm!r} (allowed: sbamp, rrt_pure_pursuit)")
 
 
@@ -108,8 +112,16 @@ class Stack:
                 return None
             free = self.mapper.collision_map()
             self._free = free
-            waypoint = self.selector.select(odom, free)
+            waypoint = self.selector.select(odom, free, self._horizon(odom))
         return PlanRequest(stamp=t, start=odom.pose, waypoint=waypoint, free=free)
+
+    def _horizon(self, odom: Odometry) -> float:
+        """How far ahead to plan: the stopping distance, reaction distance and margin at the
+        speed the car may reach before the next plan (never more than the nominal speed)."""
+        cfg = self.config
+        v_now = abs(odom.twist.vx) if np.isfinite(odom.twist.vx) else cfg.nominal_speed
+        v = min(cfg.nominal_speed, v_now + cfg.car.max_accel * cfg.speed_profile.reaction_s)
+        return plan_horizon(cfg.speed_profile, cfg.car, v)
 
     def run_planner(self, request: PlanRequest) -> PlanResult:
         return self.planner.plan(request.start, request.waypoint.xy, request.free, request.stamp)

@@ -118,7 +118,9 @@ class CarProfile(_Strict):
         """``base`` (the chassis geometry) with this profile's mass, inertia, CG and limits."""
         lr = self.lr(base.wheelbase)
         return base.replace(mass=self.mass, yaw_inertia=self.yaw_inertia,
-                            lr=lr, lf=base.wheelbase - lr, max_accel=self.drivetrain.max_accel)
+                            lr=lr, lf=base.wheelbase - lr, max_accel=self.drivetrain.max_accel,
+                            max_decel=self.drivetrain.max_decel,
+                            max_lateral_accel=self.peak_lateral_accel())
 
     def peak_lateral_accel(self) -> float:
         """m/s^2: both axles at their peak lateral force under the static loads."""
@@ -131,6 +133,14 @@ class CarProfile(_Strict):
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
+def profile_limits(car: CarParams, profile: CarProfile) -> CarParams:
+    """``car`` with the profile's g-g limits (drive, brake, lateral), geometry untouched:
+    how the stack, which never loads profiles, gets the car's limits as plain numbers."""
+    full = profile.car_params(car)
+    return car.replace(max_accel=full.max_accel, max_decel=full.max_decel,
+                       max_lateral_accel=full.max_lateral_accel)
 
 
 def builtin_profiles() -> list[str]:
