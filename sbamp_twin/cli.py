@@ -86,13 +86,22 @@ def run(
         raise typer.Exit(run_hardware(sc))
     check_out_dir(out)
 
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     from sbamp_twin.runtime.sim_runner import run_scenario
 
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+    # The spinner and the elapsed time keep moving while a large world loads.
+    with Progress(SpinnerColumn(), TextColumn("[bold]{task.description}"), BarColumn(),
                   TextColumn("{task.completed:.1f}/{task.total:.0f} s sim"),
-                  TimeRemainingColumn(), console=console, transient=True) as bar:
+                  TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                  transient=True) as bar:
         label = f"{sc.name} ({sc.arm})"
         task = bar.add_task(f"{label}: loading", total=sc.duration_s)
         result = run_scenario(
@@ -349,11 +358,14 @@ def main() -> None:
     except KeyboardInterrupt:
         code = 130
     except typer.TyperException as exc:  # usage errors: bad option, missing argument
-        show = getattr(exc, "show", None)
-        if show is not None:
-            show()
-        else:
-            _print_error(str(exc))
+        if type(exc).__name__ == "NoArgsIsHelpError":  # `sbamp-twin` alone: the help
+            exc.show()  # type: ignore[attr-defined]
+            sys.exit(getattr(exc, "exit_code", 2))
+        fmt = getattr(exc, "format_message", None)
+        message = " ".join((fmt() if callable(fmt) else str(exc)).split())
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        _print_error(f"{message}{hint}")
         sys.exit(getattr(exc, "exit_code", 2))
     except MemoryError:
         _print_error("out of memory: the run asked for more than this machine has "
