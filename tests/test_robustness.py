@@ -169,6 +169,22 @@ def _check_run(root: Path, scenario: Path) -> None:
         assert not [n for n in names if ".partial" in n]
 
 
+@pytest.mark.slow
+@FAST
+@given(edits=scenario_edits)
+def test_broken_scenario_files_run_or_exit_2_and_keep_the_earlier_run(edits) -> None:
+    doc = json.loads(json.dumps(BASE))
+    for op, path, value in edits:
+        if op == "set":
+            set_path(doc, path, value)
+        else:
+            delete_path(doc, path)
+    with workspace() as root:
+        scenario = root / "scenario.yaml"
+        scenario.write_text(yaml.safe_dump(doc, allow_unicode=True))
+        _check_run(root, scenario)
+
+
 @FAST
 @given(data=whole_file)
 def test_unreadable_scenario_files_exit_2_naming_the_file(data: bytes) -> None:
