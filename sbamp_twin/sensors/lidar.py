@@ -1,5 +1,9 @@
 """A planar 2D lidar (SICK TIM781 defaults) cast in one ``mujoco.mj_multiRay`` call.
 
+When the world culls its walls (``World.culls_walls``, big imported maps) the physics
+model holds only the walls near the car: the static walls are then cast in
+``World.wall_scene`` (every wall) and the obstacles in a shadow model, nearer hit per beam.
+
 Beams leave the car's ``lidar`` site. Their directions are precomputed in the sensor
 frame and rotated by the full site rotation each scan, so when the car pitches or rolls
 the beams stay in the sensor plane, as on the real car. Only geom group 0 (walls and
@@ -49,8 +53,9 @@ def wall_field(world: World, resolution: float | None = None) -> WallField:
     cache = _FIELDS.setdefault(world, {})
     if resolution not in cache:
         height = float(world.laser_frame()[0][2])
+        model, data = world.wall_scene
         cache[resolution] = build_wall_field(
-            wall_footprints(world.model, world.data, world.wall_geom_ids, height), resolution)
+            wall_footprints(model, data, world.wall_geom_ids, height), resolution)
     return cache[resolution]
 
 
@@ -81,8 +86,9 @@ class Lidar:
         self._geomid = np.empty(n, dtype=np.int32)
         self._dist = np.empty(n)
         self.mode = choose_mode(world, self.config)
-        if self.mode == "hybrid":
-            self._field = wall_field(world, self.config.field_resolution)
+        if self.mode == "hybrid" or world.culls_walls:
+            if self.mode == "hybrid":
+                self._field = wall_field(world, self.config.field_resolution)
             self._obstacles = ObstacleRays(world)
             self._obs_geomid = np.empty(n, dtype=np.int32)
             self._obs_dist = np.empty(n)
@@ -101,18 +107,22 @@ class Lidar:
         cfg = self.config
         pos, dirs = self.world_rays()
         if self.mode == "hybrid":
-            return self._cast_hybrid(pos, dirs)
+            return self._cast_hybrid(pos, dirs, self._field.cast(pos, dirs, cfg.range_max,
+                                                                 self._dist))
         self._vec[:] = dirs.ravel()
+        model, data = self.world.wall_scene  # all walls, even where the physics culls them
         mujoco.mj_multiRay(
-            self.world.model, self.world.data, pos, self._vec, GEOMGROUP, True, -1,
+            model, data, pos, self._vec, GEOMGROUP, True, -1,
             self._geomid, self._dist, None, cfg.num_beams, cfg.range_max,
         )
+        if self.world.culls_walls:  # the obstacles are in the physics model
+            return self._cast_hybrid(pos, dirs, self._dist)
         return self._dist.copy()
 
-    def _cast_hybrid(self, pos: NDArray[np.float64], dirs: NDArray[np.float64]
-                     ) -> NDArray[np.float64]:
+    def _cast_hybrid(self, pos: NDArray[np.float64], dirs: NDArray[np.float64],
+                     walls: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Each beam's nearer hit of ``walls`` (static) and the run-time obstacles."""
         cfg = self.config
-        walls = self._field.cast(pos, dirs, cfg.range_max, self._dist)
         self._vec[:] = dirs.ravel()
         obs = self._obstacles.cast(pos, self._vec, cfg.num_beams, cfg.range_max,
                                    self._obs_geomid, self._obs_dist)

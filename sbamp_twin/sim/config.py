@@ -41,6 +41,12 @@ class WorldConfig(ConfigModel):
     profile: str = Field(DEFAULT_PROFILE, min_length=1)
     """Car profile (tyres, drivetrain, steering, mass): a built-in name (models/cars/) or a
     YAML file of one's own, e.g. written by ``sbamp-twin calibrate``."""
+    cull_walls_above: int = Field(64, ge=0)
+    """A track with more static box walls than this (an imported map) collides only with
+    the walls near the car, kept in ``wall_slots`` slots (sim/wall_culling.py); lidar and
+    clearance still see every wall. The project's own tracks stay below it."""
+    wall_slots: int = Field(32, ge=1, le=1000)
+    """Mocap boxes holding the walls near the car when walls are culled."""
 
     @field_validator("profile")
     @classmethod

@@ -32,6 +32,13 @@ from sbamp_twin.sim.model_files import models_dir
 from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
 from sbamp_twin.sim.tyre_forces import tyre_step
 from sbamp_twin.sim.vehicle import VehicleModel, apply_profile
+from sbamp_twin.sim.wall_culling import (
+    WallModel,
+    WallSlots,
+    add_wall_slots,
+    box_walls,
+    track_spec_without,
+)
 
 # The car beside the tracks: $SBAMP_TWIN_MODELS, the package's data or the checkout's.
 CAR_XML = models_dir() / "roboracer.xml"
@@ -41,14 +48,16 @@ ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
 
 def compose(track_xml: str | Path, config: WorldConfig,
-            profile: CarProfile | None = None) -> mujoco.MjSpec:
+            profile: CarProfile | None = None,
+            track_spec: mujoco.MjSpec | None = None) -> mujoco.MjSpec:
     """Build the world spec: track + car (prefix ``car/``, masses from ``profile``, default
-    ``config.profile``) + obstacle slots."""
+    ``config.profile``) + obstacle slots. ``track_spec`` replaces the file's own spec (e.g.
+    the track without its culled walls)."""
     track_xml = Path(track_xml)
     if not track_xml.is_file():
         raise TrackError(f"track file not found: {track_xml}")
     try:
-        spec = mujoco.MjSpec.from_file(str(track_xml))
+        spec = track_spec or mujoco.MjSpec.from_file(str(track_xml))
     except ValueError as exc:
         raise TrackError(f"{track_xml}: not a loadable MJCF track: {exc}") from None
     car = mujoco.MjSpec.from_file(str(config.car_xml or CAR_XML))
@@ -105,6 +114,15 @@ class World:
         self.track_xml = Path(track_xml)
         self.profile: CarProfile = load_profile(self.config.profile)
         self.spec = compose(track_xml, self.config, self.profile)
+        names, extents = box_walls(self.spec)
+        culled = False
+        if len(names) > self.config.cull_walls_above:
+            # the walls move to a model of their own; the physics gets slots for the near ones
+            bare = track_spec_without(self.track_xml, names)
+            if bare is not None:
+                culled = True
+                self.spec = compose(track_xml, self.config, self.profile, bare)
+                add_wall_slots(self.spec, self.config.wall_slots, extents.max(axis=0))
         self.model: mujoco.MjModel = self.spec.compile()
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         m = self.model
@@ -135,7 +153,15 @@ class World:
         self._mat = np.zeros(9)
         self.obstacle_pool = ObstaclePool(m, self.data, self.config.max_obstacle_half_extent,
                                           self.config.obstacle_height)
-        self._walls = self._static_wall_geoms()
+        self._wall_model: WallModel | None = None
+        self.wall_slots: WallSlots | None = None
+        if culled:
+            self._wall_model = WallModel(str(self.track_xml), m.geom_size[self.chassis_geom])
+            self.wall_slots = WallSlots(m, self.data, self._wall_model, self._chassis_reach(),
+                                        _CULL_MARGIN)
+            self._walls = self._wall_model.static_ids
+        else:
+            self._walls = self._static_wall_geoms()
         self._check_geometry()
         self._reset_state()
         self.reset(start)
@@ -166,6 +192,17 @@ class World:
                     f"CarParams.{key} = {getattr(car, key)} does not match the car model "
                     f"{self.config.car_xml} ({value:.5f}); edit one to match the other"
                 )
+
+    def _chassis_reach(self) -> float:
+        """Bound on how far from the base's origin the chassis (plus contact margins) can
+        touch anything: its offset in the base body plus its bounding radius."""
+        m, c = self.model, self.chassis_geom
+        if int(m.geom_bodyid[c]) != self.base_body:
+            raise TrackError("the car's chassis geom must sit in base_link (wall culling)")
+        wall_margin = 0.0 if self._wall_model is None else float(
+            self._wall_model.model.geom_margin.max(initial=0.0))
+        return float(np.linalg.norm(m.geom_pos[c]) + m.geom_rbound[c] + m.geom_margin[c]
+                     + wall_margin)
 
     def _static_wall_geoms(self) -> np.ndarray:
         m = self.model
@@ -246,9 +283,14 @@ class World:
         count, free, release = self._collisions, self._free_steps, self._release
         all_hits, floor_hits = self._hit_adr
         hit = self._colliding
+        slots, q = self.wall_slots, self._free_q
         for _ in range(n):
             if self._ramping:
                 self._advance_ramps()
+            if slots is not None:  # walls near the car into the slots before each step
+                dx, dy = qpos[q] - slots.centre[0], qpos[q + 1] - slots.centre[1]
+                if dx * dx + dy * dy > slots.radius2:
+                    slots.refresh(float(qpos[q]), float(qpos[q + 1]))
             tyre_step(qpos, qvel, ctrl, xfrc, sens, vf, vi)
             step(m, d)
             hit = sens[all_hits] > sens[floor_hits]  # chassis contacts beyond the floor's
@@ -268,7 +310,13 @@ class World:
         self._set_base_pose(pose.x, pose.y, 0.0, pose.theta)
         self._write_ctrl()
         self.obstacle_pool.restore()
+        self._refresh_slots()
         mujoco.mj_forward(self.model, self.data)
+
+    def _refresh_slots(self) -> None:
+        if self.wall_slots is not None:  # mj_resetData parked them; a teleport jumps
+            q = self._free_q
+            self.wall_slots.refresh(float(self._qpos[q]), float(self._qpos[q + 1]))
 
     def _set_base_pose(self, x: float, y: float, z: float, yaw: float) -> None:
         q = self._free_q
@@ -356,13 +404,27 @@ class World:
 
     # -- geometry queries ----------------------------------------------------------------
     @property
+    def culls_walls(self) -> bool:
+        """True when the physics collides only with the walls near the car (big maps)."""
+        return self.wall_slots is not None
+
+    @property
+    def wall_scene(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The model and data holding every static wall: ``(model, data)`` of the world, or
+        of the separate wall model when walls are culled (``wall_geom_ids`` index it)."""
+        if self._wall_model is None:
+            return self.model, self.data
+        return self._wall_model.model, self._wall_model.data
+
+    @property
     def wall_geom_ids(self) -> np.ndarray:
-        """Ids of the track's static wall geoms (group 0, world body, not the floor)."""
+        """Ids of the track's static wall geoms (group 0, world body, not the floor) in
+        ``wall_scene``."""
         return self._walls.copy()
 
     def static_walls(self) -> list[Obstacle]:
         """The track's static box/cylinder geoms (group 0, in the world body) seen from above."""
-        m, d = self.model, self.data
+        m, d = self.wall_scene
         out = []
         for g in self._walls:
             gtype = int(m.geom_type[g])
@@ -386,24 +448,18 @@ class World:
         Geoms are visited nearest-first by a cheap lower bound (centre distance minus both
         bounding radii), and ``mj_geomDistance`` runs only while a geom could still be nearer.
         """
-        m, d = self.model, self.data
+        m, d, c = self.model, self.data, self.chassis_geom
         ids = self._walls
-        extra = self.obstacle_pool.geom_ids
-        if extra:
-            ids = np.concatenate((ids, np.asarray(extra, dtype=np.int64)))
-        cutoff = self.config.clearance_cutoff
-        if ids.size == 0:
-            return cutoff
-        c = self.chassis_geom
-        centre = d.geom_xpos[c]
-        lower = (np.linalg.norm(d.geom_xpos[ids, :2] - centre[:2], axis=1)
-                 - m.geom_rbound[ids] - m.geom_rbound[c])
-        best = cutoff
-        for i in np.argsort(lower):
-            if lower[i] >= best:
-                break
-            best = min(best, mujoco.mj_geomDistance(m, d, c, int(ids[i]), best, None))
-        return float(best)
+        extra = np.asarray(self.obstacle_pool.geom_ids, dtype=np.int64)
+        best = self.config.clearance_cutoff
+        if self._wall_model is not None:  # walls in their model, obstacles in this one
+            walls = self._wall_model
+            walls.place_proxy(d.geom_xpos[c], d.geom_xmat[c])
+            best = _nearest(walls.model, walls.data, walls.proxy, ids, best)
+            return _nearest(m, d, c, extra, best)
+        if extra.size:
+            ids = np.concatenate((ids, extra))
+        return _nearest(m, d, c, ids, best)
 
     # -- disturbances --------------------------------------------------------------------
     def teleport(self, dx: float, dy: float, dtheta: float) -> None:
@@ -423,6 +479,7 @@ class World:
         else:
             self._qvel[:] = 0.0
             self.vehicle.stop_wheels()
+        self._refresh_slots()
         mujoco.mj_forward(self.model, self.data)
 
     def push(self, impulse_xy: tuple[float, float], angular_impulse: float = 0.0) -> None:
@@ -462,3 +519,21 @@ class World:
     def obstacles(self) -> list[Obstacle]:
         """The run-time obstacles in use."""
         return self.obstacle_pool.obstacles()
+
+
+_CULL_MARGIN = 0.5  # m the car may move between wall-slot refreshes (sim/wall_culling.py)
+
+
+def _nearest(m: mujoco.MjModel, d: mujoco.MjData, c: int, ids: np.ndarray,
+             best: float) -> float:
+    """min(best, distance from geom ``c`` to the nearest of ``ids``), nearest-first."""
+    if ids.size == 0:
+        return float(best)
+    centre = d.geom_xpos[c]
+    lower = (np.linalg.norm(d.geom_xpos[ids, :2] - centre[:2], axis=1)
+             - m.geom_rbound[ids] - m.geom_rbound[c])
+    for i in np.argsort(lower):
+        if lower[i] >= best:
+            break
+        best = min(best, mujoco.mj_geomDistance(m, d, c, int(ids[i]), best, None))
+    return float(best)
