@@ -9,6 +9,13 @@ shared: the best run is the one least disturbed by others). The one-off start-up
 process (imports, loading the compiled numba kernels from their cache) is timed apart, on a
 short warm-up run per arm, so the table shows the steady state of the loop.
 
+It also prints the physics step on a generated 3,928-box imported map (a curved ring
+hallway, ``bench_sim.ring_map``) against the built-in straightaway, with the walls culled
+(the default above ``WorldConfig.cull_walls_above`` walls) and with every wall in the
+physics, interleaved in one process; and a first ``sbamp-twin run`` after install
+(``NUMBA_CACHE_DIR`` pointed at an empty directory: every kernel compiles) against a warm
+one (``--no-start`` skips it).
+
     python benchmarks/bench_stack.py [--duration 20] [--repeat 3] [--scenario ...yaml]
 """
 
@@ -16,19 +23,24 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import math
 import os
 import pstats
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from sbamp_twin.messages import DriveCommand
+from bench_sim import ring_map
+
+from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.runtime.sim_runner import SimRun, run_scenario
 from sbamp_twin.scenario import load_scenario
 from sbamp_twin.sim.tracks import load_track
-from sbamp_twin.sim.world import World
+from sbamp_twin.sim.world import World, WorldConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -63,6 +75,51 @@ def stack_rtf(scenario_path: Path, arm: str, duration: float, record: bool,
     return best
 
 
+def big_map_steps(repeat: int, steps: int = 2000, r_mid: float = 40.0
+                  ) -> dict[str, float]:
+    """Best-of-``repeat`` microseconds per physics step: straightaway, the imported ring with
+    culled walls and with every wall, interleaved (the machine's load hits all alike)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        xml = ring_map(Path(tmp), r_mid=r_mid)
+        ring = Pose2D(r_mid, 0.0, 0.5 * math.pi)
+        straight = load_track("straightaway")
+        worlds = {
+            "straightaway": (World(straight.xml_path), straight.default_start),
+            "ring, walls culled": (World(xml), ring),
+            "ring, every wall in the physics": (World(xml, WorldConfig(cull_walls_above=10**9)),
+                                                ring),
+        }
+    best = dict.fromkeys(worlds, math.inf)
+    for _ in range(repeat):
+        for name, (world, start) in worlds.items():
+            world.reset(start)
+            # follow the ring's curve; straight on the straightaway
+            steer = math.atan(world.config.car.wheelbase / r_mid) if "ring" in name else 0.0
+            world.apply(DriveCommand(0.0, 2.0, steer))
+            t0 = time.perf_counter()
+            for _ in range(steps // 10):
+                world.step(10)
+            best[name] = min(best[name], (time.perf_counter() - t0) / steps * 1e6)
+            assert world.collision_count == 0, f"{name}: the benchmark car hit a wall"
+    walls = len(worlds["ring, walls culled"][0].wall_geom_ids)
+    return {"walls": float(walls), **best}
+
+
+def first_run(scenario_path: Path, duration: float = 2.0) -> tuple[float, float]:
+    """Wall seconds of ``sbamp-twin run`` in a fresh process with an empty numba cache (a
+    first run after install), then again with that cache warm."""
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba")}
+        cmd = [sys.executable, "-m", "sbamp_twin.cli", "run", str(scenario_path), "--out",
+               str(Path(tmp) / "run"), "--duration", str(duration), "--no-record"]
+        for _ in range(2):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, env=env, check=True, capture_output=True)
+            out.append(time.perf_counter() - t0)
+    return out[0], out[1]
+
+
 def warm_up(scenario_path: Path) -> float:
     """Wall seconds of a 1 s run of each arm: imports and numba cache loads, paid once."""
     t0 = time.perf_counter()
@@ -91,7 +148,20 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--repeat", type=int, default=3, help="runs per configuration (best)")
     ap.add_argument("--profile", type=int, default=25, help="rows of the profile (0: none)")
+    ap.add_argument("--start", action=argparse.BooleanOptionalAction, default=True,
+                    help="time a first run after install (empty numba cache) vs a warm one")
     args = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.1f} (2 cores, shared)")
+    steps = big_map_steps(max(args.repeat, 5))
+    base_us = steps.pop("straightaway")
+    print(f"\nphysics step on an imported ring of {steps.pop('walls'):.0f} wall boxes vs the "
+          f"straightaway ({base_us:.1f} us), best of {max(args.repeat, 5)}, interleaved:")
+    for name, us in steps.items():
+        print(f"  {name:<40}{us:>8.1f} us{us / base_us:>8.2f}x  (goal <= 1.3x)")
+    if args.start:
+        cold, warm = first_run(args.scenario)
+        print(f"\nfirst run after install (empty numba cache) {cold:.1f} s, warm {warm:.1f} s: "
+              f"{cold / warm:.2f}x  (goal <= 1.5x)\n")
     track = load_scenario(args.scenario).track
     startup = warm_up(args.scenario)
     base = physics_only(track, args.duration, args.repeat)

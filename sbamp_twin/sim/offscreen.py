@@ -31,6 +31,12 @@ class ChaseCamera:
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self._camera.distance = distance
         self._camera.elevation = elevation
+        # Culled walls are not in the physics model: draw them from the wall model
+        # (only its group 0, the walls; the floor is drawn already).
+        self._walls_option = mujoco.MjvOption()
+        self._walls_option.geomgroup[:] = 0
+        self._walls_option.geomgroup[0] = 1
+        self._perturb = mujoco.MjvPerturb()
 
     def render(self) -> NDArray[np.uint8]:
         """An (height, width, 3) uint8 frame of the world as it is now."""
@@ -38,6 +44,10 @@ class ChaseCamera:
         self._camera.lookat[:] = (pose.x, pose.y, 0.1)
         self._camera.azimuth = math.degrees(pose.theta)  # looking along the heading
         self._renderer.update_scene(self.world.data, camera=self._camera)
+        if self.world.culls_walls:
+            model, data = self.world.wall_scene
+            mujoco.mjv_addGeoms(model, data, self._walls_option, self._perturb,
+                                mujoco.mjtCatBit.mjCAT_STATIC, self._renderer.scene)
         return self._renderer.render()
 
     def close(self) -> None:

@@ -284,13 +284,16 @@ class World:
         all_hits, floor_hits = self._hit_adr
         hit = self._colliding
         slots, q = self.wall_slots, self._free_q
+        if slots is not None:
+            (cx, cy), r2 = slots.centre, slots.radius2
         for _ in range(n):
             if self._ramping:
                 self._advance_ramps()
             if slots is not None:  # walls near the car into the slots before each step
-                dx, dy = qpos[q] - slots.centre[0], qpos[q + 1] - slots.centre[1]
-                if dx * dx + dy * dy > slots.radius2:
-                    slots.refresh(float(qpos[q]), float(qpos[q + 1]))
+                x, y = qpos[q], qpos[q + 1]
+                if (x - cx) ** 2 + (y - cy) ** 2 > r2:
+                    slots.refresh(float(x), float(y))
+                    (cx, cy), r2 = slots.centre, slots.radius2
             tyre_step(qpos, qvel, ctrl, xfrc, sens, vf, vi)
             step(m, d)
             hit = sens[all_hits] > sens[floor_hits]  # chassis contacts beyond the floor's
