@@ -23,7 +23,10 @@ contact margins). Before every physics step the car's base is checked against c 
 refresh runs when it has moved more than ``margin``, so at every collision detection any
 wall the chassis could touch is in a slot, whatever the speed (teleports and resets
 refresh too). When more walls than slots lie that close, the nearest ``slots`` are taken
-and the margin shrinks to what they cover (refreshes just come more often).
+and the margin shrinks to what they cover (refreshes just come more often). Only if more
+walls than slots lie within ``reach`` itself (never seen with the default 32 slots; 12
+were too few on a tight ring of one-cell boxes) the nearest are taken at every step and
+``overflows`` counts it: raise ``WorldConfig.wall_slots`` then.
 """
 
 from __future__ import annotations
@@ -159,6 +162,7 @@ class WallSlots:
         self.centre = (math.inf, math.inf)
         self.radius2 = -1.0  # squared distance the base may move before the next refresh
         self.refreshes = 0
+        self.overflows = 0  # refreshes that found more walls within reach than slots
         self.active: NDArray[np.int64] = np.zeros(0, dtype=np.int64)  # wall indices in slots
 
     def refresh(self, x: float, y: float) -> None:
@@ -171,12 +175,10 @@ class WallSlots:
         if near.size > k:
             order = near[np.argsort(lower[near], kind="stable")]
             near, nxt = order[:k], order[k]
-            margin = float(lower[nxt]) - self.reach
-            if margin <= 0.0:
-                raise RuntimeError(
-                    f"more than {k} walls within reach of the car: raise "
-                    "WorldConfig.wall_slots")
-            margin *= 0.999  # the next wall out stays strictly beyond reach
+            margin = 0.999 * (float(lower[nxt]) - self.reach)  # next wall strictly beyond
+            if margin <= 0.0:  # more walls within reach than slots: the nearest, every step
+                margin = 0.0
+                self.overflows += 1
         s = self.geoms[:near.size]
         m.geom_size[s] = self._size[near]
         m.geom_rbound[s] = self._rbound[near]

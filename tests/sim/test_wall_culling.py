@@ -88,6 +88,7 @@ def test_slots_always_hold_every_wall_within_reach(ring_xml: Path) -> None:
         lower = np.hypot(xy[:, 0] - q[0], xy[:, 1] - q[1]) - rb
         must = set(np.flatnonzero(lower <= slots.reach).tolist())
         assert must <= set(slots.active.tolist())
+    assert slots.overflows == 0
 
 
 @pytest.mark.parametrize("mode", ["exact", "hybrid"])
