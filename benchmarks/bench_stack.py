@@ -39,8 +39,9 @@ from bench_sim import ring_map
 from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.runtime.sim_runner import SimRun, run_scenario
 from sbamp_twin.scenario import load_scenario
+from sbamp_twin.sim.config import WorldConfig
 from sbamp_twin.sim.tracks import load_track
-from sbamp_twin.sim.world import World, WorldConfig
+from sbamp_twin.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
