@@ -39,9 +39,12 @@ class DisturbanceRecord:
     recovered: bool = False
     time_to_recover_s: float | None = None
     failed: str | None = None  # why it did not recover: "collision", "timeout", "run_ended"
+    not_before: float | None = None  # no recovery before this time (a fault's end)
+    details: dict[str, Any] = field(default_factory=dict)  # a fault's measurements
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        extra = {"fault": dict(self.details)} if self.details else {}
+        return {**extra,
             "kind": self.kind,
             "magnitude": round(self.magnitude, 6),
             "t": round(self.t, 6),
@@ -102,6 +105,8 @@ class RunMetrics:
                 continue
             if t - rec.t > self.recovery_timeout_s:
                 rec.failed = "timeout"
+            elif rec.not_before is not None and t < rec.not_before:
+                continue
             elif (abs(lateral) <= self.recovery_distance_m
                   and self.progress_m - rec.progress_at >= self.recovery_progress_m):
                 rec.recovered, rec.time_to_recover_s = True, t - rec.t
@@ -202,9 +207,34 @@ class RunMetrics:
             "tracking_error_rms_m": _round(math.sqrt(float(np.mean(self.tracking_sq))))
             if self.tracking_sq else None,
             **self._post_disturbance_rates(duration_s),
+            "faults_by_kind": fault_summary(self.disturbances),
             "max_command_jump": {"speed": round(self.max_jump_speed, 6),
                                  "steering": round(self.max_jump_steering, 6)},
         }
+
+
+def fault_summary(records: list[DisturbanceRecord]) -> dict[str, dict[str, Any]]:
+    """Per fault kind: how many, recovered, collisions during them, and the worst (max)
+    time to a stop command, time to standstill and distance driven blind."""
+    out: dict[str, dict[str, Any]] = {}
+    for rec in records:
+        if not rec.details:
+            continue
+        d = rec.details
+        agg = out.setdefault(rec.kind, {"count": 0, "recovered": 0, "collisions": 0,
+                                        "max_time_to_stop_command_s": None,
+                                        "max_time_to_standstill_s": None,
+                                        "max_distance_blind_m": None})
+        agg["count"] += 1
+        agg["recovered"] += int(rec.recovered)
+        agg["collisions"] += int(d.get("collisions_during") or 0)
+        for key, src in (("max_time_to_stop_command_s", "time_to_stop_command_s"),
+                         ("max_time_to_standstill_s", "time_to_standstill_s"),
+                         ("max_distance_blind_m", "distance_blind_m")):
+            v = d.get(src)
+            if v is not None:
+                agg[key] = v if agg[key] is None else max(agg[key], v)
+    return out
 
 
 def _rate_in_window(times: list[float], t0: float, t1: float) -> float:

@@ -156,12 +156,21 @@ def write_report(sweep_dir: Path) -> Path:
             rows.append(f"| {c} | " + " | ".join(cells) + " |")
         lines += [f"### {title}", "", "| condition | " + " | ".join(arms) + " |",
                   "|---" * (len(arms) + 1) + "|", *rows, ""]
+    lines += failure_list(summary)
     pngs = _plots(sweep_dir, summary, groups, conditions, arms)
     if pngs:
         lines += ["## Plots", ""] + [f"![{p.stem}]({p.name})" for p in pngs] + [""]
     path = sweep_dir / "report.md"
     write_text(path, "\n".join(lines))
     return path
+
+
+def failure_list(summary: dict[str, Any]) -> list[str]:
+    """Disturbances by kind and every failure with its seed, time, kind and re-run command
+    (kept apart from the tables above: ``failure_report`` owns it)."""
+    from sbamp_twin.failure_report import failure_section
+
+    return failure_section(summary)
 
 
 def _cond_sort_key(summary: dict[str, Any], cond: str) -> tuple[float, str]:

@@ -61,6 +61,7 @@ from sbamp_twin.runtime.config import STACK_MIRRORS, StackConfig, shared_values
 from sbamp_twin.sensors.config import LidarConfig, OdometryConfig
 from sbamp_twin.sim.car_profile import load_profile, profile_limits
 from sbamp_twin.sim.config import WorldConfig
+from sbamp_twin.runtime.faults import Fault, FaultCampaign  # sensor/actuator faults
 
 ARMS: tuple[str, ...] = typing.get_args(Arm)
 
@@ -163,7 +164,8 @@ class RemoveObstacle(_Model):
 
 # Add a new kind here: a model with a ``kind`` Literal, ``at`` and ``trigger``.
 Disturbance = Annotated[
-    Teleport | Push | SpawnObstacle | MoveObstacle | RemoveObstacle, Field(discriminator="kind")
+    Teleport | Push | SpawnObstacle | MoveObstacle | RemoveObstacle | Fault | FaultCampaign,
+    Field(discriminator="kind"),
 ]
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.messages import Pose2D
+from sbamp_twin.runtime.faults import FAULT_TYPES, POSE_KINDS, Fault, FaultCampaign, draw_fault
 from sbamp_twin.scenario import Campaign, Disturbance, Teleport
 
 
@@ -25,7 +26,7 @@ class Scheduled:
 
     at: float
     trigger: str
-    spec: Disturbance | CampaignDraw
+    spec: Disturbance | CampaignDraw | Fault
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,8 @@ class CampaignDraw:
 
 def schedule(disturbances: tuple[Disturbance, ...], campaign: Campaign | None,
              rng: np.random.Generator) -> list[Scheduled]:
-    items = [Scheduled(d.at, d.trigger, d) for d in disturbances]
+    items = [Scheduled(d.at, d.trigger, d) for d in disturbances
+             if not isinstance(d, FaultCampaign)]
     if campaign is not None:
         t = campaign.start_s
         for i in range(campaign.count):
@@ -48,7 +50,28 @@ def schedule(disturbances: tuple[Disturbance, ...], campaign: Campaign | None,
             draw = CampaignDraw(kind, float(rng.uniform(lo, hi)), float(rng.choice([-1.0, 1.0])))
             items.append(Scheduled(t, "time", draw))
             t += float(rng.uniform(campaign.min_spacing_s, campaign.max_spacing_s))
+    for d in disturbances:  # after the campaign's draws, which stay as they were
+        if isinstance(d, FaultCampaign):
+            items.extend(expand_fault_campaign(d, rng))
     return sorted(items, key=lambda s: s.at)
+
+
+def expand_fault_campaign(campaign: FaultCampaign, rng: np.random.Generator) -> list[Scheduled]:
+    """The campaign's pose disturbances and faults, cycling through its kinds."""
+    items = []
+    t = campaign.at
+    offset = int(rng.integers(len(campaign.kinds)))  # each seed starts somewhere else
+    for i in range(campaign.count):
+        kind = campaign.kinds[(offset + i) % len(campaign.kinds)]
+        spec: CampaignDraw | Fault
+        if kind in POSE_KINDS:
+            lo, hi = campaign.translation_m if kind == "translation" else campaign.rotation_rad
+            spec = CampaignDraw(kind, float(rng.uniform(lo, hi)), float(rng.choice([-1.0, 1.0])))
+        else:
+            spec = draw_fault(kind, t, rng)
+        items.append(Scheduled(t, campaign.trigger, spec))
+        t += float(rng.uniform(campaign.min_spacing_s, campaign.max_spacing_s))
+    return items
 
 
 ClearanceFn = Callable[[Pose2D], float]
@@ -109,7 +132,7 @@ def _lateral_shift(pose: Pose2D, centerline: Centerline, offset: float, half_wid
     return -math.sin(heading) * shift, math.cos(heading) * shift, 0.0
 
 
-def magnitude_and_kind(spec: Disturbance | CampaignDraw,
+def magnitude_and_kind(spec: Disturbance | CampaignDraw | Fault,
                        delta: tuple[float, float, float] | None) -> tuple[str, float]:
     """How the metrics name and size a disturbance."""
     if delta is not None:
@@ -119,6 +142,8 @@ def magnitude_and_kind(spec: Disturbance | CampaignDraw,
         if abs(dth) < 1e-9:
             return "translation", math.hypot(dx, dy)
         return "translation_rotation", math.hypot(dx, dy)
+    if isinstance(spec, FAULT_TYPES):
+        return spec.kind, float(spec.magnitude)
     kind = getattr(spec, "kind", "unknown")
     if kind == "push":
         return "push", float(np.hypot(*spec.impulse))  # type: ignore[union-attr]

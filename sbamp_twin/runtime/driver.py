@@ -37,6 +37,8 @@ class StackDriver:
         self.pending: PendingPlan | None = None
         self._on_plan = on_plan
         self._log_grid = not isinstance(recorder, NullRecorder)
+        # Extra latency of a cycle starting at t (a planner-stall fault), or None.
+        self.extra_latency: Callable[[float], float] | None = None
 
     def plan_starts_at(self, tick: int) -> bool:
         return self.pending is None and self.plan_clock.due(tick)
@@ -77,4 +79,6 @@ class StackDriver:
             latency = self.latency.fixed_s + result.iterations * self.latency.per_iteration_s
         else:
             latency = result.compute_time_s
+        if self.extra_latency is not None:
+            latency += self.extra_latency(t)
         return PendingPlan(tick + latency_ticks(latency, self.dt), result, latency)

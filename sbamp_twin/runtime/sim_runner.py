@@ -38,6 +38,7 @@ from sbamp_twin.runtime.disturbances import (
     schedule,
 )
 from sbamp_twin.runtime.driver import StackDriver
+from sbamp_twin.runtime.faults import FAULT_TYPES, FaultInjector
 from sbamp_twin.runtime.policy_arm import Observation, PolicyStack, make_observation
 from sbamp_twin.runtime.scheduler import Periodic
 from sbamp_twin.runtime.stack import Stack
@@ -80,7 +81,7 @@ class RunResult:
 
 def named_seeds(seed: int) -> dict[str, int]:
     """Independent, named random streams from the scenario seed."""
-    names = ("stack", "lidar", "odometry", "campaign")
+    names = ("stack", "lidar", "odometry", "campaign", "faults")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
@@ -184,6 +185,7 @@ class SimRun:
         # Lap times, speeds, lateral acceleration and AEB per lap on closed tracks.
         self.laps = (LapMetrics(self.track.centerline.length)
                      if self.track.centerline.closed else None)
+        self.faults = FaultInjector(np.random.default_rng(seeds["faults"]))
         self.recorder: Recorder = recorder or NullRecorder()
         self.progress = progress
         self.dt = rates.physics_dt
@@ -216,6 +218,7 @@ class SimRun:
         clearance_clock = Periodic(1.0 / sc.rates.clearance_hz, dt)
         driver = StackDriver(self.stack, sc.rates, sc.latency, self.recorder,
                              on_plan=self.metrics.on_plan)
+        driver.extra_latency = self.faults.plan_delay
         end_tick = round(sc.duration_s / dt)
         queue = list(self.schedule)
         collisions_seen = self.world.collision_count
@@ -232,16 +235,19 @@ class SimRun:
                     self._sense_odometry(t)
                     odom_clock.advance(tick)
                 if scan_clock.due(tick):
-                    scan = self.lidar.scan(t)
-                    self.stack.on_scan(scan)
-                    self.recorder.log_scan(scan, self.world.laser_pose())
+                    scan = self.faults.scan(self.lidar.scan(t), t)
+                    if scan is not None:
+                        self.stack.on_scan(scan)
+                        self.recorder.log_scan(scan, self.world.laser_pose())
                     scan_clock.advance(tick)
                 if external_actions and driver.control_clock.due(tick):
                     if (yield t):  # the environment ends the episode here
                         break
                 out = driver.tick(tick)
                 if out is not None:
-                    self.world.apply(out[0])
+                    applied = self.faults.drive(out[0], t, self.config.car.max_accel)
+                    if applied is not None:
+                        self.world.apply(applied)
                     self.metrics.on_command(self.world.pose(), *out)
                     if self.laps is not None:
                         self.laps.on_aeb_episodes(self.stack.safety.episodes["aeb"])
@@ -268,6 +274,7 @@ class SimRun:
                     self.metrics.on_collision(tick * dt)
                     if self.laps is not None:
                         self.laps.on_collision()
+                    self.faults.on_collision(tick * dt)
                     self.recorder.set_time(tick * dt, tick)
                     self.recorder.log_event("collision", f"collision at t={tick * dt:.3f} s")
                 if self.progress is not None:
@@ -291,15 +298,17 @@ class SimRun:
 
     # -- pieces ---------------------------------------------------------------------------
     def _sense_odometry(self, t: float) -> None:
-        odom = self.odometry.measure(t)
-        self.stack.on_odometry(odom)
+        odom = self.faults.odometry(self.odometry.measure(t), t)
+        if odom is not None:
+            self.stack.on_odometry(odom)
+            self.recorder.log_odometry(odom)
         pose = self.world.pose()
         self.metrics.on_pose(t, pose)
+        self.faults.observe(t, pose.xy, self.world.speed)
         self.trajectory.append((t, pose.x, pose.y, pose.theta, self.world.speed))
         if self.laps is not None:
             self.laps.on_sample(t, self.metrics.progress_m, self.metrics.distance_m,
                                 self.world.speed, self.world.twist().omega)
-        self.recorder.log_odometry(odom)
         self.recorder.log_truth(pose, self.world.speed, self.world.steering_angle)
 
     def _apply_disturbances(self, queue: list[Scheduled], t: float, planning_now: bool) -> bool:
@@ -321,6 +330,7 @@ class SimRun:
                                      self.config.car.half_width, clearance=self._clearance_at)
             self.world.teleport(*delta)
             self.metrics.on_teleported(self.world.pose())
+            self.faults.on_teleported(self.world.pose().xy)
         elif isinstance(spec, Push):
             self.world.push(spec.impulse, spec.angular_impulse)
         elif isinstance(spec, SpawnObstacle):
@@ -331,6 +341,8 @@ class SimRun:
             self.world.remove_obstacle(spec.name)
         name, magnitude = magnitude_and_kind(spec, delta)
         self.metrics.on_disturbance(t, name, magnitude)
+        if isinstance(spec, FAULT_TYPES):
+            self.faults.start(spec, t, self.metrics.disturbances[-1])
         self.recorder.log_event("disturbance", describe_disturbance(spec, name, magnitude, t))
         if isinstance(spec, SpawnObstacle | MoveObstacle | RemoveObstacle):
             self.recorder.log_obstacles(self.world.obstacles())
