@@ -58,10 +58,10 @@ from sbamp_twin.planning.config import (
     WaypointConfig,
 )
 from sbamp_twin.runtime.config import STACK_MIRRORS, StackConfig, shared_values
+from sbamp_twin.runtime.faults import Fault, FaultCampaign  # sensor/actuator faults
 from sbamp_twin.sensors.config import LidarConfig, OdometryConfig
 from sbamp_twin.sim.car_profile import load_profile, profile_limits
 from sbamp_twin.sim.config import WorldConfig
-from sbamp_twin.runtime.faults import Fault, FaultCampaign  # sensor/actuator faults
 
 ARMS: tuple[str, ...] = typing.get_args(Arm)
 

@@ -139,6 +139,7 @@ class AckermannMapper:
         self.limiter.reset()
         self.reversing = False
         self._mode_since = -math.inf
+        self._settle_until = -math.inf
         self._turn_sign = 1.0
         self._axle_key: tuple[FreeSpace, Pose2D] | None = None
         self._axle_clearance = math.nan
@@ -218,6 +219,8 @@ class AckermannMapper:
             speed = speed_fwd
         v_steer = math.copysign(max(abs(speed), cfg.min_steer_speed), speed)
         steer = math.atan(car.wheelbase * omega / v_steer)  # v < 0 mirrors the steering
+        if t < self._settle_until:
+            return self.limiter.apply(0.0, steer, t, dt), self.reversing
         if free is not None:
             # Slow down with the clearance along the short arc about to be driven.
             # The horizon grows with the speed already commanded, so a stopped car may
@@ -246,14 +249,20 @@ class AckermannMapper:
             back_now = self._arc_free(pose, -full, -cfg.immediate_distance_m, free)
             if back_now and (not fwd_now or (not fwd_ok and dwell_ok)):
                 self.reversing = True
-                self._mode_since = t
+                self._switch(t, -full)
         else:
             back_now = self._arc_free(pose, -full, -cfg.immediate_distance_m, free)
             fwd_ok = self._arc_free(pose, full, cfg.check_distance_m, free)
             done = abs(e) < cfg.forward_heading_rad or fwd_ok
             if not back_now or (done and dwell_ok):
                 self.reversing = False
-                self._mode_since = t
+                self._switch(t, full)
+
+    def _switch(self, t: float, steer: float) -> None:
+        """A forward/reverse switch at ``t`` towards ``steer``: wait for the steering."""
+        swing = abs(steer - self.limiter.steer) / self.car.max_steer_rate
+        self._settle_until = t + swing + self.config.steer_settle_s
+        self._mode_since = self._settle_until  # the dwell counts motion, not waiting
 
     def _steer_for(self, e: float, direction: float) -> float:
         cfg = self.config
