@@ -140,6 +140,7 @@ class AckermannMapper:
         self.reversing = False
         self._mode_since = -math.inf
         self._settle_until = -math.inf
+        self._stalled_since: float | None = None  # forward, held at zero by clearance
         self._turn_sign = 1.0
         self._axle_key: tuple[FreeSpace, Pose2D] | None = None
         self._axle_clearance = math.nan
@@ -233,6 +234,11 @@ class AckermannMapper:
             # Creep rather than stall while there is still room to move, or while the
             # motion only takes the car away from what is too close.
             speed *= max(factor, 0.3 if clr > cfg.stop_clearance_m or escaping else 0.0)
+            if speed == 0.0 and not self.reversing:
+                if self._stalled_since is None:
+                    self._stalled_since = t
+            else:
+                self._stalled_since = None
         return self.limiter.apply(speed, steer, t, dt), self.reversing
 
     def _update_mode(self, pose: Pose2D, e: float, turn: float, free: FreeSpace, t: float):
@@ -240,14 +246,19 @@ class AckermannMapper:
         full = turn * car.max_steer
         dwell_ok = t - self._mode_since >= cfg.min_mode_time_s
         if not self.reversing:
-            if abs(e) < cfg.reverse_heading_rad and self._arc_free(
+            # Stalled: the arc actually commanded (its steering is sharper than the
+            # gentle one checked below when the speed is low) keeps the car at zero.
+            # Without this the two checks disagreed and the car stood still for seconds.
+            stalled = (self._stalled_since is not None
+                       and t - self._stalled_since >= cfg.min_mode_time_s)
+            if not stalled and abs(e) < cfg.reverse_heading_rad and self._arc_free(
                 pose, self._steer_for(e, 1.0), cfg.immediate_distance_m, free
             ):
                 return
             fwd_ok = self._arc_free(pose, full, cfg.check_distance_m, free)
             fwd_now = self._arc_free(pose, full, cfg.immediate_distance_m, free)
             back_now = self._arc_free(pose, -full, -cfg.immediate_distance_m, free)
-            if back_now and (not fwd_now or (not fwd_ok and dwell_ok)):
+            if back_now and (not fwd_now or stalled or (not fwd_ok and dwell_ok)):
                 self.reversing = True
                 self._switch(t, -full)
         else:
@@ -260,6 +271,7 @@ class AckermannMapper:
 
     def _switch(self, t: float, steer: float) -> None:
         """A forward/reverse switch at ``t`` towards ``steer``: wait for the steering."""
+        self._stalled_since = None
         swing = abs(steer - self.limiter.steer) / self.car.max_steer_rate
         self._settle_until = t + swing + self.config.steer_settle_s
         self._mode_since = self._settle_until  # the dwell counts motion, not waiting
