@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pytest
 from controller_worlds import BoxWorld, EmptyPlane
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -59,11 +60,30 @@ def test_target_behind_with_wall_ahead_reverses_with_mirrored_steering():
     # 2 m corridor, car across it facing the +y wall, target along +x (to its right)
     world = BoxWorld(-2.5, -1.0, 2.5, 1.0)
     odom = Odometry(0, Pose2D(0.0, 0.0, math.pi / 2))
-    cmd, rev = _settle(AckermannMapper(), [1.0, 0.0], odom, world, n=20)
+    cmd, rev = _settle(AckermannMapper(), [1.0, 0.0], odom, world, n=40)
     assert rev and cmd.speed < 0
     # a right turn (yaw rate < 0) in reverse needs left steering
     assert cmd.steering_angle > 0
     assert cmd.speed / F1TENTH.wheelbase * math.tan(cmd.steering_angle) < 0
+
+
+def test_a_reverse_manoeuvre_waits_for_the_steering_before_moving():
+    """A lagging servo must have the new angle before the car moves, or the move turns the
+    car the wrong way first: speed stays 0 until the steering swung and settled."""
+    world = BoxWorld(-2.5, -1.0, 2.5, 1.0)
+    odom = Odometry(0, Pose2D(0.0, 0.0, math.pi / 2))
+    m = AckermannMapper()
+    cfg = m.config
+    first_rev, first_move = None, None
+    for k in range(60):
+        cmd, rev = m.command(np.asarray([1.0, 0.0]), odom, world, k * DT, DT)
+        if rev and first_rev is None:
+            first_rev = k * DT
+        if rev and cmd.speed < 0 and first_move is None:
+            first_move = k * DT
+            assert abs(cmd.steering_angle) == pytest.approx(F1TENTH.max_steer)
+    assert first_rev is not None and first_move is not None
+    assert first_move - first_rev >= cfg.steer_settle_s - 1e-9
 
 
 def test_without_free_space_it_never_reverses():
