@@ -54,12 +54,12 @@ class AckermannConfig(ConfigModel):
     reverse_speed: float = Field(0.5, gt=0.0, le=20.0)
     """m/s, |speed| while reversing."""
     min_mode_time_s: float = Field(0.4, ge=0.0, le=60.0)
-    # s the car waits at a forward/reverse switch, on top of the steering's swing at
-    # max_steer_rate, so it moves only once the (lagging) servo has the new angle: a
-    # multi-point turn driven while the wheels still swing turns the car the wrong way
-    # first and barely at all (NUC2 servo: time constant 0.158 s; 0.3 s ~ 2 of them).
+    """s of hysteresis between forward and reverse (of motion)."""
     steer_settle_s: float = Field(0.3, ge=0.0, le=5.0)
-    """s of hysteresis between forward and reverse."""
+    """s the car waits at a forward/reverse switch, on top of the steering's swing at
+    max_steer_rate, so it moves only once the (lagging) servo has the new angle: a
+    multi-point turn driven while the wheels still swing turns the car the wrong way
+    first and barely at all (NUC2 servo: time constant 0.158 s; 0.3 s ~ 2 of them)."""
     footprint_circles: int = Field(4, ge=1, le=100)
     """Circles covering the footprint (footprint_mode "circles")."""
     footprint_mode: FootprintMode = "outline"
