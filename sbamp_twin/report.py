@@ -15,6 +15,7 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.failure_report import failure_section
 from sbamp_twin.outputs import write_text
 
 log = logging.getLogger(__name__)
@@ -168,8 +169,6 @@ def write_report(sweep_dir: Path) -> Path:
 def failure_list(summary: dict[str, Any]) -> list[str]:
     """Disturbances by kind and every failure with its seed, time, kind and re-run command
     (kept apart from the tables above: ``failure_report`` owns it)."""
-    from sbamp_twin.failure_report import failure_section
-
     return failure_section(summary)
 
 
