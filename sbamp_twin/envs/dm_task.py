@@ -27,7 +27,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from sbamp_twin.envs.gym_env import SbampTwinEnv, action_limits
+from sbamp_twin.envs.gym_env import SbampTwinEnv, action_limits, scan_layout
 from sbamp_twin.envs.scenarios import resolve_scenario
 
 
@@ -112,11 +112,9 @@ class TwinTask(control.Task):
         self._episodes = 0
         low, high = action_limits(env.scenario)
         self._action_spec = specs.BoundedArray((2,), np.float64, low, high, name="steer_speed")
-        obs = env.observation_space
-        scan = obs["scan"]
+        num_beams, range_max = scan_layout(env.scenario)
         self._observation_spec = collections.OrderedDict(
-            scan=specs.BoundedArray(scan.shape, np.float32, 0.0, float(scan.high.max()),
-                                    name="scan"),
+            scan=specs.BoundedArray((num_beams,), np.float32, 0.0, range_max, name="scan"),
             pose=specs.Array((3,), np.float64, name="pose"),
             twist=specs.Array((3,), np.float64, name="twist"),
             collision=specs.BoundedArray((1,), np.float64, 0.0, 1.0, name="collision"),

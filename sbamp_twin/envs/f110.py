@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sbamp_twin.envs.gym_env import SbampTwinEnv
+from sbamp_twin.envs.gym_env import SbampTwinEnv, action_limits, scan_layout
 from sbamp_twin.envs.scenarios import DEFAULT, resolve_scenario
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.scenario import Scenario, _validate
@@ -134,15 +134,15 @@ class _F110Core:
         self.render_callbacks: list[Any] = []
 
     def observation_space(self) -> spaces.Dict:
-        inner = self.env.observation_space["scan"]
-        n, big = inner.shape[0], 1e30
+        n, range_max = scan_layout(self.env.scenario)
+        big = 1e30
 
         def row(low: float = -big, high: float = big) -> spaces.Box:
             return spaces.Box(low, high, shape=(1,), dtype=np.float64)
 
         return spaces.Dict({
             "ego_idx": spaces.Discrete(1),
-            "scans": spaces.Box(0.0, float(inner.high.max()), shape=(1, n), dtype=np.float64),
+            "scans": spaces.Box(0.0, range_max, shape=(1, n), dtype=np.float64),
             **{k: row() for k in KEYS[1:7]},
             "collisions": row(0.0, 1.0),
             "lap_times": row(0.0),
@@ -150,8 +150,9 @@ class _F110Core:
         })
 
     def action_space(self) -> spaces.Box:
-        inner = self.env.action_space
-        return spaces.Box(inner.low.reshape(1, 2), inner.high.reshape(1, 2), dtype=np.float32)
+        low, high = action_limits(self.env.scenario)
+        return spaces.Box(low.reshape(1, 2).astype(np.float32),
+                          high.reshape(1, 2).astype(np.float32), dtype=np.float32)
 
     def reset(self, poses: Any, seed: int | None) -> tuple[dict[str, Any], dict[str, Any]]:
         options = None
@@ -230,8 +231,9 @@ class F110Env(gym.Env):
         """The underlying ``SbampTwinEnv`` (its ``sim`` holds the run)."""
         return self._core.env
 
-    def reset(self, poses: Any = None, **kwargs: Any) -> tuple[dict[str, Any], float, bool,
-                                                                 dict[str, Any]]:  # type: ignore[override]
+    def reset(  # type: ignore[override]  # f1tenth_gym 0.x: reset(poses) -> 4-tuple
+            self, poses: Any = None, **kwargs: Any) -> tuple[dict[str, Any], float, bool,
+                                                             dict[str, Any]]:
         obs, info = self._core.reset(poses, kwargs.get("seed", self.seed_value))
         return obs, 0.0, False, info
 

@@ -36,14 +36,19 @@ from sbamp_twin.scenario import Scenario
 _BIG = 1e6  # finite bounds (gymnasium warns on infinite ones); no track is that large
 
 
+def scan_layout(scenario: Scenario) -> tuple[int, float]:
+    """(number of beams, range_max in m) of the scenario's lidar."""
+    return scenario.lidar.num_beams, scenario.lidar.range_max
+
+
 def observation_space(scenario: Scenario) -> spaces.Dict:
-    lidar = scenario.lidar
+    num_beams, range_max = scan_layout(scenario)
 
     def box(n: int) -> spaces.Box:
         return spaces.Box(-_BIG, _BIG, shape=(n,), dtype=np.float64)
 
     return spaces.Dict({
-        "scan": spaces.Box(0.0, lidar.range_max, shape=(lidar.num_beams,), dtype=np.float32),
+        "scan": spaces.Box(0.0, range_max, shape=(num_beams,), dtype=np.float32),
         "pose": box(3),
         "twist": box(3),
         "collision": spaces.Discrete(2),
@@ -86,8 +91,8 @@ class SbampTwinEnv(gym.Env[Observation, np.ndarray]):
         self.terminate_on_collision = terminate_on_collision
         self.collision_penalty = float(collision_penalty)
         self._size = (width, height)
-        self.observation_space = observation_space(self.scenario)
-        self.action_space = action_space(self.scenario)
+        self.observation_space: spaces.Dict = observation_space(self.scenario)
+        self.action_space: spaces.Box = action_space(self.scenario)
         self.metadata = {**self.metadata, "render_fps": round(self.scenario.rates.control_hz)}
         self.sim: SimRun | None = None
         self._episode: Any = None
