@@ -258,7 +258,7 @@ def main() -> None:
 
     # Import the libraries (~0.3 s for rerun) before timing: once per process, not per run.
     t0 = time.perf_counter()
-    from sbamp_twin.hardware.convert import ros2_typestore
+    from sbamp_twin.ros.convert import ros2_typestore
 
     sets = recorder_sets(args.baseline)
     ros2_typestore()

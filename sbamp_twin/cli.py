@@ -62,7 +62,9 @@ def run(
         help="Write both recording.rrd and run.mcap (--record) or neither (--no-record), "
              "whatever the scenario's record: section says. Default: as the file says.",
         show_default=False)] = None,
-    hardware: Annotated[bool, typer.Option(help="Run on the car over ROS 2.")] = False,
+    hardware: Annotated[bool, typer.Option(
+        help="Run the stack on the car (or `sbamp-twin bridge`) over ROS 2 until Ctrl-C "
+             "(or --duration s); records OUT/run.mcap unless --no-record.")] = False,
 ) -> None:
     """Run one scenario offscreen; writes OUT/metrics.json, trajectory.csv and, as recorded,
     recording.rrd / run.mcap. An earlier run in OUT is kept if this one fails."""
@@ -83,7 +85,8 @@ def run(
     if hardware or sc.backend == "hardware":
         from sbamp_twin.hardware import run_hardware
 
-        raise typer.Exit(run_hardware(sc))
+        raise typer.Exit(run_hardware(sc, None if record is False else out,
+                                      duration_s=duration))
     check_out_dir(out)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -284,6 +287,58 @@ def calibrate(
 
 
 @app.command()
+def bridge(
+    scenario: ScenarioArg,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path(
+        "runs/bridge"),
+    rate: Annotated[float, typer.Option(
+        help="Sim seconds per wall second (1 = real time; > 1 for nodes on use_sim_time, "
+             "which follow /clock).")] = 1.0,
+    record: Annotated[bool | None, typer.Option(
+        "--record/--no-record",
+        help="Write both recording.rrd and run.mcap (--record) or neither (--no-record). "
+             "Default: as the scenario's record: section says.", show_default=False)] = None,
+) -> None:
+    """Serve the MuJoCo twin as a ROS 2 car (f1tenth_system / f1tenth_gym_ros topics).
+
+    Publishes /scan, /odom, /pf/pose/odom, /tf, /tf_static, /map, /clock and events;
+    drives on /drive (ackermann_msgs/AckermannDriveStamped; 0.2 s without one = zero
+    speed). Waits for a node on /drive, runs the scenario, writes OUT/metrics.json and
+    the recordings as `run` does. Start the stack with `sbamp-twin run SCENARIO --hardware`.
+    """
+    from sbamp_twin.bridge.run import run_bridge
+    from sbamp_twin.ros.rclpy_adapter import require_ros_messages
+    from sbamp_twin.scenario import load_scenario
+
+    if not scenario.is_file():
+        raise UserInputError(f"scenario file not found: {scenario}")
+    require_ros_messages()
+    sc = load_scenario(scenario)
+    m = run_bridge(sc, out, rate=rate, record=record, on_ready=lambda: console.print(
+        f"bridge: {sc.name} as a ROS 2 car at {rate:g}x; waiting for a node on the drive "
+        "topic", highlight=False))
+    b = m["bridge"]
+    console.print(
+        f"[green]done[/] {sc.name}: {m['duration_s']:.1f} s sim, collisions "
+        f"{m['collisions']}, progress {m['progress_m']:.1f} m, drive {b['drive_messages']} "
+        f"messages ({b['drive_rate_hz']} Hz) -> {out}", highlight=False)
+
+
+@app.command("setup-ros")
+def setup_ros() -> None:
+    """Build ackermann_msgs and tf2_msgs once (cached wheels) and install them.
+
+    Needs the `ros` extra (pip install -e '.[ros]'), cmake and a C/C++ compiler the first
+    time (~40 s); later calls install from the cache in ~1 s, offline. On a car with
+    /opt/ros/jazzy sourced the system packages are used and this does nothing.
+    """
+    from sbamp_twin.ros.build_msgs import ensure_ros_messages
+
+    ensure_ros_messages(log=lambda s: console.print(s, highlight=False))
+    console.print("[green]ready[/] ackermann_msgs and tf2_msgs import", highlight=False)
+
+
+@app.command()
 def tracks() -> None:
     """List the built-in tracks."""
     from sbamp_twin.sim.tracks import list_tracks
@@ -345,7 +400,9 @@ def main() -> None:
 
 
 def _print_error(message: str) -> None:
-    console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    from rich.markup import escape  # "[ros]" in an install line is not a style tag
+
+    console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
 
 
 if __name__ == "__main__":

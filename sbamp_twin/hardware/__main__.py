@@ -1,7 +1,8 @@
 """``python -m sbamp_twin.hardware SCENARIO``: run a scenario's stack on the car (ROS 2).
 
-Same as ``sbamp-twin run SCENARIO --hardware``. Needs a sourced ROS 2 installation; without
-one it prints a single line saying how to source it and exits with code 2.
+Same as ``sbamp-twin run SCENARIO --hardware``. Needs ROS 2 (the ``ros`` extra, or a sourced
+installation on the car); without it prints a single line saying how to get it and exits
+with code 2.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("scenario", type=Path, help="a scenario YAML file (see scenarios/)")
     args = parser.parse_args(argv)
-    from sbamp_twin.hardware.rclpy_adapter import run_hardware
+    from sbamp_twin.hardware.run import run_hardware
 
     try:
         return run_hardware(args.scenario)

@@ -10,8 +10,10 @@ Locking: the node holds ``_lock`` only around the Stack's short calls (``on_scan
 compute) runs without it. Control therefore waits at most for one short call, never for
 a planning cycle. ROS message conversion happens outside the lock too.
 
-Nothing here imports rclpy: ``rclpy_adapter.RclpyInterface`` implements ``RosInterface``
-on the car, and the tests implement it with a fake clock and fake topics.
+Nothing here imports rclpy: ``ros.rclpy_adapter.RclpyInterface`` implements
+``RosInterface`` on the car, and the tests implement it with a fake clock and fake topics.
+Its mirror image is ``bridge.node.CarNode`` (the twin as a car); ``ros.topics`` is the
+table both follow. A recorder (run.mcap) sees the inputs and outputs under the lock.
 """
 
 from __future__ import annotations
@@ -23,8 +25,10 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal, Protocol
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware.config import HardwareConfig
-from sbamp_twin.hardware.convert import (
+from sbamp_twin.messages import ControllerState, DriveCommand, Odometry, PlanResult, Scan
+from sbamp_twin.recording.base import NullRecorder, Recorder
+from sbamp_twin.ros.config import HardwareConfig
+from sbamp_twin.ros.convert import (
     ACKERMANN_DRIVE_STAMPED,
     LASER_SCAN,
     ODOMETRY,
@@ -33,13 +37,13 @@ from sbamp_twin.hardware.convert import (
     odometry_from_ros,
     scan_from_ros,
 )
-from sbamp_twin.messages import ControllerState, DriveCommand, Odometry, PlanResult, Scan
 
 QoS = Literal["sensor", "reliable"]
 Group = Literal["control", "planner"]
 LogLevel = Literal["debug", "info", "warn", "error"]
 
 MIN_CONTROL_HZ = 60.0  # the paper's control rate; the DS controller relies on it
+WATCH_PERIOD_S = 0.5  # how often the inputs and the graph are checked
 
 
 class Publisher(Protocol):
@@ -57,7 +61,11 @@ class RosInterface(Protocol):
         self, topic: str, msg_type_name: str, callback: Callable[[Any], None], qos: QoS
     ) -> None: ...
 
-    def publisher(self, topic: str, msg_type_name: str) -> Publisher: ...
+    def publisher(
+        self, topic: str, msg_type_name: str, qos: str = "reliable"
+    ) -> Publisher:
+        """A publisher; qos "reliable" or "latched" (reliable + transient local)."""
+        ...
 
     def timer(self, period_s: float, callback: Callable[[], None], group: Group) -> None:
         """Call ``callback`` every ``period_s``; each group runs on its own thread and a
@@ -65,6 +73,10 @@ class RosInterface(Protocol):
         ...
 
     def log(self, level: LogLevel, text: str) -> None: ...
+
+    def topic_types(self, topic: str) -> list[str]:
+        """The types the ROS graph knows for ``topic`` (empty when nobody uses it)."""
+        ...
 
 
 class StackLike(Protocol):
@@ -93,6 +105,7 @@ class NodeStats:
     last_plan_status: str = "none"
     last_plan_compute_s: float = math.nan
     drives_published: int = 0
+    input_warnings: int = 0
 
 
 class StackNode:
@@ -107,6 +120,7 @@ class StackNode:
         control_hz: float,
         planner_period_s: float,
         types: MessageTypes,
+        recorder: Recorder | None = None,
     ) -> None:
         if control_hz < MIN_CONTROL_HZ:
             raise UserInputError(
@@ -124,12 +138,21 @@ class StackNode:
         self._shut_down = False
         self._last_status_t: float | None = None
         self._last_error_log_t = -math.inf
+        # inputs: when each last arrived (node clock), and the problems already reported
+        self.recorder: Recorder = recorder or NullRecorder()
+        self._started_t = ros.now()
+        self._last_scan_t: float | None = None
+        self._last_watch_t = -math.inf
+        self._reported: set[str] = set()
+        self._pose: Any = None  # latest odometry pose, for the recorder's laser pose
 
         self._drive = ros.publisher(config.drive_topic, ACKERMANN_DRIVE_STAMPED)
         ros.subscribe(config.scan_topic, LASER_SCAN, self.on_scan_message, "sensor")
         ros.subscribe(config.odom_topic, ODOMETRY, self.on_odometry_message, "sensor")
         ros.timer(self.control_period_s, self.control_step, "control")
         ros.timer(planner_period_s, self.planner_step, "planner")
+        self._expected = {config.scan_topic: LASER_SCAN, config.odom_topic: ODOMETRY,
+                          config.drive_topic: ACKERMANN_DRIVE_STAMPED}
         ros.log(
             "info",
             f"sbamp-twin: {config.scan_topic} + {config.odom_topic} -> {config.drive_topic}, "
@@ -139,11 +162,16 @@ class StackNode:
     # -- inputs ---------------------------------------------------------------------------
     def on_scan_message(self, msg: Any) -> None:
         scan = scan_from_ros(msg)
+        now = self.ros.now()
         if self.config.stamp_source == "receive":
-            scan = replace(scan, stamp=self.ros.now())
+            scan = replace(scan, stamp=now)
         with self._lock:
             self.stack.on_scan(scan)
             self.stats.scans += 1
+            self._last_scan_t = now
+            self._reported.discard("no_scan")
+            if self._pose is not None:
+                self.recorder.log_scan(scan, self._pose.compose(self._laser_offset()))
 
     def on_odometry_message(self, msg: Any) -> None:
         odom = odometry_from_ros(msg)
@@ -152,6 +180,48 @@ class StackNode:
         with self._lock:
             self.stack.on_odometry(odom)
             self.stats.odometry += 1
+            self._pose = odom.pose
+            self.recorder.log_odometry(odom)
+
+    def _laser_offset(self) -> Any:
+        from sbamp_twin.messages import Pose2D
+
+        car = getattr(getattr(self.stack, "config", None), "car", None)
+        return Pose2D(float(getattr(car, "lidar_x", 0.0)), 0.0, 0.0)
+
+    # -- input watch ------------------------------------------------------------------------
+    def watch_inputs(self, t: float) -> None:
+        """Named warnings for missing inputs and topics of the wrong type (each once per
+        episode). The safety layer already holds the car at zero speed without fresh
+        inputs; these lines say why."""
+        if t - self._last_watch_t < WATCH_PERIOD_S:
+            return
+        self._last_watch_t = t
+        since = self._last_scan_t if self._last_scan_t is not None else self._started_t
+        if t - since >= self.config.scan_timeout_s and "no_scan" not in self._reported:
+            self._reported.add("no_scan")
+            self.stats.input_warnings += 1
+            what = "since start" if self._last_scan_t is None else "since the last one"
+            self.ros.log(
+                "warn",
+                f"no {self.config.scan_topic} (sensor_msgs/msg/LaserScan) for "
+                f"{t - since:.1f} s {what}: holding the car at zero speed",
+            )
+        for topic, expected in self._expected.items():
+            # The graph lists our own endpoint's type too: any other type is a mistake.
+            wrong = [name for name in self.ros.topic_types(topic) if name != expected]
+            key = f"type:{topic}"
+            if wrong:
+                if key not in self._reported:
+                    self._reported.add(key)
+                    self.stats.input_warnings += 1
+                    self.ros.log(
+                        "error",
+                        f"{topic} carries {', '.join(wrong)}, expected {expected}: "
+                        "ignoring it; the car is held at zero speed without its input",
+                    )
+            else:
+                self._reported.discard(key)
 
     # -- control --------------------------------------------------------------------------
     def control_step(self) -> None:
@@ -161,13 +231,19 @@ class StackNode:
         t = self.ros.now()
         try:
             with self._lock:
-                command, _state = self.stack.control(t)
+                command, state = self.stack.control(t)
                 self.stats.control_steps += 1
+                self.recorder.set_time(t, self.stats.control_steps)
+                self.recorder.log_command(command, state)
         except Exception as exc:  # never leave the car driving on a broken stack
             self.stats.control_errors += 1
             command = DriveCommand(t, 0.0, 0.0)
             self._log_error(t, f"control step failed, sending a stop: {exc!r}")
         self._publish(command)
+        try:
+            self.watch_inputs(t)
+        except Exception as exc:  # a graph query must never stop control
+            self._log_error(t, f"input watch failed: {exc!r}")
         self._maybe_log_status(t)
 
     # -- planning -------------------------------------------------------------------------
@@ -188,6 +264,7 @@ class StackNode:
             result = self.stack.run_planner(request)  # long: no lock held
             with self._lock:
                 self.stack.on_plan(result)
+                self.recorder.log_plan(result)
             self.stats.planner_cycles += 1
             self.stats.plans_solved += int(result.solved)
             self.stats.last_plan_status = result.status

@@ -1,7 +1,7 @@
 """``run.mcap``: a run as ROS 2 topics (ros2msg schemas, CDR), for Foxglove and ROS 2 tools.
 
-Message layouts come from ``hardware.convert`` (the same code the ROS 2 node uses): each
-topic's CDR bytes are a template built from a converted prototype (``recording.cdr``), so
+Message layouts come from ``ros.convert`` (the same code the ROS 2 node uses): each
+topic's CDR bytes are a template built from a converted prototype (``ros.cdr``), so
 a message costs a few array writes, and the high-rate streams (/odom, /tf, /drive,
 /next_waypoint) are buffered as rows of numbers and encoded per batch. Batches go to
 ``McapBatchWriter`` (one plain MCAP file, LZ4 chunks, full summary and indexes). A test
@@ -27,7 +27,6 @@ from typing import IO, Any
 import numpy as np
 import yaml
 
-from sbamp_twin.hardware import convert as cv
 from sbamp_twin.messages import (
     ControllerState,
     DriveCommand,
@@ -43,10 +42,11 @@ from sbamp_twin.messages import (
 from sbamp_twin.messages import Path as PlanPath
 from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import StaticScene
-from sbamp_twin.recording.cdr import FixedLayoutCdr, serialize_cdr
 from sbamp_twin.recording.factory import MCAP_NAME, interrupt_deferred
 from sbamp_twin.recording.mcap_writer import McapBatchWriter
 from sbamp_twin.recording.run_name import recording_name
+from sbamp_twin.ros import convert as cv
+from sbamp_twin.ros.cdr import FixedLayoutCdr, serialize_cdr
 
 STRING = "std_msgs/msg/String"
 

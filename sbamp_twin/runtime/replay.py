@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware.convert import odometry_from_ros, scan_from_ros, stamp_to_time
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
+from sbamp_twin.ros.convert import odometry_from_ros, scan_from_ros, stamp_to_time
 from sbamp_twin.runtime.driver import StackDriver
 from sbamp_twin.runtime.sim_runner import named_seeds
 from sbamp_twin.runtime.stack import Stack
@@ -34,7 +34,7 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
     sorted by header stamp, odometry first within a stamp (as the simulator feeds them)."""
     from rosbags.highlevel import AnyReader
 
-    from sbamp_twin.hardware.convert import ros2_typestore
+    from sbamp_twin.ros.convert import ros2_typestore
 
     if not log.is_file():
         raise UserInputError(f"log not found: {log}")

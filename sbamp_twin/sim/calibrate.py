@@ -65,7 +65,7 @@ class Fit:
 def read_drive_log(path: Path, odom_topic: str | None = None) -> DriveLog:
     from rosbags.highlevel import AnyReader
 
-    from sbamp_twin.hardware.convert import ros2_typestore
+    from sbamp_twin.ros.convert import ros2_typestore
 
     if not path.is_file():
         raise UserInputError(f"log not found: {path}")

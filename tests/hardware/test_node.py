@@ -1,6 +1,6 @@
 """Tests of the hardware node's logic with a fake clock and fake topics (no ROS needed).
 
-Messages are real ROS 2 classes from rosbags' typestore, built by hardware/convert.py,
+Messages are real ROS 2 classes from rosbags' typestore, built by ros/convert.py,
 so what the node publishes is checked to serialise to CDR as on the wire.
 """
 
@@ -17,16 +17,6 @@ import pytest
 
 from sbamp_twin.controllers.safety import SafetyConfig, SafetyLayer
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware.convert import (
-    ACKERMANN_DRIVE_STAMPED,
-    LASER_SCAN,
-    ODOMETRY,
-    RosbagsTypes,
-    drive_from_ros,
-    odometry_to_ros,
-    ros2_typestore,
-    scan_to_ros,
-)
 from sbamp_twin.hardware.node import HardwareConfig, StackNode
 from sbamp_twin.messages import (
     ControllerState,
@@ -39,6 +29,16 @@ from sbamp_twin.messages import (
     Twist2D,
 )
 from sbamp_twin.params import F1TENTH
+from sbamp_twin.ros.convert import (
+    ACKERMANN_DRIVE_STAMPED,
+    LASER_SCAN,
+    ODOMETRY,
+    RosbagsTypes,
+    drive_from_ros,
+    odometry_to_ros,
+    ros2_typestore,
+    scan_to_ros,
+)
 
 TYPES = RosbagsTypes()
 REAL_TIMEOUT_S = 10.0  # only guards against a hang; never reached when the node is right
@@ -69,14 +69,18 @@ class FakeRos:
         self.publishers: dict[str, tuple[str, FakePublisher]] = {}
         self.timers: list[FakeTimer] = []
         self.logs: list[tuple[str, str]] = []
+        self.graph: dict[str, list[str]] = {}  # topic -> types other nodes use
 
     def now(self) -> float:
         return self.t
 
+    def topic_types(self, topic: str) -> list[str]:
+        return self.graph.get(topic, [])
+
     def subscribe(self, topic: str, msg_type_name: str, callback: Any, qos: str) -> None:
         self.subscriptions[topic] = (msg_type_name, callback, qos)
 
-    def publisher(self, topic: str, msg_type_name: str) -> FakePublisher:
+    def publisher(self, topic: str, msg_type_name: str, qos: str = "reliable") -> FakePublisher:
         pub = FakePublisher()
         self.publishers[topic] = (msg_type_name, pub)
         return pub
@@ -390,7 +394,7 @@ def test_node_drives_the_real_stack_built_from_a_scenario_and_stops_when_inputs_
     start, empty scans, planning cycles run by the test, control ticks at 60 Hz."""
     # Skips only while another engineer's stack modules are not in the checkout yet.
     pytest.importorskip("sbamp_twin.runtime.stack", reason="the Stack's modules are not all in")
-    from sbamp_twin.hardware.rclpy_adapter import build_hardware_stack
+    from sbamp_twin.hardware.run import build_hardware_stack
     from sbamp_twin.scenario import load_scenario
 
     scenario_file = tmp_path / "car.yaml"
@@ -434,3 +438,32 @@ def test_node_drives_the_real_stack_built_from_a_scenario_and_stops_when_inputs_
     assert max(d.speed for d in drives if d.stamp <= 1.5) > 0.3  # it drove
     assert all(d.speed == 0.0 for d in drives if d.stamp > 1.5 + 0.15 + 1 / 60)  # then stopped
     assert stack.safety.episodes["watchdog"] >= 1
+
+
+def test_no_scan_for_the_timeout_after_start_is_a_named_warning_and_zero_speed() -> None:
+    ros, _, _ = make_node()
+    control = ros.timer_of("control")
+    ros.deliver("/odom", odom_msg(0.0))
+    for k in range(1, 200):  # 200 control steps at 60 Hz: 3.3 s, no scan at all
+        ros.t = k / 60.0
+        control.callback()
+    warns = [text for level, text in ros.logs if level == "warn"]
+    assert len(warns) == 1, warns  # once per episode, not once per step
+    assert warns[0].startswith("no /scan (sensor_msgs/msg/LaserScan) for 2.")
+    assert "since start" in warns[0] and "zero speed" in warns[0]
+    _, pub = ros.publishers["/drive"]
+    assert pub.messages and all(m.drive.speed == 0.0 for m in pub.messages)
+
+
+def test_a_topic_of_the_wrong_type_is_a_named_error_once() -> None:
+    ros, _, _ = make_node()
+    ros.graph["/scan"] = ["std_msgs/msg/String"]
+    control = ros.timer_of("control")
+    for k in range(1, 120):
+        ros.t = k / 60.0
+        control.callback()
+    errors = [text for level, text in ros.logs if level == "error"]
+    assert errors == [
+        "/scan carries std_msgs/msg/String, expected sensor_msgs/msg/LaserScan: ignoring it; "
+        "the car is held at zero speed without its input"
+    ]

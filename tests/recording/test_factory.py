@@ -127,7 +127,7 @@ def test_child_stopped_by_sigint_leaves_both_files_readable(tmp_path: Path) -> N
     from rerun.chunk import RrdReader
     from rosbags.highlevel import AnyReader
 
-    from sbamp_twin.hardware.convert import ros2_typestore
+    from sbamp_twin.ros.convert import ros2_typestore
 
     out = tmp_path / "run"
     child = subprocess.Popen(

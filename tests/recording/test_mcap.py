@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from sbamp_twin.hardware.convert import ros2_typestore, scan_from_ros, stamp_to_time
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.recording.mcap import SIM_EPOCH_S, TOPICS, McapRecorder
+from sbamp_twin.ros.convert import ros2_typestore, scan_from_ros, stamp_to_time
 
 EXPECTED_TYPES = {
     "/scan": "sensor_msgs/msg/LaserScan",
@@ -180,7 +180,7 @@ class _Reference:
     """Serializes what the recorder is given with convert + rosbags, message by message."""
 
     def __init__(self) -> None:
-        from sbamp_twin.hardware import convert as cv
+        from sbamp_twin.ros import convert as cv
 
         self.cv = cv
         self.types = cv.RosbagsTypes()

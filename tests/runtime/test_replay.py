@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def recorded_drive(mcap: Path) -> np.ndarray:
     from rosbags.highlevel import AnyReader
 
-    from sbamp_twin.hardware.convert import ros2_typestore
+    from sbamp_twin.ros.convert import ros2_typestore
 
     rows = []
     with AnyReader([mcap], default_typestore=ros2_typestore()) as reader:

@@ -1,7 +1,7 @@
 """Vectorised CDR encoding for ROS 2 messages whose byte layout is fixed once their strings
 and sequence lengths are.
 
-A prototype message (built by ``hardware.convert``, so the layout is the real one) is
+A prototype message (built by ``ros.convert``, so the layout is the real one) is
 serialized once (``serialize_cdr``) with a distinct sentinel in every varying scalar field and a
 distinct pattern in every varying array; the byte offset of each field is where its
 sentinel lands. Encoding is then a copy of the template plus one fancy-indexed write per

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sbamp_twin.hardware import convert as cv
 from sbamp_twin.messages import (
     DriveCommand,
     OccupancyGrid,
@@ -16,7 +15,8 @@ from sbamp_twin.messages import (
     Twist2D,
     Waypoint,
 )
-from sbamp_twin.recording.cdr import FixedLayoutCdr, serialize_cdr
+from sbamp_twin.ros import convert as cv
+from sbamp_twin.ros.cdr import FixedLayoutCdr, serialize_cdr
 
 
 def _messages(types: cv.RosbagsTypes, rng: np.random.Generator) -> list[tuple[str, object]]:

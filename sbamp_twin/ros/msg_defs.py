@@ -1,10 +1,12 @@
 """ROS 2 message types: where a type name like ``"sensor_msgs/msg/LaserScan"`` resolves.
 
+- ``ACKERMANN_DRIVE``, ``ACKERMANN_DRIVE_STAMPED``, ``TF_MESSAGE``: .msg text of the
+  packages the ROS 2 package index lacks (``ros.build_msgs`` builds them from it).
 - ``EXTRA_MSG_DEFS``: definitions rosbags' built-in typestores do not ship. ackermann_msgs
   is what the F1/10 car's ackermann_mux consumes on ``/drive``; the text is the public
   ``.msg`` definition (field names, types and order are what make the CDR bytes match),
   kept as Python strings so it ships without package-data configuration.
-- ``MessageTypes``: the factory protocol ``hardware.convert`` builds messages through, with
+- ``MessageTypes``: the factory protocol ``ros.convert`` builds messages through, with
   one implementation over a rosbags Typestore and one over rclpy's generated modules.
 """
 
@@ -31,6 +33,12 @@ float32 jerk
 ACKERMANN_DRIVE_STAMPED = """\
 std_msgs/Header header
 AckermannDrive drive
+"""
+
+# tf2_msgs is in rosbags' typestores already; the text is here for building the package
+# (``ros.build_msgs``) where the ROS 2 package index has no wheel of it.
+TF_MESSAGE = """\
+geometry_msgs/TransformStamped[] transforms
 """
 
 # Type name -> .msg text, in dependency order (a type after the types it uses).
@@ -147,6 +155,7 @@ __all__ = [
     "ACKERMANN_DRIVE",
     "ACKERMANN_DRIVE_STAMPED",
     "EXTRA_MSG_DEFS",
+    "TF_MESSAGE",
     "MessageTypes",
     "RclpyTypes",
     "RosbagsTypes",

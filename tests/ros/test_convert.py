@@ -15,7 +15,6 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware import convert as cv
 from sbamp_twin.messages import (
     DriveCommand,
     OccupancyGrid,
@@ -26,6 +25,7 @@ from sbamp_twin.messages import (
     Twist2D,
     Waypoint,
 )
+from sbamp_twin.ros import convert as cv
 
 TYPES = cv.RosbagsTypes()
 STORE = TYPES.typestore

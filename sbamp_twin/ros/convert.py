@@ -6,7 +6,7 @@ node on the car): the factory resolves a type name such as ``"sensor_msgs/msg/La
 to a class and builds array fields in the form that library wants (numpy for rosbags,
 ``array.array`` for rclpy's sequences).
 
-The factories live in ``hardware.msg_defs`` and are re-exported here.
+The factories live in ``ros.msg_defs`` and are re-exported here.
 
 Reading (ROS -> ours) is duck-typed: any object with the ROS field names works, whether it
 was deserialized by rosbags, by mcap_ros2 or received by rclpy.
@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware.msg_defs import MessageTypes, RclpyTypes, RosbagsTypes, ros2_typestore
 from sbamp_twin.messages import (
     DriveCommand,
     OccupancyGrid,
@@ -36,6 +35,7 @@ from sbamp_twin.messages import (
     Twist2D,
     Waypoint,
 )
+from sbamp_twin.ros.msg_defs import MessageTypes, RclpyTypes, RosbagsTypes, ros2_typestore
 
 # ROS type names used by sbamp-twin's topics.
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
@@ -45,6 +45,8 @@ PATH = "nav_msgs/msg/Path"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+CLOCK = "rosgraph_msgs/msg/Clock"
+STRING = "std_msgs/msg/String"
 
 _NS = 1_000_000_000
 
@@ -319,6 +321,19 @@ def waypoint_to_ros(types: MessageTypes, waypoint: Waypoint) -> Any:
     )
 
 
+# --------------------------------------------------------------------------- clock, text
+
+
+def clock_to_ros(types: MessageTypes, t: float) -> Any:
+    """Sim time -> rosgraph_msgs/Clock."""
+    return types.new(CLOCK, clock=time_msg(types, t))
+
+
+def string_to_ros(types: MessageTypes, text: str) -> Any:
+    """Text -> std_msgs/String."""
+    return types.new(STRING, data=text)
+
+
 # --------------------------------------------------------------------------- TF
 
 
@@ -372,16 +387,19 @@ def tf_message_from_ros(msg: Any) -> list[FrameTransform]:
 
 __all__ = [
     "ACKERMANN_DRIVE_STAMPED",
+    "CLOCK",
     "LASER_SCAN",
     "OCCUPANCY_GRID",
     "ODOMETRY",
     "PATH",
     "POINT_STAMPED",
+    "STRING",
     "TF_MESSAGE",
     "FrameTransform",
     "MessageTypes",
     "RclpyTypes",
     "RosbagsTypes",
+    "clock_to_ros",
     "drive_from_ros",
     "drive_to_ros",
     "grid_from_ros",
@@ -398,6 +416,7 @@ __all__ = [
     "scan_from_ros",
     "scan_to_ros",
     "stamp_to_time",
+    "string_to_ros",
     "tf_message_from_ros",
     "tf_message_to_ros",
     "time_msg",

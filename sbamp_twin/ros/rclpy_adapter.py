@@ -1,0 +1,204 @@
+"""The thin rclpy layer: the one module that imports rclpy (lazily, inside functions).
+
+``RclpyInterface`` implements the small ``RosInterface`` both nodes are written against
+(``hardware.node.StackNode``, the stack on the car; ``bridge.node.CarNode``, the twin as a
+car), so their logic runs and is tested without ROS too:
+
+- subscriptions take a QoS name: "sensor" (best effort, the sensor-data profile) or
+  "reliable"; publishers are "reliable" or "latched" (reliable + transient local, for
+  ``/map`` and ``/tf_static``); all with the configured depth (``ros.topics`` says why);
+- sensor callbacks, the control timer and the planner timer each get their own
+  ``MutuallyExclusiveCallbackGroup`` and a ``MultiThreadedExecutor`` runs the groups on
+  separate threads, so RRT* never holds up control;
+- time is the node's ROS clock; ``use_sim_time`` follows ``/clock`` when asked;
+- Ctrl-C: rclpy's own SIGINT handler would shut the context down before a node could send
+  its final stop, so it is disabled; the caller publishes the stop, then ``close()``.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from sbamp_twin.errors import HardwareUnavailableError, UserInputError
+
+RCLPY_MISSING = (
+    "ROS 2 (rclpy) not found: `pip install 'sbamp-twin[ros]' && sbamp-twin setup-ros`, "
+    "or on the car `source /opt/ros/jazzy/setup.bash`"
+)
+
+
+def require_rclpy() -> Any:
+    """Import rclpy or raise ``HardwareUnavailableError`` saying how to get ROS 2."""
+    try:
+        return importlib.import_module("rclpy")
+    except ImportError:
+        raise HardwareUnavailableError(RCLPY_MISSING) from None
+
+
+def require_ros_messages() -> None:
+    """rclpy, then ackermann_msgs and tf2_msgs (built once from cache when missing)."""
+    require_rclpy()
+    from sbamp_twin.ros.build_msgs import ensure_ros_messages
+
+    ensure_ros_messages()
+
+
+def message_class(type_name: str) -> type:
+    """``"sensor_msgs/msg/LaserScan"`` -> the class ``sensor_msgs.msg.LaserScan``."""
+    parts = type_name.split("/")
+    if len(parts) != 3:
+        raise UserInputError(f"ROS type name {type_name!r} must look like 'pkg/msg/Name'")
+    package, kind, name = parts
+    try:
+        module = importlib.import_module(f"{package}.{kind}")
+    except ImportError:
+        raise HardwareUnavailableError(
+            f"ROS 2 package {package!r} not found: run `sbamp-twin setup-ros` (ackermann_msgs, "
+            f"tf2_msgs) or install ros-jazzy-{package.replace('_', '-')}"
+        ) from None
+    try:
+        return getattr(module, name)
+    except AttributeError:
+        raise UserInputError(f"ROS package {package!r} has no message {name!r}") from None
+
+
+class RclpyPublisher:
+    def __init__(self, publisher: Any) -> None:
+        self._publisher = publisher
+
+    def publish(self, msg: Any) -> None:
+        self._publisher.publish(msg)
+
+    def subscribers(self) -> int:
+        return int(self._publisher.get_subscription_count())
+
+
+class RclpyInterface:
+    """``RosInterface`` on an rclpy node; ``spin()`` (or ``spin_in_background()``), then
+    ``close()``."""
+
+    def __init__(
+        self, node_name: str = "sbamp_twin", *, qos_depth: int = 10, use_sim_time: bool = False
+    ) -> None:
+        rclpy = require_rclpy()
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+        from rclpy.parameter import Parameter
+        from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+        from rclpy.signals import SignalHandlerOptions
+
+        self._rclpy = rclpy
+        if not rclpy.ok():
+            rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(
+            node_name,
+            parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)],
+        )
+        self._sensor_qos = copy.copy(qos_profile_sensor_data)
+        self._sensor_qos.depth = qos_depth
+        self._reliable_qos = QoSProfile(depth=qos_depth)
+        self._latched_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._groups = {
+            name: MutuallyExclusiveCallbackGroup() for name in ("sensors", "control", "planner")
+        }
+        self._entities: list[Any] = []  # rclpy needs its subscriptions and timers referenced
+        self._executor: Any = None
+        self._thread: threading.Thread | None = None
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def subscribe(
+        self, topic: str, msg_type_name: str, callback: Callable[[Any], None], qos: str
+    ) -> None:
+        profile = self._sensor_qos if qos == "sensor" else self._reliable_qos
+        sub = self.node.create_subscription(
+            message_class(msg_type_name),
+            topic,
+            callback,
+            profile,
+            callback_group=self._groups["sensors"],
+        )
+        self._entities.append(sub)
+
+    def publisher(self, topic: str, msg_type_name: str, qos: str = "reliable") -> RclpyPublisher:
+        profile = self._latched_qos if qos == "latched" else self._reliable_qos
+        pub = self.node.create_publisher(message_class(msg_type_name), topic, profile)
+        self._entities.append(pub)
+        return RclpyPublisher(pub)
+
+    def timer(self, period_s: float, callback: Callable[[], None], group: str) -> None:
+        timer = self.node.create_timer(period_s, callback, callback_group=self._groups[group])
+        self._entities.append(timer)
+
+    def topic_types(self, topic: str) -> list[str]:
+        """The types the graph currently knows for ``topic`` (empty if none)."""
+        for name, types in self.node.get_topic_names_and_types():
+            if name == topic:
+                return list(types)
+        return []
+
+    def publishers_of(self, topic: str) -> int:
+        return int(self.node.count_publishers(topic))
+
+    def log(self, level: str, text: str) -> None:
+        # One call site per severity: rclpy's logger keys its state by the calling line
+        # and raises if one line logs at two severities.
+        logger = self.node.get_logger()
+        if level == "debug":
+            logger.debug(text)
+        elif level == "info":
+            logger.info(text)
+        elif level == "warn":
+            logger.warning(text)
+        else:
+            logger.error(text)
+
+    def _make_executor(self) -> Any:
+        from rclpy.executors import MultiThreadedExecutor
+
+        # One thread per callback group is enough; more only add contention for the GIL.
+        self._executor = MultiThreadedExecutor(num_threads=len(self._groups))
+        self._executor.add_node(self.node)
+        return self._executor
+
+    def spin(self) -> None:
+        """Run the callbacks until Ctrl-C (KeyboardInterrupt propagates to the caller)."""
+        self._make_executor().spin()
+
+    def spin_in_background(self) -> None:
+        """Run the callbacks on a daemon thread (the caller keeps its own loop)."""
+        executor = self._make_executor()
+        self._thread = threading.Thread(target=executor.spin, name="rclpy", daemon=True)
+        self._thread.start()
+
+    def wait_for_publishers(self, topic: str, timeout_s: float) -> bool:
+        """Wait (wall time) until someone publishes ``topic``; False after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.publishers_of(topic) > 0:
+                return True
+            time.sleep(0.02)
+        return False
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown()
+
+
+__all__ = [
+    "RCLPY_MISSING",
+    "RclpyInterface",
+    "RclpyPublisher",
+    "message_class",
+    "require_rclpy",
+    "require_ros_messages",
+]

@@ -1,0 +1,25 @@
+"""Session-wide setup for the tests that start real ROS 2 nodes.
+
+DDS stays on this machine (loopback discovery) and each test session gets its own ROS
+domain, so parallel test runs of other checkouts on the same machine never hear each
+other. Both are set before anything initialises rclpy, and child processes inherit them.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+
+
+@pytest.fixture(scope="session")
+def ros_messages() -> None:
+    """rclpy plus ackermann_msgs and tf2_msgs: built once (~40 s), then from the cache."""
+    from sbamp_twin.ros.build_msgs import ensure_ros_messages
+
+    ensure_ros_messages()
