@@ -80,6 +80,12 @@ class HardwareConfig(BaseModel):
     """The stack's ROS node name."""
     bridge: BridgeConfig = BridgeConfig()
 
+    @field_validator("use_sim_time", mode="before")
+    @classmethod
+    def _yaml_on_off(cls, value: object) -> object:
+        # YAML 1.1 reads a bare on/off as a boolean
+        return {True: "on", False: "off"}.get(value, value) if isinstance(value, bool) else value
+
     @field_validator(
         "scan_topic", "odom_topic", "pf_odom_topic", "drive_topic", "clock_topic",
         "map_topic", "tf_topic", "tf_static_topic", "events_topic",

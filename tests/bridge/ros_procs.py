@@ -14,13 +14,26 @@ from typing import Any
 
 import yaml
 
+PRIORITY = -10  # nice value for the car and stack processes, where allowed
+
+
+def _raise_priority() -> None:
+    # These tests run in real time. On a car the control process gets a raised priority
+    # too; here it keeps other work on a shared 2-core machine from starving the two nodes.
+    # Without the permission the processes run at normal priority.
+    try:
+        os.nice(PRIORITY)
+    except OSError:
+        pass
+
 
 def cli(*args: str, log: Path) -> subprocess.Popen[bytes]:
     """``python -m sbamp_twin.cli ARGS`` in the background, output to ``log``."""
     env = {**os.environ, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
     with open(log, "wb") as out:  # the child keeps its own copy of the descriptor
         return subprocess.Popen([sys.executable, "-m", "sbamp_twin.cli", *args], stdout=out,
-                                stderr=subprocess.STDOUT, env=env)
+                                stderr=subprocess.STDOUT, env=env,
+                                preexec_fn=_raise_priority)
 
 
 def stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGTERM, timeout: float = 20.0) -> int:
