@@ -79,11 +79,11 @@ def wait_until(cond: Callable[[], Any], timeout: float, what: str) -> None:
 
 
 def start_pair(
-    tmp: Path, scenario: Path, car_out: Path, *stack_args: str
+    tmp: Path, scenario: Path, car_out: Path, *stack_args: str, bridge_args: tuple[str, ...] = ()
 ) -> tuple[subprocess.Popen[bytes], subprocess.Popen[bytes]]:
     """The bridge, then (once it is up) ``run --hardware``, as the docs say to start them."""
     log = tmp / "bridge.log"
-    bridge = cli("bridge", str(scenario), "--out", str(car_out), log=log)
+    bridge = cli("bridge", str(scenario), "--out", str(car_out), *bridge_args, log=log)
     wait_until(lambda: "waiting for a node" in log.read_text() or bridge.poll() is not None,
                120, "the bridge to start")
     stack = cli("run", str(scenario), "--hardware", *stack_args, log=tmp / "stack.log")

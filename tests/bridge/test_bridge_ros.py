@@ -36,12 +36,14 @@ def test_bridge_and_run_hardware_drive_the_straightaway_like_an_in_process_run(
     sc = load_scenario(Path("scenarios/straightaway.yaml")).with_overrides(duration_s=45.0)
     ref = run_scenario(sc, None, record=False).metrics  # also warms the compiled kernels
     path = scenario_file(tmp_path, "straight_ros", duration_s=45.0,
-                         disturbances=[d.model_dump() for d in sc.disturbances],
-                         record={"rerun": True, "mcap": True, "every_n": 1})
+                         disturbances=[d.model_dump() for d in sc.disturbances])
     car_out, stack_out = tmp_path / "car", tmp_path / "stack"
-    bridge, stack = start_pair(tmp_path, path, car_out, "--out", str(stack_out))
+    # At half real time (sim time for both: the stack follows the bridge's /clock), so a
+    # loaded shared 2-core machine cannot starve the stack; the 1x runs are the tests below.
+    bridge, stack = start_pair(tmp_path, path, car_out, "--out", str(stack_out),
+                               bridge_args=("--rate", "0.5"))
     try:
-        assert wait(bridge, 150) == 0, _log(tmp_path / "bridge.log")
+        assert wait(bridge, 240) == 0, _log(tmp_path / "bridge.log")
     finally:
         assert stop(stack) == 0, _log(tmp_path / "stack.log")
     m = metrics(car_out)
@@ -62,8 +64,6 @@ def test_bridge_and_run_hardware_drive_the_straightaway_like_an_in_process_run(
     assert m["duration_s"] == pytest.approx(ref["duration_s"], abs=2.0)
     assert m["distance_m"] == pytest.approx(ref["distance_m"], rel=0.1)
     assert m["min_clearance_m"] > 0.05
-    for name in ("metrics.json", "recording.rrd", "run.mcap"):
-        assert (car_out / name).stat().st_size > 0, name
     assert (stack_out / "run.mcap").stat().st_size > 0  # the stack's own inputs/outputs
     events = (tmp_path / "bridge.log").read_text()
     assert "disturbance Teleport at t=8.000 s" in events
@@ -74,7 +74,8 @@ def test_scan_stop_stops_the_car_within_the_watchdog_timeout_plus_one_control_pe
     tmp_path: Path,
 ) -> None:
     path = scenario_file(tmp_path, "scan_stop", duration_s=8.0,
-                         hardware={"bridge": {"scan_stop_at_s": 5.0}})
+                         hardware={"bridge": {"scan_stop_at_s": 5.0}},
+                         record={"rerun": True, "mcap": True, "every_n": 1})
     car_out = tmp_path / "car"
     bridge, stack = start_pair(tmp_path, path, car_out)
     try:
@@ -92,6 +93,8 @@ def test_scan_stop_stops_the_car_within_the_watchdog_timeout_plus_one_control_pe
     assert b["stop_command_s"] - b["stop_command_stamp_s"] <= 0.1, b
     assert b["standstill_s"] is not None and b["standstill_s"] < 8.0, b
     assert "Traceback" not in (tmp_path / "stack.log").read_text()
+    for name in ("metrics.json", "recording.rrd", "run.mcap"):  # as `run` writes them
+        assert (car_out / name).stat().st_size > 0, name
 
 
 def test_killing_the_stack_process_stops_the_car_by_the_drive_timeout(tmp_path: Path) -> None:
