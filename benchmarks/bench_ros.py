@@ -1,6 +1,6 @@
 """ROS 2 over real DDS (loopback) against the same stack in-process.
 
-1. **Scan-to-drive latency**: a scan with an obstacle 0.3 m ahead appears; how long until a
+1. **Scan-to-drive latency**: a scan with an obstacle 0.25 m ahead appears; how long until a
    zero-speed drive command comes back (AEB). The stack's node is the same
    ``hardware.node.StackNode`` both ways: over DDS it runs as ``sbamp-twin run --hardware``
    in its own process and this process is the car; in-process its timers are threads and
@@ -45,7 +45,8 @@ CONTROL_HZ = 60.0
 
 def car_inputs() -> tuple[Any, Any, Any]:
     """A real scan and odometry at the straightaway's start, and the same scan with an
-    obstacle 0.3 m ahead (+-15 deg)."""
+    obstacle 0.25 m ahead of the lidar (+-15 deg): ~0.1 m from the bumper, inside AEB's
+    0.4 s time-to-collision at any speed the test waits for (> 0.3 m/s)."""
     from dataclasses import replace
 
     from sbamp_twin.runtime.sim_runner import SimRun
@@ -55,7 +56,7 @@ def car_inputs() -> tuple[Any, Any, Any]:
     scan, odom = sim.lidar.scan(0.0), sim.odometry.measure(0.0)
     angles = scan.angle_min + scan.angle_increment * np.arange(scan.ranges.size)
     blocked = scan.ranges.copy()
-    blocked[np.abs(angles) < math.radians(15)] = 0.3
+    blocked[np.abs(angles) < math.radians(15)] = 0.25
     return scan, odom, replace(scan, ranges=blocked)
 
 
@@ -102,7 +103,7 @@ class Reaction:
                 next_odom += 0.01
             if now >= next_scan:
                 with self.lock:
-                    moving = bool(self.speeds) and self.speeds[-1] > 0.05
+                    moving = bool(self.speeds) and self.speeds[-1] > 0.3
                     waiting = self.block_t is not None
                 if moving and moving_since is None:
                     moving_since = now

@@ -194,7 +194,8 @@ class BridgeLoop:
                     wall0 = time.perf_counter() - self.tick * dt / self.rate
                 self._pace(wall0)
         finally:
-            self.wall_s = time.perf_counter() - start
+            # from the end of the first step: its one-off setup is not the loop's pace
+            self.wall_s = time.perf_counter() - (start if wall0 is None else wall0)
 
     # -- pieces ---------------------------------------------------------------------------
     def _step_inputs(self, t: float, queue: list[Any]) -> None:
