@@ -242,10 +242,10 @@ class BridgeLoop:
             self._applied = command
         stop_at = self.scan_stop_at
         if stop_at is not None and self.last_scan_s is not None and t >= stop_at:
-            applied = self._applied
-            if self.stop_command_s is None and applied is not None and applied.speed == 0.0:
+            # the stack's own stop (not this bridge's drive timeout)
+            if self.stop_command_s is None and fresh and command.speed == 0.0:
                 self.stop_command_s = t
-                self.stop_stamp_s = applied.stamp
+                self.stop_stamp_s = command.stamp
             if self.standstill_s is None and abs(sim.world.speed) < STANDSTILL_MPS:
                 self.standstill_s = t
 

@@ -77,9 +77,11 @@ def test_scan_stop_stops_the_car_within_the_watchdog_timeout_plus_one_control_pe
                          hardware={"bridge": {"scan_stop_at_s": 5.0}},
                          record={"rerun": True, "mcap": True, "every_n": 1})
     car_out = tmp_path / "car"
-    bridge, stack = start_pair(tmp_path, path, car_out)
+    # At half real time, as the first test: the bound is in sim time, and a loaded shared
+    # machine can stall a process for 0.2 s of wall time.
+    bridge, stack = start_pair(tmp_path, path, car_out, bridge_args=("--rate", "0.5"))
     try:
-        assert wait(bridge, 60) == 0, _log(tmp_path / "bridge.log")
+        assert wait(bridge, 90) == 0, _log(tmp_path / "bridge.log")
     finally:
         stop(stack)
     b = metrics(car_out)["bridge"]
