@@ -227,6 +227,7 @@ def test_rerun_draws_the_car_and_its_lidar_at_the_car_pose(tmp_path: Path) -> No
 
 def _read_mcap(path: Path) -> dict[str, list]:
     from rosbags.highlevel import AnyReader
+
     from sbamp_twin.ros.convert import ros2_typestore
 
     out: dict[str, list] = {}
