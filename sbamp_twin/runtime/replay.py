@@ -17,14 +17,14 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware.convert import (
+from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
+from sbamp_twin.recording.base import NullRecorder
+from sbamp_twin.ros.convert import (
     odometry_from_ros,
     ros2_typestore,
     scan_from_ros,
     stamp_to_time,
 )
-from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
-from sbamp_twin.recording.base import NullRecorder
 from sbamp_twin.runtime.driver import StackDriver
 from sbamp_twin.runtime.sim_runner import named_seeds
 from sbamp_twin.runtime.stack import Stack

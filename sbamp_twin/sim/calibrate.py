@@ -27,8 +27,8 @@ from rosbags.highlevel import AnyReader
 from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.hardware.convert import ros2_typestore
 from sbamp_twin.params import F1TENTH, CarParams
+from sbamp_twin.ros.convert import ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
 
