@@ -80,6 +80,7 @@ def test_bridge_and_run_hardware_drive_the_straightaway_like_an_in_process_run(
     assert "disturbance SpawnObstacle at t=14.000 s" in events
 
 
+@STACK_STARVED
 def test_scan_stop_stops_the_car_within_the_watchdog_timeout_plus_one_control_period(
     tmp_path: Path,
 ) -> None:
