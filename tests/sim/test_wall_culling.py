@@ -13,8 +13,8 @@ from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.sensors.lidar import Lidar, LidarConfig
 from sbamp_twin.sim.map_import import import_map
 from sbamp_twin.sim.world import World, WorldConfig
+from tests.sensors.ring_map import HALF_WIDTH, R_MID, ring_map
 
-RES, R_MID, HALF_WIDTH, WALL = 0.05, 4.0, 0.8, 0.15  # ring hallway, curved walls
 START = Pose2D(R_MID, 0.0, 0.5 * math.pi)
 FULL = WorldConfig(cull_walls_above=10**9)  # every wall in the physics: the exact reference
 
@@ -22,19 +22,7 @@ FULL = WorldConfig(cull_walls_above=10**9)  # every wall in the physics: the exa
 @pytest.fixture(scope="module")
 def ring_xml(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("ring")
-    size = 2.0 * (R_MID + HALF_WIDTH + WALL + 0.5)
-    n = round(size / RES)
-    c = (np.arange(n) + 0.5) * RES - 0.5 * size
-    x, y = np.meshgrid(c, c[::-1])
-    r = np.hypot(x, y)
-    occ = (((r > R_MID - HALF_WIDTH - WALL) & (r < R_MID - HALF_WIDTH))
-           | ((r > R_MID + HALF_WIDTH) & (r < R_MID + HALF_WIDTH + WALL)))
-    img = np.where(occ, 0, 254).astype(np.uint8)
-    (d / "ring.pgm").write_bytes(b"P5\n%d %d\n255\n" % (n, n) + img.tobytes())
-    (d / "ring.yaml").write_text(
-        f"image: ring.pgm\nresolution: {RES}\norigin: [{-0.5 * size}, {-0.5 * size}, 0.0]\n"
-        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
-    report = import_map(d / "ring.yaml", d / "ring.xml")
+    report = import_map(ring_map(d), d / "ring.xml")
     assert report.rectangles > 200
     return d / "ring.xml"
 
