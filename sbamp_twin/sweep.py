@@ -3,7 +3,8 @@
 Each trial writes ``OUT/<condition>/<arm>/seed_<n>/metrics.json``; ``OUT/summary.json``
 lists every finished trial. A trial whose metrics.json already exists (and was not
 interrupted) is not run again, so an interrupted sweep resumes where it stopped. Every
-condition is validated before anything is written, and no trial path can leave OUT.
+condition is validated, and checked against the track, before anything is written, and
+no trial path can leave OUT.
 Ctrl-C or SIGTERM cancels what has not started, keeps what finished and still writes the
 summary.
 """
@@ -27,7 +28,9 @@ from sbamp_twin.errors import ScenarioError, UserInputError
 from sbamp_twin.interrupts import interrupt_deferred
 from sbamp_twin.outputs import check_out_dir, make_out_dir, write_json
 from sbamp_twin.runtime.sim_runner import run_scenario
+from sbamp_twin.runtime.track_checks import check_scenario_on_track
 from sbamp_twin.scenario import ARMS, Scenario, _validate
+from sbamp_twin.sim.tracks import load_track
 
 MAX_TRIALS = 100_000  # a plan this large is a typo (and its list alone would fill memory)
 MAX_WORKERS = 1024
@@ -136,6 +139,24 @@ def trial_scenario(scenario: Scenario, trial: Trial) -> Scenario:
     return sc.with_overrides(arm=trial.arm, seed=trial.seed)
 
 
+def check_conditions_on_track(scenario: Scenario, planned: list[Trial]) -> None:
+    """Every condition x arm validates, and fits the track (start, teleports, obstacles),
+    before anything is written: the track is loaded once, here."""
+    space = None
+    track = None
+    for cond in sorted({(tr.condition, tr.value, tr.arm) for tr in planned}, key=str):
+        sc = trial_scenario(scenario, Trial(cond[0], cond[1], cond[2], scenario.seed, ""))
+        if track is None:
+            track = load_track(sc.track, centerline=sc.centerline)
+        try:
+            space = check_scenario_on_track(sc, track, sc.stack_config(), space)
+        except ScenarioError as exc:
+            if cond[1] is None:
+                raise
+            raise ScenarioError(f"sweep value {cond[1]:g} of '{scenario.sweep.parameter}': "
+                                f"{exc}") from None
+
+
 def _run_trial(scenario_data: dict[str, Any], source: str, trial: Trial,
                record: bool) -> dict[str, Any]:
     """Worker entry point (top level so it pickles). ``record`` True records both files;
@@ -167,8 +188,7 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
         raise UserInputError(f"--workers must be in 1..{MAX_WORKERS}, got {workers}")
     out = check_out_dir(out)
     planned = plan_trials(scenario, out, trials=trials, arms=arms)
-    for cond in {(tr.condition, tr.value, tr.arm) for tr in planned}:
-        trial_scenario(scenario, Trial(cond[0], cond[1], cond[2], scenario.seed, ""))
+    check_conditions_on_track(scenario, planned)
     make_out_dir(out)
     results: dict[int, dict[str, Any]] = {}
     todo = []

@@ -75,19 +75,25 @@ def expand_fault_campaign(campaign: FaultCampaign, rng: np.random.Generator) -> 
 
 
 ClearanceFn = Callable[[Pose2D], float]
+BlockedFn = Callable[[Pose2D, Pose2D], bool]  # does the way from one pose to another cross a wall
+NO_MOVE = (0.0, 0.0, 0.0)  # returned (this very object) when a draw finds no free place
 
 
 def resolve_teleport(spec: Teleport | CampaignDraw, pose: Pose2D, centerline: Centerline,
                      half_width: float, margin: float = 0.15,
                      clearance: ClearanceFn | None = None,
-                     min_clearance: float = 0.25) -> tuple[float, float, float]:
+                     min_clearance: float = 0.25,
+                     blocked: BlockedFn | None = None) -> tuple[float, float, float]:
     """The (dx, dy, dtheta) in the map frame for a teleport spec at the car's pose.
 
     A random campaign draw must disturb, not crash the car by decree: with a
     ``clearance`` function (footprint clearance at a pose) it tries the drawn offset, the
     mirrored one, then both at half size, and takes the first that leaves the footprint
-    ``min_clearance`` from every wall and obstacle (else the roomiest). Scripted teleports
-    are applied as written.
+    ``min_clearance`` from every wall and obstacle (else the roomiest). It never puts
+    the car on the map where it cannot be: a shift that ``blocked`` says passes through a
+    wall (the line widths of an imported map can be wrong) is not taken, and when no
+    candidate leaves the footprint clear at all the draw moves the car by nothing.
+    Scripted teleports are applied as written.
     """
     if not isinstance(spec, CampaignDraw):
         return _scripted(spec, pose, centerline)
@@ -99,12 +105,16 @@ def resolve_teleport(spec: Teleport | CampaignDraw, pose: Pose2D, centerline: Ce
             delta = _lateral_shift(pose, centerline, scale * spec.magnitude, half_width, margin)
         if clearance is None:
             return delta
-        room = clearance(Pose2D(pose.x + delta[0], pose.y + delta[1], pose.theta + delta[2]))
+        landing = Pose2D(pose.x + delta[0], pose.y + delta[1], pose.theta + delta[2])
+        if blocked is not None and blocked(pose, landing):
+            continue
+        room = clearance(landing)
         if room >= min_clearance:
             return delta
         if best is None or room > best[0]:
             best = (room, delta)
-    assert best is not None
+    if best is None or best[0] <= 0.0:
+        return NO_MOVE  # nowhere to put the car that is not inside a wall
     return best[1]
 
 

@@ -10,6 +10,7 @@ scene.json for the part that ran.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Generator
@@ -31,6 +32,7 @@ from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
 from sbamp_twin.recording.factory import open_recorders
 from sbamp_twin.runtime.config import StackConfig
 from sbamp_twin.runtime.disturbances import (
+    NO_MOVE,
     CampaignDraw,
     Scheduled,
     magnitude_and_kind,
@@ -42,6 +44,11 @@ from sbamp_twin.runtime.faults import FAULT_TYPES, FaultInjector
 from sbamp_twin.runtime.policy_arm import Observation, PolicyStack, make_observation
 from sbamp_twin.runtime.scheduler import Periodic
 from sbamp_twin.runtime.stack import Stack
+from sbamp_twin.runtime.track_checks import (
+    check_scenario_on_track,
+    crosses_wall,
+    landing_problem,
+)
 from sbamp_twin.scenario import (
     MoveObstacle,
     PoseSpec,
@@ -57,12 +64,10 @@ from sbamp_twin.sensors.odometry import OdometrySensor
 from sbamp_twin.sim.tracks import distance_to_walls, load_track
 from sbamp_twin.sim.world import World
 
+log = logging.getLogger(__name__)
 ProgressFn = Callable[[float], None]
 StageFn = Callable[[str], None]  # told what the setup is doing ("loading track", ...)
 
-# A planner grid larger than this is refused before anything is allocated: ~11 bytes per
-# cell in the mapper alone (~275 MB), a 250 m x 250 m map at 5 cm.
-MAX_GRID_CELLS = 25_000_000
 RECORDING_NAMES = ("recording.rrd", "run.mcap")
 
 
@@ -148,7 +153,8 @@ class SimRun:
         self.config: StackConfig = scenario.stack_config()
         say(f"loading track {scenario.track}")
         self.track = load_track(scenario.track, centerline=scenario.centerline)
-        check_grid_size(self.track, self.config, src)
+        # Start, disturbances and obstacles against the map (before the world is built).
+        self.space = check_scenario_on_track(scenario, self.track, self.config)
         seeds = named_seeds(scenario.seed)
         rates = scenario.rates
         # world, lidar and odometry are typed sections; their shared values (physics step,
@@ -327,10 +333,17 @@ class SimRun:
         delta = None
         if isinstance(spec, Teleport | CampaignDraw):
             delta = resolve_teleport(spec, self.world.pose(), self.track.centerline,
-                                     self.config.car.half_width, clearance=self._clearance_at)
-            self.world.teleport(*delta)
-            self.metrics.on_teleported(self.world.pose())
-            self.faults.on_teleported(self.world.pose().xy)
+                                     self.config.car.half_width, clearance=self._clearance_at,
+                                     blocked=self._blocked)
+            if isinstance(spec, Teleport):
+                self._warn_bad_landing(item, delta, t)
+            if delta is NO_MOVE:  # a campaign draw with no room anywhere: the car stays
+                log.warning("no free place for the %s disturbance at t=%.3f s: the car "
+                            "stays where it is", spec.kind, t)
+            else:
+                self.world.teleport(*delta)
+                self.metrics.on_teleported(self.world.pose())
+                self.faults.on_teleported(self.world.pose().xy)
         elif isinstance(spec, Push):
             self.world.push(spec.impulse, spec.angular_impulse)
         elif isinstance(spec, SpawnObstacle):
@@ -347,6 +360,26 @@ class SimRun:
         if isinstance(spec, SpawnObstacle | MoveObstacle | RemoveObstacle):
             self.recorder.log_obstacles(self.world.obstacles())
         return delta is not None
+
+    def _warn_bad_landing(self, item: Scheduled, delta: tuple[float, float, float],
+                          t: float) -> None:
+        """A scripted teleport is applied as written; if it lands badly from where the car
+        is now (the load-time check refuses only one that lands badly from everywhere),
+        say so in the log and the recording."""
+        p = self.world.pose()
+        landing = Pose2D(p.x + delta[0], p.y + delta[1], p.theta + delta[2])
+        problem = landing_problem(landing, self.config.car, self.track, self.space,
+                                  self.world.obstacles())
+        if problem is None:
+            return
+        index = self.scenario.disturbances.index(item.spec)  # type: ignore[arg-type]
+        text = (f"field 'disturbances.{index}': the teleport at t={t:.3f} s puts the car at "
+                f"({landing.x:.3f}, {landing.y:.3f}) {problem}")
+        log.warning("%s: %s", self.scenario.source or "<scenario>", text)
+        self.recorder.log_event("warning", text)
+
+    def _blocked(self, start: Pose2D, end: Pose2D) -> bool:
+        return crosses_wall(start, end, [*self.track.walls, *self.world.obstacles()])
 
     def _clearance_at(self, pose: Pose2D) -> float:
         """Exact planar clearance of the car's footprint at a hypothetical pose."""
@@ -405,23 +438,6 @@ class SimRun:
         if self.laps is not None:
             out.update(self.laps.summary())
         return out
-
-
-def check_grid_size(track: Any, config: StackConfig, source: str) -> None:
-    """Refuse a planner grid too large to allocate, naming the fields that make it so."""
-    xmin, ymin, xmax, ymax = track.bounds
-    res = config.grid.resolution
-    width, height = xmax - xmin, ymax - ymin
-    if not all(math.isfinite(v) for v in (width, height, res)) or res <= 0:
-        raise UserInputError(f"{source}: track {track.name!r} has non-finite bounds "
-                             f"{track.bounds} or grid.resolution {res}")
-    cells = math.ceil(width / res) * math.ceil(height / res)
-    if cells > MAX_GRID_CELLS:
-        raise UserInputError(
-            f"{source}: field 'grid.resolution': {res:g} m over track {track.name!r} "
-            f"({width:.4g} x {height:.4g} m) needs {cells:.3g} cells, more than "
-            f"{MAX_GRID_CELLS:,}; use a coarser grid.resolution or a smaller map "
-            "(check the map's resolution)")
 
 
 def build_world(world_cls: Any, xml_path: Any, config: StackConfig, world_cfg: Any,

@@ -58,3 +58,26 @@ def test_campaign_draw_avoids_poses_next_to_obstacles() -> None:
     facing = lambda p: 0.1 if p.theta > 0 else 1.0  # noqa: E731
     assert resolve_teleport(rot, Pose2D(5.0, 0.0, 0.0), cl, 0.155,
                             clearance=facing)[2] == pytest.approx(-1.0)
+
+
+def test_campaign_shift_never_passes_through_a_wall_the_line_widths_miss() -> None:
+    # An imported map whose centerline widths are wrong: 3 m of "free width" to the left,
+    # but a wall at y = 0.45. The drawn shift to the left would jump it.
+    xs = np.linspace(0, 20, 101)
+    wide = Centerline(np.column_stack((xs, 0 * xs)), np.ones(101), np.full(101, 3.0),
+                      closed=False)
+    wall_at = 0.45
+    through = lambda a, b: min(a.y, b.y) < wall_at < max(a.y, b.y)  # noqa: E731
+    draw = CampaignDraw("translation", 0.9, 1.0)
+    _, dy, _ = resolve_teleport(draw, Pose2D(5.0, 0.0, 0.0), wide, 0.155,
+                                clearance=lambda p: 1.0, blocked=through)
+    assert dy < 0  # mirrored, to the side without the wall
+
+
+def test_campaign_draw_with_no_free_place_leaves_the_car_where_it_is() -> None:
+    from sbamp_twin.runtime.disturbances import NO_MOVE
+
+    draw = CampaignDraw("rotation", 1.0, 1.0)
+    boxed_in = lambda p: -0.01  # noqa: E731 - every candidate overlaps something
+    assert resolve_teleport(draw, Pose2D(5.0, 0.0, 0.0), corridor(), 0.155,
+                            clearance=boxed_in) is NO_MOVE
