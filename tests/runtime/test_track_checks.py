@@ -229,3 +229,46 @@ def test_a_campaign_shift_never_goes_through_a_wall(corridor):
     track, _ = corridor
     assert crosses_wall(Pose2D(2.0, 0.8, 0.0), Pose2D(2.0, 1.3, 0.0), track.walls)
     assert not crosses_wall(Pose2D(2.0, -0.5, 0.0), Pose2D(2.0, 0.5, 0.0), track.walls)
+
+
+placements = st.one_of(
+    st.fixed_dictionaries({"start": st.fixed_dictionaries(
+        {"x": st.floats(-3.0, 8.0), "y": st.floats(-2.0, 2.0),
+         "theta": st.floats(-math.pi, math.pi)})}),
+    st.fixed_dictionaries({"start_s": st.floats(0.0, 10.0)}),
+    st.fixed_dictionaries({"disturbances": st.tuples(st.fixed_dictionaries(
+        {"kind": st.just("teleport"), "at": st.just(0.05), "dx": st.floats(-9.0, 9.0),
+         "dy": st.floats(-4.0, 4.0), "frame": st.sampled_from(["map", "track"])}))}),
+    st.fixed_dictionaries({"disturbances": st.tuples(st.fixed_dictionaries(
+        {"kind": st.just("spawn_obstacle"), "at": st.just(0.05), "name": st.just("b"),
+         "pose": st.fixed_dictionaries({"x": st.floats(-3.0, 8.0),
+                                        "y": st.floats(-2.0, 2.0)})}))}),
+)
+
+
+@pytest.mark.slow
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(fields=placements)
+def test_any_placement_on_the_corridor_runs_or_exits_2_naming_its_field(fields):
+    """Through the CLI: a start, start_s, teleport or obstacle anywhere around the
+    corridor either runs or exits 2 with one line naming the field it put off the map,
+    and the earlier run in --out is untouched either way it fails."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        directory = Path(d)
+        out = directory / "out"
+        out.mkdir()
+        for name, data in EARLIER.items():
+            (out / name).write_bytes(data)
+        path = scenario_file(directory, "corridor_5x2", duration_s=0.1,
+                             **{k: list(v) if isinstance(v, tuple) else v
+                                for k, v in fields.items()})
+        code, text = run_cli("run", str(path), "--out", str(out))
+        assert_clean_outcome(code, text)
+        if code == 2:
+            line = next(line for line in text.splitlines() if line.startswith("error:"))
+            assert f"field '{next(iter(fields))}" in line, line
+            assert {p.name: p.read_bytes() for p in out.iterdir()} == EARLIER
+        else:
+            assert (out / "metrics.json").read_bytes() != EARLIER["metrics.json"]
