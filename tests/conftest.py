@@ -1,4 +1,7 @@
-"""Session-wide setup for the tests that start real ROS 2 nodes.
+"""Session-wide test setup: deterministic property tests, and real ROS 2 nodes kept local.
+
+Hypothesis runs derandomized by default, so the suite (and CI) sees the same examples on
+every run; ``HYPOTHESIS_PROFILE=explore`` searches fresh random examples, many more of them.
 
 DDS stays on this machine (loopback discovery) and each test session gets its own ROS
 domain, so parallel test runs of other checkouts on the same machine never hear each
@@ -10,6 +13,11 @@ from __future__ import annotations
 import os
 
 import pytest
+from hypothesis import settings
+
+settings.register_profile("deterministic", derandomize=True, database=None)
+settings.register_profile("explore", max_examples=500)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -20,6 +20,7 @@ to bind in steady state (the plan is renewed long before the car gets there).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,8 +116,13 @@ def profile_speeds(s: FloatArray, kappa: FloatArray, limits: GGLimits, *,
 
 def _a_x(v: float, k: float, lim: GGLimits, a_max: float) -> float:
     """Longitudinal acceleration left inside the friction ellipse at speed v, curvature k."""
-    used = min(1.0, v * v * k / lim.lateral)
-    return a_max * math.sqrt(max(0.0, 1.0 - used * used))
+    # 1 - used^2 as (1 - used)(1 + used), 1 - used = (lateral - v^2 k) / lateral. The reserve
+    # has an infinite slope at the corner speed, where v = sqrt(lateral / k) rounds to a spare
+    # of +-1 ulp and sqrt(ulp) ~ 1.5e-8 would be read as grip: a few ulps are exactly zero.
+    spare = (lim.lateral - v * v * k) / lim.lateral
+    if spare <= 8.0 * sys.float_info.epsilon:
+        return 0.0
+    return a_max * math.sqrt(spare * (2.0 - spare))
 
 
 def path_profile(points: FloatArray, limits: GGLimits, *, v_start: float,

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
@@ -42,6 +42,10 @@ def test_profile_respects_every_limit(pts, lim, v0):
 
 @settings(max_examples=40, deadline=None)
 @given(pts=paths, lim=limits_st, grow=st.floats(1.0, 3.0))
+# found by CI: a speed exactly at a corner's limit left a rounding-error spare of 1 ulp,
+# whose sqrt (1.5e-8) was taken for grip
+@example(pts=[(1.0, 3.0), (0.0, 1.0), (0.0, 0.0)], lim=GGLimits(1.0, 1.0, 1.0, 2.0),
+         grow=1.0000000000000002)
 def test_more_grip_never_lowers_a_speed(pts, lim, grow):
     s, kappa = fillet_curvature(np.array(pts), 0.1)
     v = profile_speeds(s, kappa, lim, v_start=lim.v_max, v_end=0.0)
