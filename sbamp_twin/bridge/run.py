@@ -3,11 +3,12 @@
 The world, sensors, disturbances, obstacles, metrics and recorders are those of
 ``runtime.sim_runner.SimRun`` (built from the same scenario, seeds and configs, so the
 twin behaves exactly as in ``run``); only the stack is outside, reached over DDS through
-``bridge.node.CarNode``. The loop publishes each
-sensor at its rate, ``/clock`` at ``hardware.bridge.clock_hz``, applies the latest drive
-command (zero speed after ``drive_timeout_s`` without one) and sleeps to keep sim time at
-``rate`` x wall time. Between events the world advances several physics steps in one
-call, looking at the drive topic at least every ``DRIVE_POLL_S`` (2 ms).
+``bridge.node.CarNode``. The loop publishes each sensor at its rate, ``/clock`` at
+``hardware.bridge.clock_hz``, applies the latest drive command (zero speed after
+``drive_timeout_s`` without one) and sleeps to keep sim time at ``rate`` x wall time
+(when it falls behind, sim time slips: it never races to catch up). Between events the
+world advances several physics steps in one call, looking at the drive topic at least
+every ``DRIVE_POLL_S`` (2 ms).
 
 Before the first step the car is held at t = 0 (``/clock`` published, ``/map`` and
 ``/tf_static`` latched) until a node publishes the drive topic, at most
@@ -39,6 +40,10 @@ from sbamp_twin.runtime.sim_runner import SimRun, recording_choice, write_output
 from sbamp_twin.scenario import load_scenario
 
 STANDSTILL_MPS = 0.02  # |speed| below this counts as standing still
+# Behind the wall-clock schedule by more than this, sim time slips instead of racing to
+# catch up: a burst of sim time would age every command of a real-time stack at once and
+# look like a dead stack to the drive timeout (the run goes on at a lower real-time factor).
+SLIP_AFTER_S = 0.005
 DRIVE_POLL_S = 0.002  # physics steps between looks at the drive topic, at most
 
 
@@ -136,7 +141,9 @@ class BridgeLoop:
         self.stop_command_s: float | None = None  # first zero-speed command after scan stop
         self.stop_stamp_s: float | None = None  # ... its header stamp (the stack's decision)
         self.standstill_s: float | None = None  # car standing after scan stop
-        self.max_lag_s = 0.0  # how far the loop fell behind its wall-clock schedule
+        self.max_lag_s = 0.0  # the longest the loop fell behind its wall-clock schedule
+        self.slip_s = 0.0  # wall time given up to such stalls (sim time did not race)
+        self._anchor = 0.0  # wall time of sim time 0 on the schedule, moved by slips
         self._applied: DriveCommand | None = None
 
     def wait_for_stack(self, timeout_s: float) -> bool:
@@ -189,7 +196,8 @@ class BridgeLoop:
                     self.progress(self.tick * dt)
                 if wall0 is None:
                     wall0 = time.perf_counter() - self.tick * dt / self.rate
-                self._pace(wall0)
+                    self._anchor = wall0
+                self._pace()
         finally:
             # from the end of the first step: its one-off setup is not the loop's pace
             self.wall_s = time.perf_counter() - (start if wall0 is None else wall0)
@@ -246,12 +254,14 @@ class BridgeLoop:
             if self.standstill_s is None and abs(sim.world.speed) < STANDSTILL_MPS:
                 self.standstill_s = t
 
-    def _pace(self, wall0: float) -> None:
-        ahead = self.tick * self.dt / self.rate - (time.perf_counter() - wall0)
+    def _pace(self) -> None:
+        ahead = self.tick * self.dt / self.rate - (time.perf_counter() - self._anchor)
         if ahead > 0.0005:
             time.sleep(ahead)
-        elif -ahead > self.max_lag_s:
-            self.max_lag_s = -ahead
+        elif -ahead > SLIP_AFTER_S:
+            self._anchor -= ahead  # see SLIP_AFTER_S
+            self.slip_s -= ahead
+            self.max_lag_s = max(self.max_lag_s, -ahead)
 
     def summary(self) -> dict[str, Any]:
         duration = self.tick * self.dt
@@ -270,6 +280,7 @@ class BridgeLoop:
             "stop_command_stamp_s": _round(self.stop_stamp_s),
             "standstill_s": _round(self.standstill_s),
             "max_lag_s": round(self.max_lag_s, 4),
+            "slip_s": round(self.slip_s, 4),
         }
         return m
 

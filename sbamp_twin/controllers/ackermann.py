@@ -50,7 +50,7 @@ def arc_poses(pose: Pose2D, steer: float, distance: float, step: float, car: Car
     return np.column_stack((x, y, th))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _footprint_along_arc(x0: float, y0: float, th0: float, k: float, distance: float, n: int,
                          cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
     """(n * m, 2) footprint points (base_link offsets cx, cy) at the n poses of

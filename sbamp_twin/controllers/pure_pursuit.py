@@ -54,15 +54,27 @@ class PurePursuitController:
         self._speeds: PathSpeedProfile | None = None
         self._last_t: float | None = None
 
-    def on_plan(self, result: PlanResult, free: FreeSpace | None) -> None:
-        """Adopt a solved path; a failed plan leaves the car without a reference."""
+    def prepare_plan(
+        self, result: PlanResult
+    ) -> tuple[FloatArray, FloatArray, PathSpeedProfile] | None:
+        """The path, its arc lengths and speed profile (None for a failed plan)."""
         if result.path is None or len(result.path) < 2:
+            return None
+        P = np.asarray(result.path.points, dtype=np.float64)
+        cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))))
+        return P, cum, PathSpeedProfile(P, self._limits, self.speed_profile.spacing_m)
+
+    def adopt_plan(self, prepared: tuple[FloatArray, FloatArray, PathSpeedProfile] | None,
+                   free: FreeSpace | None) -> None:
+        """Adopt a solved path; a failed plan leaves the car without a reference."""
+        if prepared is None:
             self._path = None
             return
-        P = np.asarray(result.path.points, dtype=np.float64)
-        self._path = P
-        self._cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))))
-        self._speeds = PathSpeedProfile(P, self._limits, self.speed_profile.spacing_m)
+        self._path, self._cum, self._speeds = prepared
+
+    def on_plan(self, result: PlanResult, free: FreeSpace | None) -> None:
+        """Adopt a solved path; a failed plan leaves the car without a reference."""
+        self.adopt_plan(self.prepare_plan(result), free)
 
     def _point_at(self, s: float) -> FloatArray:
         assert self._path is not None and self._cum is not None

@@ -96,7 +96,7 @@ def min_ttc(
     return float(_min_ttc(cos_angles, ranges_to_contact, float(speed), _TINY_CLOSING))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, speed: float, tiny: float) -> float:
     # The numpy expression min(r[a] / c[a]) for a = (c = speed * cos) > tiny, in one pass
     # (twice per control step on 800 beams); NaN propagates as in np.min.

@@ -65,6 +65,12 @@ class _ActivePlan:
     held: bool = False
 
 
+@dataclass(frozen=True)
+class _PreparedPlan:
+    plan: _ActivePlan | None  # None: the planner failed
+    fit_time_s: float
+
+
 @dataclass
 class SbampStats:
     """Counters the runtime may put into metrics."""
@@ -113,13 +119,11 @@ class SbampController:
         self._step = 0
 
     # -- planning side ---------------------------------------------------------------
-    def on_plan(self, result: PlanResult, free: FreeSpace | None) -> None:
-        """Fit the new path's segments; an unsolved plan keeps the current model."""
-        self.stats.plans_received += 1
+    def prepare_plan(self, result: PlanResult) -> _PreparedPlan:
+        """Fit the new path's segments (the expensive part; no state of ``compute``)."""
         path = result.path
         if path is None or len(path) < 2:
-            self.stats.plans_failed += 1
-            return
+            return _PreparedPlan(None, 0.0)
         full = np.asarray(path.points, dtype=np.float64)
         pts = full[: self.config.max_segments + 1]
         speeds = PathSpeedProfile(full, self._limits, self.speed_profile.spacing_m)
@@ -137,9 +141,23 @@ class SbampController:
             )
             for j in range(1, len(pts))
         ]
-        self.stats.fit_time_s += time.perf_counter() - t0
-        self.stats.fits += len(models)
-        self._pending = _ActivePlan(points=pts, models=models, stamp=result.stamp, speeds=speeds)
+        plan = _ActivePlan(points=pts, models=models, stamp=result.stamp, speeds=speeds)
+        return _PreparedPlan(plan, time.perf_counter() - t0)
+
+    def adopt_plan(self, prepared: _PreparedPlan, free: FreeSpace | None) -> None:
+        """A solved plan becomes pending (taken up at the next switch); an unsolved plan
+        changes nothing."""
+        self.stats.plans_received += 1
+        if prepared.plan is None:
+            self.stats.plans_failed += 1
+            return
+        self.stats.fit_time_s += prepared.fit_time_s
+        self.stats.fits += len(prepared.plan.models)
+        self._pending = prepared.plan
+
+    def on_plan(self, result: PlanResult, free: FreeSpace | None) -> None:
+        """Fit the new path's segments; an unsolved plan keeps the current model."""
+        self.adopt_plan(self.prepare_plan(result), free)
 
     # -- attractor logic -------------------------------------------------------------
     def _reachable(self, x: FloatArray, target: FloatArray, free: FreeSpace | None) -> bool:

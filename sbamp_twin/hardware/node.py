@@ -3,12 +3,14 @@
 ``StackNode`` subscribes the scan and odometry topics, feeds the Stack, runs control on a
 timer and publishes ``ackermann_msgs/AckermannDriveStamped`` on ``/drive`` (the
 navigation input of ackermann_mux on f1tenth_system). Planning runs on its own timer in
-its own callback group, so a slow RRT* cycle never delays a control tick.
+the "planner" group (on the car: a thread of its own), so a slow RRT* cycle never delays a
+control tick.
 
-Locking: the node holds ``_lock`` only around the Stack's short calls (``on_scan``,
-``on_odometry``, ``control``, ``plan_request``, ``on_plan``); ``run_planner`` (the long
-compute) runs without it. Control therefore waits at most for one short call, never for
-a planning cycle. ROS message conversion happens outside the lock too.
+Locking: the Stack guards itself (``runtime.stack``: what control reads sits behind one
+short lock; mapping, the collision map and the SEDS fits run outside it), so the node
+calls it from its three threads without a lock of its own and a control step never waits
+for a scan being fused or a plan being fitted. The node's ``_record_lock`` only serialises
+the recorder and the input bookkeeping. ROS message conversion happens outside any lock.
 
 Nothing here imports rclpy: ``ros.rclpy_adapter.RclpyInterface`` implements
 ``RosInterface`` on the car, and the tests implement it with a fake clock and fake topics.
@@ -68,8 +70,9 @@ class RosInterface(Protocol):
         ...
 
     def timer(self, period_s: float, callback: Callable[[], None], group: Group) -> None:
-        """Call ``callback`` every ``period_s``; each group runs on its own thread and a
-        group's callbacks never overlap each other."""
+        """Call ``callback`` every ``period_s``. A group's callbacks never overlap each
+        other, and "planner" ones run on a thread of their own, so they never delay
+        "control" ones (or the subscriptions')."""
         ...
 
     def log(self, level: LogLevel, text: str) -> None: ...
@@ -80,7 +83,8 @@ class RosInterface(Protocol):
 
 
 class StackLike(Protocol):
-    """The part of ``runtime.stack.Stack`` the node uses."""
+    """The part of ``runtime.stack.Stack`` the node uses. The node calls it from its
+    sensor, control and planner threads, so it guards its own state (as Stack does)."""
 
     def on_scan(self, scan: Scan) -> None: ...
     def on_odometry(self, odom: Odometry) -> None: ...
@@ -133,7 +137,7 @@ class StackNode:
         self.control_period_s = 1.0 / control_hz
         self.planner_period_s = planner_period_s
         self.stats = NodeStats()
-        self._lock = threading.Lock()  # around the Stack's short calls only
+        self._record_lock = threading.Lock()  # the recorder and input bookkeeping
         self._planning = threading.Lock()  # held while a planning cycle runs
         self._shut_down = False
         self._last_status_t: float | None = None
@@ -165,8 +169,8 @@ class StackNode:
         now = self.ros.now()
         if self.config.stamp_source == "receive":
             scan = replace(scan, stamp=now)
-        with self._lock:
-            self.stack.on_scan(scan)
+        self.stack.on_scan(scan)
+        with self._record_lock:
             self.stats.scans += 1
             self._last_scan_t = now
             self._reported.discard("no_scan")
@@ -177,8 +181,8 @@ class StackNode:
         odom = odometry_from_ros(msg)
         if self.config.stamp_source == "receive":
             odom = replace(odom, stamp=self.ros.now())
-        with self._lock:
-            self.stack.on_odometry(odom)
+        self.stack.on_odometry(odom)
+        with self._record_lock:
             self.stats.odometry += 1
             self._pose = odom.pose
             self.recorder.log_odometry(odom)
@@ -228,8 +232,8 @@ class StackNode:
             return
         t = self.ros.now()
         try:
-            with self._lock:
-                command, state = self.stack.control(t)
+            command, state = self.stack.control(t)
+            with self._record_lock:
                 self.stats.control_steps += 1
                 self.recorder.set_time(t, self.stats.control_steps)
                 self.recorder.log_command(command, state)
@@ -255,13 +259,12 @@ class StackNode:
             return
         try:
             t = self.ros.now()
-            with self._lock:
-                request = self.stack.plan_request(t)
+            request = self.stack.plan_request(t)
             if request is None:
                 return  # no odometry yet
             result = self.stack.run_planner(request)  # long: no lock held
-            with self._lock:
-                self.stack.on_plan(result)
+            self.stack.on_plan(result)  # fits outside the Stack's control lock
+            with self._record_lock:
                 self.recorder.log_plan(result)
             self.stats.planner_cycles += 1
             self.stats.plans_solved += int(result.solved)

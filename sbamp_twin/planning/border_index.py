@@ -53,7 +53,7 @@ class BorderIndex:
         return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def border_cells(occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) in row-major order of the occupied cells with at least one 4-neighbour
     that is not occupied or off the grid: ``np.nonzero`` of ``collision_map._border``."""
@@ -77,7 +77,7 @@ def border_cells(occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rows, cols
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _scan_tile(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
                t: int, best: float) -> float:
     for p in range(start[t], start[t + 1]):
@@ -89,7 +89,7 @@ def _scan_tile(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.n
     return best
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _visit(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray, i: int,
            j: int, tiles_c: int, ox: float, oy: float, span: float, best: float) -> float:
     """Scan tile (i, j) unless its whole extent is farther than the best so far.
@@ -110,7 +110,7 @@ def _visit(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarr
     return _scan_tile(qx, qy, xs, ys, start, t, best)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _nearest_sq(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
                 tiles_r: int, tiles_c: int, tile: int, ox: float, oy: float,
                 res: float, bound: float) -> float:
@@ -147,7 +147,7 @@ def _nearest_sq(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.
     return best
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _clearance(q: np.ndarray, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
                tiles_r: int, tiles_c: int, tile: int, occupied: np.ndarray, ox: float,
                oy: float, res: float, out: np.ndarray) -> None:

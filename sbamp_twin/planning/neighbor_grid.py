@@ -25,7 +25,7 @@ _MARGIN = 1e-9  # m, slack for rounding in cell coordinates and distance bounds
 _MAX_CELLS = 1 << 18  # the cell size grows past the requested one rather than exceed this
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def grid_build(xy, n, x_lo, y_lo, x_hi, y_hi, cell, head, nxt):
     """Index nodes 0..n-1 in cells of size >= ``cell`` over the box and all nodes' extent.
 
@@ -55,7 +55,7 @@ def grid_build(xy, n, x_lo, y_lo, x_hi, y_hi, cell, head, nxt):
     return head, meta
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _col_row(meta, x, y):
     nc, nr = int(meta[3]), int(meta[4])
     c = min(max(math.floor((x - meta[0]) / meta[2]), 0), nc - 1)
@@ -63,13 +63,13 @@ def _col_row(meta, x, y):
     return c, r
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _cell_of(meta, x, y):
     c, r = _col_row(meta, x, y)
     return r * int(meta[3]) + c
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def grid_insert(meta, head, nxt, xy, i):
     """Add node i (its position already in ``xy``)."""
     k = _cell_of(meta, xy[i, 0], xy[i, 1])
@@ -77,7 +77,7 @@ def grid_insert(meta, head, nxt, xy, i):
     head[k] = i
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _scan_cell(j, nxt, xy, sx, sy, best, d_best):
     while j >= 0:
         d = (xy[j, 0] - sx) ** 2 + (xy[j, 1] - sy) ** 2
@@ -88,7 +88,7 @@ def _scan_cell(j, nxt, xy, sx, sy, best, d_best):
     return best, d_best
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def grid_nearest(meta, head, nxt, xy, n, sx, sy):
     """(index, squared distance) of the node nearest (sx, sy); lowest index on ties.
 
@@ -143,7 +143,7 @@ def grid_nearest(meta, head, nxt, xy, n, sx, sy):
     return best, d_best
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def grid_within(meta, head, nxt, xy, n, px, py, radius, extra, near):
     """Fill ``near`` with the nodes within ``radius`` of (px, py), plus ``extra``, ascending.
 

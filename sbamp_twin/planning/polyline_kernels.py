@@ -15,7 +15,7 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def project_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarray,
                idx: np.ndarray) -> tuple[float, float, int]:
     """Foot of (px, py) on the segments ``a[j] -> a[j] + seg[j]`` for j in ``idx``.
@@ -46,7 +46,7 @@ def project_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarr
     return arc, sign * math.sqrt(best), i
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def distance_to_polyline(px: float, py: float, line: np.ndarray) -> float:
     """Distance from (px, py) to a polyline of (N >= 2, 2) vertices."""
     best = math.inf

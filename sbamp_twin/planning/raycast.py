@@ -25,7 +25,7 @@ import numpy as np
 _CORNER_EPS = 1e-9
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _blocked_at(blocked: np.ndarray, r: int, c: int) -> bool:
     h, w = blocked.shape
     if r < 0 or c < 0 or r >= h or c >= w:
@@ -33,7 +33,7 @@ def _blocked_at(blocked: np.ndarray, r: int, c: int) -> bool:
     return blocked[r, c] != 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def segment_clear(
     blocked: np.ndarray, ox: float, oy: float, res: float,
     ax: float, ay: float, bx: float, by: float,
@@ -93,7 +93,7 @@ def segment_clear(
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def segments_clear(
     blocked: np.ndarray, ox: float, oy: float, res: float, a: np.ndarray, b: np.ndarray
 ) -> np.ndarray:
@@ -105,7 +105,7 @@ def segments_clear(
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _clip_to_box(x0: float, y0: float, x1: float, y1: float, w: float, h: float):
     """Liang-Barsky clip of a segment (in cell units) to [0, w) x [0, h).
 
@@ -136,7 +136,7 @@ def _clip_to_box(x0: float, y0: float, x1: float, y1: float, w: float, h: float)
     return True, t0, t1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _stamp(count: np.ndarray, r: int, c: int, disk_r: np.ndarray, disk_c: np.ndarray, d: int):
     h, w = count.shape
     for k in range(disk_r.shape[0]):
@@ -146,7 +146,7 @@ def _stamp(count: np.ndarray, r: int, c: int, disk_r: np.ndarray, disk_c: np.nda
             count[rr, cc] += d
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _set_cell(logodds, known, occ, infl, w, i, l_new, l_thresh, disk_r, disk_c) -> int:
     """Store ``l_new`` in flat cell i; stamp or unstamp the inflation disk if it flips.
 
@@ -162,7 +162,7 @@ def _set_cell(logodds, known, occ, infl, w, i, l_new, l_thresh, disk_r, disk_c) 
     return 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def fuse_scan(
     logodds: np.ndarray, known: np.ndarray, occ: np.ndarray, infl: np.ndarray,
     seen: np.ndarray, scan_id: int, ox: float, oy: float, res: float,

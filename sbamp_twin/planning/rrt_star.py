@@ -32,7 +32,10 @@ from sbamp_twin.planning.raycast import segment_clear
 
 
 # -- compiled tree kernels ------------------------------------------------------------------
-@nb.njit(cache=True)
+# nogil (here and in every planning/controller kernel): on the car the planner thread runs
+# these while the control timer runs Python on the other core; holding the GIL for a
+# chunk of iterations would stall control steps for as long.
+@nb.njit(cache=True, nogil=True)
 def _unlink(child, sib, parent, j):
     p = parent[j]
     if p < 0:
@@ -47,14 +50,14 @@ def _unlink(child, sib, parent, j):
     sib[j] = -1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _link(child, sib, parent, j, p):
     parent[j] = p
     sib[j] = child[p]
     child[p] = j
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _shift_subtree(child, sib, cost, j, delta, stack):
     """Add ``delta`` to the cost of node j and all of its descendants."""
     top = 0
@@ -71,7 +74,7 @@ def _shift_subtree(child, sib, cost, j, delta, stack):
             c = sib[c]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _reparent(child, sib, parent, cost, xy, j, p, stack):
     new_cost = cost[p] + math.hypot(xy[j, 0] - xy[p, 0], xy[j, 1] - xy[p, 1])
     _unlink(child, sib, parent, j)
@@ -79,7 +82,7 @@ def _reparent(child, sib, parent, cost, xy, j, p, stack):
     _shift_subtree(child, sib, cost, j, new_cost - cost[j], stack)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _rebuild(parent, n, root, child, sib, cost, xy, stack):
     """Rebuild child lists from ``parent`` and recompute every cost from the root."""
     for i in range(n):
@@ -102,7 +105,7 @@ def _rebuild(parent, n, root, child, sib, cost, xy, stack):
             c = sib[c]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cost, goal_tol):
     """The rewiring radius for a tree of n nodes (see ``_grow`` for the constant)."""
     g = gamma
@@ -117,7 +120,7 @@ def _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cos
     return min(g * math.sqrt(math.log(n + 1.0) / (n + 1.0)), eta)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, res, free_cells,
           goal, goal_tol, step, gamma, free_area, eta, goal_bias, informed, best, best_cost, stack,
           near, near_d, grid_next):
@@ -235,7 +238,7 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
     return n, U.shape[0], best, best_cost
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _rewire_to_root(xy, parent, cost, child, sib, n, root, eta, blocked, ox, oy, res, stack):
     """Hang every node within ``eta`` of the root directly on it where that is shorter.
 
@@ -265,7 +268,7 @@ def _rewire_to_root(xy, parent, cost, child, sib, n, root, eta, blocked, ox, oy,
         _rebuild(parent, n, root, child, sib, cost, xy, stack)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _reachable(child, sib, root, keep, out, stack):
     """Mark in ``out`` the nodes reachable from the root through kept nodes only."""
     out[:] = False

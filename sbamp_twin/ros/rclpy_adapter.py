@@ -7,9 +7,13 @@ car), so their logic runs and is tested without ROS too:
 - subscriptions take a QoS name: "sensor" (best effort, the sensor-data profile) or
   "reliable"; publishers are "reliable" or "latched" (reliable + transient local, for
   ``/map`` and ``/tf_static``); all with the configured depth (``ros.topics`` says why);
-- sensor callbacks, the control timer and the planner timer each get their own
-  ``MutuallyExclusiveCallbackGroup`` and a ``MultiThreadedExecutor`` runs the groups on
-  separate threads, so RRT* never holds up control;
+- threads: sensor callbacks and "control" timers run on one ``SingleThreadedExecutor``
+  thread (all short); a "planner" timer only wakes a worker thread of its own, which runs
+  the long callback, so RRT* never holds up control. rclpy's ``MultiThreadedExecutor``
+  was measured here to cost control ticks: its Python wait loop competes for the GIL with
+  the callbacks it dispatches (a bare 60 Hz timer on a 100 Hz ``/clock`` with a 100 Hz
+  subscription: 54 Hz multi-threaded, 60 Hz single-threaded; 43 vs 58.6 Hz with a busy
+  Python thread beside it);
 - time is the node's ROS clock; ``use_sim_time`` follows ``/clock`` when asked;
 - Ctrl-C: rclpy's own SIGINT handler would shut the context down before a node could send
   its final stop, so it is disabled; the caller publishes the stop, then ``close()``.
@@ -87,7 +91,6 @@ class RclpyInterface:
     ) -> None:
         rclpy = require_rclpy()
         # lazy: rclpy is optional (the ros extra or a sourced ROS 2)
-        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
         from rclpy.parameter import Parameter
         from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
         from rclpy.signals import SignalHandlerOptions
@@ -103,9 +106,7 @@ class RclpyInterface:
         self._sensor_qos.depth = qos_depth
         self._reliable_qos = QoSProfile(depth=qos_depth)
         self._latched_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._groups = {
-            name: MutuallyExclusiveCallbackGroup() for name in ("sensors", "control", "planner")
-        }
+        self._workers: list[_Worker] = []  # one per "planner" timer
         self._entities: list[Any] = []  # rclpy needs its subscriptions and timers referenced
         self._executor: Any = None
         self._thread: threading.Thread | None = None
@@ -122,7 +123,6 @@ class RclpyInterface:
             topic,
             callback,
             profile,
-            callback_group=self._groups["sensors"],
         )
         self._entities.append(sub)
 
@@ -133,7 +133,16 @@ class RclpyInterface:
         return RclpyPublisher(pub)
 
     def timer(self, period_s: float, callback: Callable[[], None], group: str) -> None:
-        timer = self.node.create_timer(period_s, callback, callback_group=self._groups[group])
+        """A timer on the node's clock; a "planner" one runs ``callback`` on its own worker
+        thread (see the module doc), any other on the executor thread."""
+        if group == "planner":
+            worker = _Worker(callback, f"{self.node.get_name()}-planner",
+                             lambda text: self.log("error", text))
+            self._workers.append(worker)
+            if self._executor is not None:  # already spinning
+                worker.start()
+            callback = worker.wake
+        timer = self.node.create_timer(period_s, callback)
         self._entities.append(timer)
 
     def topic_types(self, topic: str) -> list[str]:
@@ -161,11 +170,12 @@ class RclpyInterface:
 
     def _make_executor(self) -> Any:
         # lazy: rclpy is optional (the ros extra or a sourced ROS 2)
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
 
-        # One thread per callback group is enough; more only add contention for the GIL.
-        self._executor = MultiThreadedExecutor(num_threads=len(self._groups))
+        self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
+        for worker in self._workers:
+            worker.start()
         return self._executor
 
     def spin(self) -> None:
@@ -192,8 +202,47 @@ class RclpyInterface:
             self._executor.shutdown()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        for worker in self._workers:
+            worker.stop(timeout_s=2.0)
         self.node.destroy_node()
         self._rclpy.try_shutdown()
+
+
+class _Worker:
+    """Runs one callback on its own thread each time it is woken. Wakes while it runs
+    coalesce into one more run right after (as an rclpy timer that fell behind fires
+    once, not once per missed period)."""
+
+    def __init__(self, callback: Callable[[], None], name: str,
+                 on_error: Callable[[str], None]) -> None:
+        self._callback, self._on_error = callback, on_error
+        self._wake = threading.Event()
+        self._stopping = False
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+
+    def start(self) -> None:
+        if not self._thread.is_alive():
+            self._thread.start()
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    def stop(self, timeout_s: float) -> None:
+        self._stopping = True
+        self._wake.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=timeout_s)
+
+    def _loop(self) -> None:
+        while True:
+            self._wake.wait()
+            self._wake.clear()
+            if self._stopping:
+                return
+            try:
+                self._callback()
+            except Exception as exc:  # the thread must outlive a failing cycle
+                self._on_error(f"{self._thread.name} callback failed: {exc!r}")
 
 
 __all__ = [

@@ -6,9 +6,18 @@ where it belongs: ``plan_request`` takes a snapshot (pose, goal, collision map),
 ``run_planner`` does the pure compute (in sim: at once, delivered after a modelled
 latency; on the car: in its own thread), ``on_plan`` delivers the result.
 
-Thread safety: the node's planner thread calls ``run_planner`` while the control timer
-calls ``control``. ``run_planner`` only touches the planner's own tree and the immutable
-snapshot, so it runs without the lock; everything else takes ``self._lock`` briefly.
+Thread safety (the car's node calls from three threads: sensors, control timer, planner).
+Two locks, so nothing slow ever sits in front of a control step:
+
+- ``_lock`` guards what ``control`` reads: the latest odometry, the safety layer, the
+  controller and the current collision map. Every holder is short (microseconds).
+- ``_map_lock`` guards the mapping side: fusing a scan into the grid, building the
+  inflated collision map and choosing the next waypoint (milliseconds each).
+
+``run_planner`` touches only the planner's own tree and the frozen snapshot, and the
+controller's ``prepare_plan`` (the SEDS fits) only its configuration, so both run without
+a lock; ``on_plan`` then adopts the prepared plan under ``_lock``. The lock order is
+``_map_lock`` before ``_lock``, never the other way.
 """
 
 from __future__ import annotations
@@ -81,7 +90,8 @@ class Stack:
         self.controller = make_controller(config, int(controller_seed.generate_state(1)[0]))
         self.safety = SafetyLayer(config.safety, config.car)
         self._lidar_mount = Pose2D(config.car.lidar_x, 0.0, 0.0)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # what control reads (see the module doc)
+        self._map_lock = threading.Lock()  # mapper and waypoint selector
         self._odom: Odometry | None = None
         self._free: CollisionMap | None = None
 
@@ -96,22 +106,24 @@ class Stack:
     def on_scan(self, scan: Scan) -> None:
         """Fuse a usable scan at the latest odometry pose (dropped until odometry arrived);
         a scan the safety layer refuses never reaches the map."""
-        with self._lock:
-            if not self.safety.on_scan(scan).usable:
-                return
-            odom = self._odom
-            if odom is None or not odom.pose.is_finite():
+        with self._map_lock:  # scans are fused in arrival order
+            with self._lock:
+                usable = self.safety.on_scan(scan).usable
+                odom = self._odom
+            if not usable or odom is None or not odom.pose.is_finite():
                 return
             self.mapper.update(scan, odom.pose.compose(self._lidar_mount))
 
     # -- planning -------------------------------------------------------------------------
     def plan_request(self, t: float) -> PlanRequest | None:
-        with self._lock:
-            odom = self._odom
+        with self._map_lock:
+            with self._lock:
+                odom = self._odom
             if odom is None or not odom.pose.is_finite():
                 return None
             free = self.mapper.collision_map()
-            self._free = free
+            with self._lock:
+                self._free = free
             waypoint = self.selector.select(odom, free, self._horizon(odom))
         return PlanRequest(stamp=t, start=odom.pose, waypoint=waypoint, free=free)
 
@@ -127,11 +139,12 @@ class Stack:
         return self.planner.plan(request.start, request.waypoint.xy, request.free, request.stamp)
 
     def on_plan(self, result: PlanResult) -> None:
+        prepared = self.controller.prepare_plan(result)  # the fits: no lock (module doc)
         with self._lock:
-            self.controller.on_plan(result, self._free)
+            self.controller.adopt_plan(prepared, self._free)
 
     def grid_message(self, stamp: float) -> OccupancyGrid:
-        with self._lock:
+        with self._map_lock:
             return self.mapper.message(stamp)
 
     # -- control --------------------------------------------------------------------------

@@ -26,16 +26,8 @@ def _log(path: Path) -> str:
     return path.read_text()[-3000:] if path.exists() else "(no log)"
 
 
-# Known failure, found at integration on a quiet machine (on the ros branch alone too, not
-# yet understood): the stack process on --hardware runs its control
-# timer at ~30-40 Hz instead of 60 and its watchdog fires repeatedly, so the bridge sees
-# drive timeouts. Not strict, so a passing run shows as XPASS; issue 10 stays open for it.
-STACK_STARVED = pytest.mark.xfail(
-    reason="--hardware stack starved after integration (control ~35 Hz, watchdog episodes)",
-    strict=False)
 
 
-@STACK_STARVED
 def test_bridge_and_run_hardware_drive_the_straightaway_like_an_in_process_run(
     tmp_path: Path,
 ) -> None:
@@ -80,7 +72,6 @@ def test_bridge_and_run_hardware_drive_the_straightaway_like_an_in_process_run(
     assert "disturbance SpawnObstacle at t=14.000 s" in events
 
 
-@STACK_STARVED
 def test_scan_stop_stops_the_car_within_the_watchdog_timeout_plus_one_control_period(
     tmp_path: Path,
 ) -> None:
@@ -110,7 +101,6 @@ def test_scan_stop_stops_the_car_within_the_watchdog_timeout_plus_one_control_pe
         assert (car_out / name).stat().st_size > 0, name
 
 
-@STACK_STARVED
 def test_killing_the_stack_process_stops_the_car_by_the_drive_timeout(tmp_path: Path) -> None:
     import rclpy
     from rclpy.node import Node

@@ -392,8 +392,6 @@ def test_node_drives_the_real_stack_built_from_a_scenario_and_stops_when_inputs_
 ) -> None:
     """The scenario -> Stack path the car uses, minus rclpy: odometry on the straightaway
     start, empty scans, planning cycles run by the test, control ticks at 60 Hz."""
-    # Skips only while another engineer's stack modules are not in the checkout yet.
-    pytest.importorskip("sbamp_twin.runtime.stack", reason="the Stack's modules are not all in")
     from sbamp_twin.hardware.run import build_hardware_stack
     from sbamp_twin.scenario import load_scenario
 
