@@ -7,7 +7,7 @@
    its topics direct calls. The wait for the next 60 Hz control tick (0-16.7 ms) is in
    both, so the difference is what DDS and the rclpy executor add.
 2. **Control jitter with the planner busy**: the spread of the intervals between drive
-   commands (RRT* runs every 0.25 s in its own callback group).
+   commands (RRT* runs every 0.25 s on a worker thread of its own).
 3. **Bridge real-time factor**: ``sbamp-twin bridge --rate R`` with ``run --hardware``
    attached; the sim seconds per wall second it achieved and the drive rate in sim time.
 
