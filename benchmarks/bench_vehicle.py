@@ -177,7 +177,7 @@ def main() -> None:
                          "before the tyre model replaced the wheel-speed servos)")
     args = ap.parse_args()
     world = World(FLOOR, WorldConfig(profile=args.profile))
-    p = params_from_profile(world.profile, world.config.car.wheelbase)
+    p = params_from_profile(world.profile)
     print(f"profile {world.profile.name}: peak lateral acceleration "
           f"{world.profile.peak_lateral_accel():.2f} m/s^2, accel {p[23]} / brake {p[24]} m/s^2")
     ay_max = cornering(world, p)

@@ -44,6 +44,9 @@ class ConfigModel(BaseModel):
     # A tree whose sections share values names them here (see ``Shared``, ``Mirror``).
     shared_values: ClassVar[tuple[Shared, ...]] = ()
     mirrored_sections: ClassVar[tuple[Mirror, ...]] = ()
+    # Sections a tree derives from another source (a scenario's ``car`` from its profile):
+    # dropped with the derived places, so a copy derives them again.
+    derived_sections: ClassVar[tuple[str, ...]] = ()
 
     def replace(self, **changes: Any) -> Self:
         """A validated copy with ``changes`` applied (nested configs as dicts or models).
@@ -56,9 +59,10 @@ class ConfigModel(BaseModel):
         """The input ``replace`` validates: this config's fields (derived places dropped,
         so the canonical value of a shared one wins) updated with ``changes``."""
         data: dict[str, Any] = {name: getattr(self, name) for name in type(self).model_fields}
-        if self.shared_values or self.mirrored_sections:
+        if self.shared_values or self.mirrored_sections or self.derived_sections:
             data = self.model_dump()
-            for path in derived_paths(self.shared_values, self.mirrored_sections):
+            for path in (*derived_paths(self.shared_values, self.mirrored_sections),
+                         *self.derived_sections):
                 drop_path(data, path)
         data.update(changes)
         return data

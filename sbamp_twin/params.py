@@ -1,7 +1,11 @@
-"""The F1/10 (RoboRacer) parameter set, in one place.
+"""The car as every layer of the stack sees it: geometry and limits as plain numbers.
 
-Numbers are f1tenth_gym's vehicle defaults (Ackermann car, 1/10 scale) unless noted;
-the MJCF model ``models/roboracer.xml`` uses the same values and says so next to each.
+In a scenario ``CarParams`` is derived from the scenario's car profile
+(``world.profile``, ``sim/car_profile.CarProfile.car_params``): the profile is the one
+place a car's numbers are written, and the physics (which builds the MJCF car from the
+same profile) and the stack cannot disagree. The defaults here are f1tenth_gym's vehicle
+(Ackermann car, 1/10 scale) on the project's chassis: what a stack built without a
+scenario uses, and what a profile leaves unstated takes (``CarProfile.chassis``).
 """
 
 from __future__ import annotations
@@ -20,22 +24,27 @@ class CarParams(ConfigModel):
     """Geometry and limits of the car. ``base_link`` is the centre of the rear axle.
 
     The one place every layer reads the car from: the grid's inflation and the waypoint
-    selector (half width), the controllers' limiters, the safety layer, the world (which
-    checks the MJCF car against these numbers). A scenario states it once as ``car:``.
+    selector (half width), the controllers' limiters, the planner's speed profile, the
+    safety layer, the world (which checks the MJCF car against these numbers). A scenario
+    derives it from its car profile (``world.profile``); its ``car:`` section is never
+    stated differently (``Scenario`` refuses a value that disagrees with the profile).
     """
 
     mass: float = Field(3.74, gt=0.0, le=1000.0)
     """kg (f1tenth_gym m)."""
     yaw_inertia: float = Field(0.04712, gt=0.0, le=1000.0)
     """kg m^2 (f1tenth_gym I_z)."""
-    lf: float = Field(0.15875, gt=0.0, le=10.0)
-    """m, CG to front axle (f1tenth_gym)."""
+    wheelbase: float = Field(0.3302, gt=0.0, le=10.0)
+    """m, rear axle to front axle (f1tenth_gym l_f + l_r = 0.15875 + 0.17145)."""
     lr: float = Field(0.17145, gt=0.0, le=10.0)
-    """m, CG to rear axle (f1tenth_gym)."""
+    """m, CG to rear axle (f1tenth_gym l_r; a profile: ``front_axle_load * wheelbase``)."""
     length: float = Field(0.58, gt=0.0, le=20.0)
     """m, chassis footprint (f1tenth_gym length)."""
     width: float = Field(0.31, gt=0.0, le=10.0)
     """m, chassis footprint (f1tenth_gym width)."""
+    footprint_x: float = Field(0.17145, ge=-10.0, le=10.0)
+    """m, centre of the footprint ahead of base_link (f1tenth_gym centres its footprint on
+    its CG; the chassis box stays there whatever CG a profile gives the car)."""
     wheel_radius: float = Field(0.05, gt=0.0, le=2.0)
     """m."""
     track_width: float = Field(0.26, gt=0.0, le=10.0)
@@ -49,7 +58,7 @@ class CarParams(ConfigModel):
     max_decel: float = Field(9.51, gt=0.0, le=100.0)
     """m/s^2, braking (f1tenth_gym brakes at a_max too). The g-g limits every layer plans
     and brakes with (this, ``max_accel`` and ``max_lateral_accel``) come from the
-    scenario's car profile (``Scenario.stack_config``, ``sim/car_profile.profile_limits``)."""
+    scenario's car profile like every other number here."""
     max_lateral_accel: float = Field(10.29, gt=0.0, le=100.0)
     """m/s^2, peak cornering (f1tenth_gym mu g = 1.0489 g)."""
     max_speed: float = Field(20.0, ge=0.0, le=100.0)
@@ -63,13 +72,16 @@ class CarParams(ConfigModel):
 
     @model_validator(mode="after")
     def _axles_inside_chassis(self) -> CarParams:
-        if self.lf + self.lr > self.length:
-            raise ValueError("car: the wheelbase lf + lr must fit in the chassis length")
+        if self.wheelbase > self.length:
+            raise ValueError("car: the wheelbase must fit in the chassis length")
+        if not 0.0 < self.lr < self.wheelbase:
+            raise ValueError("car: the CG (lr ahead of the rear axle) must lie between the axles")
         return self
 
     @property
-    def wheelbase(self) -> float:
-        return self.lf + self.lr
+    def lf(self) -> float:
+        """m, CG to front axle."""
+        return self.wheelbase - self.lr
 
     @property
     def half_width(self) -> float:
@@ -78,7 +90,12 @@ class CarParams(ConfigModel):
     @property
     def rear_overhang(self) -> float:
         """Distance from base_link (rear axle) back to the rear bumper."""
-        return 0.5 * self.length - self.lr
+        return 0.5 * self.length - self.footprint_x
+
+    @property
+    def front_bumper_x(self) -> float:
+        """m, the front bumper ahead of base_link."""
+        return self.footprint_x + 0.5 * self.length
 
     def footprint_outline(self, spacing: float = 0.08) -> NDArray[np.float64]:
         """(M, 2) points on the footprint's perimeter in ``base_link``, <= ``spacing`` apart.

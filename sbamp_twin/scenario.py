@@ -60,7 +60,7 @@ from sbamp_twin.planning.config import (
 from sbamp_twin.runtime.config import STACK_MIRRORS, StackConfig, shared_values
 from sbamp_twin.runtime.faults import Fault, FaultCampaign  # sensor/actuator faults
 from sbamp_twin.sensors.config import LidarConfig, OdometryConfig
-from sbamp_twin.sim.car_profile import load_profile, profile_limits
+from sbamp_twin.sim.car_profile import with_profile_car
 from sbamp_twin.sim.config import WorldConfig
 
 ARMS: tuple[str, ...] = typing.get_args(Arm)
@@ -264,6 +264,8 @@ class Scenario(_Model):
     rates: Rates = Rates()
     latency: Latency = Latency()
     car: CarParams = CarParams()
+    """The car every layer reads, derived from the car profile (``world.profile``); a value
+    stated here must equal the profile's (write a profile file to change the car)."""
     grid: GridConfig = GridConfig()
     waypoint: WaypointConfig = WaypointConfig()
     planner: RRTStarConfig = RRTStarConfig()
@@ -286,10 +288,12 @@ class Scenario(_Model):
 
     shared_values = SCENARIO_SHARED
     mirrored_sections = SCENARIO_MIRRORS
+    derived_sections = ("car",)  # from world.profile
 
     @model_validator(mode="before")
     @classmethod
-    def _derive_shared(cls, data: Any) -> Any:
+    def _derive_shared(cls, data: Any, info: ValidationInfo) -> Any:
+        data = with_profile_car(data, (info.context or {}).get("base_dir"))
         return unify(data, cls.shared_values, cls.mirrored_sections)
 
     @field_validator("track")
@@ -308,13 +312,13 @@ class Scenario(_Model):
         return self
 
     def stack_config(self) -> StackConfig:
-        """The Stack's config: this scenario's arm, car and module sections. The car's g-g
-        limits (drive, brake, lateral) come from the scenario's car profile, as plain
-        numbers: every layer plans and brakes with them, in sim, replay and on the car."""
-        car = profile_limits(self.car, load_profile(self.world.profile))
+        """The Stack's config: this scenario's arm, car and module sections. The car
+        (geometry, steering and speed limits, g-g limits) is the scenario's car profile's,
+        as plain numbers: every layer plans, steers and brakes with it, in sim, replay and
+        on the car."""
         return StackConfig(
             arm=self.arm, nominal_speed=self.nominal_speed, control_hz=self.rates.control_hz,
-            planner_period_s=self.rates.planner_period_s, car=car, grid=self.grid,
+            planner_period_s=self.rates.planner_period_s, car=self.car, grid=self.grid,
             waypoint=self.waypoint, planner=self.planner, controller=self.controller,
             pure_pursuit=self.pure_pursuit, ackermann=self.ackermann, safety=self.safety,
             speed_profile=self.speed_profile)
@@ -334,7 +338,8 @@ class Scenario(_Model):
             if dotted in factors and isinstance(value, int | float):
                 dotted, value = shared.canonical, value / factors[dotted]
         data = _thaw(self.model_dump())
-        for path in derived_paths(self.shared_values, self.mirrored_sections):
+        for path in (*derived_paths(self.shared_values, self.mirrored_sections),
+                     *self.derived_sections):
             if dotted != path and not dotted.startswith(path + "."):
                 drop_path(data, path)
         node: Any = data

@@ -8,12 +8,14 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import ScenarioError
 from sbamp_twin.runtime.config import StackConfig
 from sbamp_twin.runtime.stack import Stack
 from sbamp_twin.scenario import Scenario, load_scenario
+from sbamp_twin.sim.car_profile import DEFAULT_PROFILE, load_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = "name: t\ntrack: corridor_5x2\nduration_s: 2.0\n"
@@ -61,8 +63,12 @@ def test_nominal_speed_changed_in_python_or_by_a_sweep_path_changes_it_everywher
 
 
 def test_control_rate_and_car_width_are_derived(tmp_path: Path) -> None:
+    wide = load_profile(DEFAULT_PROFILE).model_dump(mode="json")
+    wide["chassis"]["width"] = 0.4
+    write(tmp_path, yaml.safe_dump(wide), "wide.yaml")
     sc = load_scenario(write(tmp_path, BASE + "rates: {control_hz: 100.0}\n"
-                                       "car: {width: 0.4}\n"))
+                                       "world: {profile: wide.yaml}\n"))
+    assert sc.car.width == 0.4
     assert sc.controller.control_rate_hz == sc.pure_pursuit.control_rate_hz == 100.0
     assert sc.grid.car_half_width == sc.waypoint.car_half_width == 0.2
     assert sc.world.car == sc.car

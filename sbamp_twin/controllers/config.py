@@ -14,7 +14,6 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from sbamp_twin.config_model import ConfigModel, FloatTuple
-from sbamp_twin.params import F1TENTH
 
 Stability = Literal["per_component", "shared_lyapunov"]
 GmmBackend = Literal["em", "sklearn"]
@@ -190,18 +189,20 @@ class LidarSpec(ConfigModel):
 
 class SafetyConfig(ConfigModel):
     """Limits of the safety layer. The effective limits are the tighter of these and the
-    car's own (``CarParams``), so a config can only make the car more cautious."""
+    car's own (``CarParams``, from the car profile), so a config can only make the car more
+    cautious; a limit left at None is the car's."""
 
     max_speed: float = Field(5.0, ge=0.0, le=100.0)
     """m/s. Forward limit; the car could do 20 m/s but indoor testing rarely needs > 5."""
     min_speed: float = Field(-2.0, ge=-100.0, le=0.0)
     """m/s (negative: reverse). Reverse is slow on purpose: the lidar barely sees behind."""
-    max_steer: float = Field(F1TENTH.max_steer, gt=0.0, lt=math.pi / 2)
-    """rad, |steering angle| (f1tenth_gym s_max)."""
-    max_steer_rate: float = Field(F1TENTH.max_steer_rate, gt=0.0, le=100.0)
-    """rad/s, |d steering / dt| (f1tenth_gym sv_max; the servo's real slew rate)."""
-    max_accel: float = Field(F1TENTH.max_accel, gt=0.0, le=100.0)
-    """m/s^2, |d speed / dt| of commands (f1tenth_gym a_max); emergency stops bypass it."""
+    max_steer: float | None = Field(None, gt=0.0, lt=math.pi / 2)
+    """rad, |steering angle|; None: the car's (``CarParams.max_steer``, its profile's)."""
+    max_steer_rate: float | None = Field(None, gt=0.0, le=100.0)
+    """rad/s, |d steering / dt|; None: the car's (the servo's slew rate, from its profile)."""
+    max_accel: float | None = Field(None, gt=0.0, le=100.0)
+    """m/s^2, |d speed / dt| of commands; None: the car's (its profile's drive limit);
+    emergency stops bypass it."""
     rate_dt_cap_s: float = Field(0.1, gt=0.0, le=10.0)
     """s. Rate limits use at most this much elapsed time, so a stalled control loop cannot
     earn a large jump when it resumes."""

@@ -69,11 +69,11 @@ def beam_exit_distance(
 ) -> NDArray[np.float64]:
     """Distance from the lidar to where each beam leaves the car's footprint rectangle.
 
-    The footprint is ``car.length`` x ``car.width`` centred on the centre of gravity
-    (``car.lr`` ahead of base_link); the lidar sits on the centre line at ``lidar_x``.
+    The footprint is ``car.length`` x ``car.width`` centred ``car.footprint_x`` ahead of
+    base_link; the lidar sits on the centre line at ``lidar_x``.
     """
-    front = car.lr + 0.5 * car.length - lidar_x
-    rear = car.lr - 0.5 * car.length - lidar_x
+    front = car.front_bumper_x - lidar_x
+    rear = -car.rear_overhang - lidar_x
     c, s = np.cos(angles), np.sin(angles)
     with np.errstate(divide="ignore"):
         tx = np.where(c > 0, front / c, np.where(c < 0, rear / c, np.inf))
@@ -127,9 +127,9 @@ class SafetyLayer:
         cfg = self.config
         self.max_speed = min(cfg.max_speed, car.max_speed)
         self.min_speed = max(cfg.min_speed, car.min_speed)
-        self.max_steer = min(cfg.max_steer, car.max_steer)
-        self.max_steer_rate = min(cfg.max_steer_rate, car.max_steer_rate)
-        self.max_accel = min(cfg.max_accel, car.max_accel)
+        self.max_steer = min(cfg.max_steer or car.max_steer, car.max_steer)
+        self.max_steer_rate = min(cfg.max_steer_rate or car.max_steer_rate, car.max_steer_rate)
+        self.max_accel = min(cfg.max_accel or car.max_accel, car.max_accel)
         self.lidar_x = car.lidar_x if cfg.lidar_x is None else cfg.lidar_x
         self.reset()
 

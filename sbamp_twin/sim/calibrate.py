@@ -27,7 +27,7 @@ from rosbags.highlevel import AnyReader
 from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.params import F1TENTH, CarParams
+from sbamp_twin.params import CarParams
 from sbamp_twin.ros.convert import ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
@@ -193,10 +193,12 @@ def _rms(problem: _Problem, p: np.ndarray) -> dict[str, float]:
             for k, a, b in zip(("vx", "vy", "yaw_rate"), pred, meas, strict=True)}
 
 
-def calibrate(log: DriveLog, base: CarProfile, car: CarParams = F1TENTH,
+def calibrate(log: DriveLog, base: CarProfile, car: CarParams | None = None,
               name: str = "calibrated", source: str = "") -> Fit:
-    """Fit ``NAMES`` of ``base`` to ``log``; returns the fitted profile and its quality."""
-    p0 = st.params_from_profile(base, car.wheelbase)
+    """Fit ``NAMES`` of ``base`` to ``log``; returns the fitted profile and its quality.
+    ``car`` (the command ramps of the recording): None takes ``base``'s."""
+    car = base.car_params() if car is None else car
+    p0 = st.params_from_profile(base)
     problem = _Problem(log, p0, car)
     if problem.samples < 50:
         raise UserInputError("the log has too few odometry samples under drive commands")

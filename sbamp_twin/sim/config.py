@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from pydantic import Field, ValidationInfo, field_validator
 
 from sbamp_twin.config_model import ConfigModel, FilePath
 from sbamp_twin.params import CarParams
-from sbamp_twin.sim.car_profile import DEFAULT_PROFILE, ProfileError, load_profile
+from sbamp_twin.sim.car_profile import DEFAULT_PROFILE, ProfileError, load_profile, profile_path
 
 
 class WorldConfig(ConfigModel):
@@ -34,7 +32,9 @@ class WorldConfig(ConfigModel):
     """s without contact that ends a collision episode: a car pressed against a wall
     chatters in and out of contact, and that must count as one collision, not dozens."""
     car: CarParams = CarParams()
-    """Geometry and limits (F1TENTH); a scenario sets it from ``car:``."""
+    """Geometry and limits the world clamps commands to and checks the MJCF car against.
+    Unstated, ``World`` takes the car profile's (``profile``); a scenario derives it from
+    the profile too (its ``car`` section)."""
     car_xml: FilePath | None = None
     """The MJCF car (its numbers must match ``car``); None: the packaged roboracer.xml. In
     a scenario file, relative to the file."""
@@ -53,11 +53,7 @@ class WorldConfig(ConfigModel):
     def _profile_file_relative_to_scenario(cls, value: str, info: ValidationInfo) -> str:
         """A profile YAML named in a scenario file is relative to that file; a profile that
         does not load fails where the config is read."""
-        base = (info.context or {}).get("base_dir")
-        path = Path(value).expanduser()
-        if base is not None and not path.is_absolute() and path.suffix.lower() in (
-                ".yaml", ".yml"):
-            value = str(Path(base) / path)
+        value = profile_path(value, (info.context or {}).get("base_dir"))
         try:
             load_profile(value)
         except ProfileError as exc:

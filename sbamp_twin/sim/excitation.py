@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from sbamp_twin.messages import ControllerState, DriveCommand, Odometry, Pose2D
-from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import StaticScene
 from sbamp_twin.recording.mcap import McapRecorder
 from sbamp_twin.sim.world import World
@@ -83,7 +82,7 @@ def record_twin(world: World, out: Path, rate_hz: float = 50.0) -> None:
     twist of base_link, as a well-tuned odometry gives) to the MCAP ``out``."""
     world.reset(Pose2D(0.0, 0.0, 0.0))
     rec = McapRecorder(out)
-    rec.begin(StaticScene("excitation", [], np.zeros((0, 2)), False, F1TENTH,
+    rec.begin(StaticScene("excitation", [], np.zeros((0, 2)), False, world.config.car,
                           (-50.0, -50.0, 50.0, 50.0)))
     steps = round(1.0 / (rate_hz * world.config.physics_dt))
     plan = schedule()

@@ -25,10 +25,9 @@ N_PARAMS = 26
 CG_HEIGHT = 0.074  # m, of the MJCF car (models/roboracer.xml)
 
 
-def params_from_profile(profile: CarProfile, wheelbase: float,
-                        cg_height: float = CG_HEIGHT) -> np.ndarray:
+def params_from_profile(profile: CarProfile, cg_height: float = CG_HEIGHT) -> np.ndarray:
     p = np.zeros(N_PARAMS)
-    lr = profile.lr(wheelbase)
+    lr, wheelbase = profile.lr, profile.chassis.wheelbase
     p[P_M], p[P_IZ], p[P_LF], p[P_LR] = profile.mass, profile.yaw_inertia, wheelbase - lr, lr
     p[P_H], p[P_MU] = cg_height, profile.mu
     t = profile.tyres

@@ -9,6 +9,7 @@ the kernel's state for one compiled world and steps it.
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import mujoco
 import numpy as np
@@ -17,17 +18,20 @@ from sbamp_twin.sim import tyre_forces as tf
 from sbamp_twin.sim.car_profile import CarProfile, ProfileError
 
 WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
+_T = TypeVar("_T")
 V_EPS = 0.5  # m/s, slip denominators never fall below this (standstill is not singular)
 
 
-def apply_profile(car: mujoco.MjSpec, profile: CarProfile, wheelbase: float) -> None:
-    """Set the chassis inertial of the car spec so the whole car has the profile's mass, its
-    CG at ``front_axle_load * wheelbase`` ahead of the rear axle, and its yaw inertia."""
+def apply_profile(car: mujoco.MjSpec, profile: CarProfile) -> None:
+    """Build the car spec to the profile: wheels, footprint and lidar where ``chassis`` puts
+    them (``place_chassis``), then the chassis inertial so the whole car has the profile's
+    mass, its CG at ``profile.lr`` ahead of the rear axle, and its yaw inertia."""
+    place_chassis(car, profile)
     model = car.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "base_link")
-    lr = profile.lr(wheelbase)
+    lr = profile.lr
     others = [b for b in range(1, model.nbody) if b != base]
     m_rest = float(sum(model.body_mass[b] for b in others))
     m_chassis = profile.mass - m_rest
@@ -52,6 +56,50 @@ def apply_profile(car: mujoco.MjSpec, profile: CarProfile, wheelbase: float) -> 
     ix, iy = ix * scale, iy * scale
     iy = max(iy, 1.001 * iz_chassis - ix)  # a physical body: I_x + I_y >= I_z
     body.inertia = [ix, iy, iz_chassis]
+
+
+def place_chassis(car: mujoco.MjSpec, profile: CarProfile) -> None:
+    """Move the car spec's wheels, tyres, chassis box and lidar to ``profile.chassis`` and
+    open the steering hinges to the inner wheel's angle at ``steering.max_angle``."""
+    c = profile.chassis
+    half, r = 0.5 * c.track_width, c.wheel_radius
+    axles = {"rear_left_wheel": (0.0, half), "rear_right_wheel": (0.0, -half),
+             "front_left_knuckle": (c.wheelbase, half),
+             "front_right_knuckle": (c.wheelbase, -half)}
+    for name, (x, y) in axles.items():
+        _named(car.body(name), name).pos = [x, y, r]
+    for wheel in WHEELS:
+        _named(car.geom(wheel + "_tyre"), wheel + "_tyre").size[0] = r
+        _named(car.site(wheel + "_touch"), wheel + "_touch").size[0] = r + 0.01
+        for geom in car.body(wheel + "_wheel").geoms:  # the visual wheel
+            if geom.type == mujoco.mjtGeom.mjGEOM_CYLINDER:
+                geom.size[0] = r
+    chassis = _named(car.geom("chassis"), "chassis")
+    old_half = np.array(chassis.size[:2], dtype=float)
+    chassis.size[:2] = [0.5 * c.length, 0.5 * c.width]
+    chassis.pos[0] = c.footprint_x
+    body = car.geom("body_visual")
+    if body is not None:  # the painted body keeps its proportions to the footprint
+        body.size[:2] = np.array(body.size[:2]) * (np.array(chassis.size[:2]) / old_half)
+        body.pos[0] = c.footprint_x
+    _named(car.site("lidar"), "lidar").pos = [c.lidar_x, 0.0, c.lidar_z]
+    lidar = car.geom("lidar_visual")
+    if lidar is not None:
+        lidar.pos = [c.lidar_x, 0.0, c.lidar_z]
+    inner = profile.inner_wheel_angle() + 0.005
+    for side in ("left", "right"):
+        joint = _named(car.joint(f"front_{side}_steer"), f"front_{side}_steer")
+        if inner > joint.range[1]:
+            joint.range = [-inner, inner]
+        act = _named(car.actuator(f"steer_{side}"), f"steer_{side}")
+        if inner > act.ctrlrange[1]:
+            act.ctrlrange = [-inner, inner]
+
+
+def _named(element: _T | None, name: str) -> _T:
+    if element is None:
+        raise ProfileError(f"the car model has no element {name!r} to place from the profile")
+    return element
 
 
 class VehicleModel:

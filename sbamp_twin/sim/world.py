@@ -65,7 +65,7 @@ def compose(track_xml: str | Path, config: WorldConfig,
     car.delete(car.geom("floor"))
     for light in list(car.lights):
         car.delete(light)
-    apply_profile(car, profile or load_profile(config.profile), config.car.wheelbase)
+    apply_profile(car, profile or load_profile(config.profile))
     for s in (spec, car):  # equal options on both sides: no attach conflict
         s.option.timestep = config.physics_dt
         s.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -92,9 +92,11 @@ def compose(track_xml: str | Path, config: WorldConfig,
 class World:
     """A track with the car on it. ``step()`` advances physics by ``physics_dt``.
 
-    ``car`` (optional) replaces ``config.car``: its limits (steering, speed) are used as
-    given, its geometry must match the MJCF car (checked). The ramp rates come from
-    ``config.max_accel`` / ``config.max_steer_rate``.
+    The car is the car profile's (``config.profile``: the MJCF car is built to it, and
+    ``config.car`` is derived from it unless the config states one). ``car`` (optional)
+    replaces ``config.car``: its limits (steering, speed) are used as given, its geometry
+    must match the MJCF car (checked). The ramp rates come from ``config.max_accel`` /
+    ``config.max_steer_rate``, by default the car's.
     """
 
     def __init__(
@@ -105,14 +107,15 @@ class World:
         car: CarParams | None = None,
     ) -> None:
         config = config or WorldConfig()
-        car = car if car is not None else config.car
+        self.profile: CarProfile = load_profile(config.profile)
+        if car is None:
+            car = config.car if "car" in config.model_fields_set else self.profile.car_params()
         # Fill what the config leaves to the car and the packaged model: one source each.
         self.config = config.replace(
             car=car, car_xml=config.car_xml or CAR_XML,
             max_accel=config.max_accel or car.max_accel,
             max_steer_rate=config.max_steer_rate or car.max_steer_rate)
         self.track_xml = Path(track_xml)
-        self.profile: CarProfile = load_profile(self.config.profile)
         self.spec = compose(track_xml, self.config, self.profile)
         names, extents = box_walls(self.spec)
         culled = False
@@ -175,7 +178,8 @@ class World:
         return int(i)
 
     def _check_geometry(self) -> None:
-        """The Ackermann maths uses ``config.car``: it must describe the MJCF car."""
+        """The Ackermann maths uses ``config.car``: it must describe the MJCF car (built to
+        the profile, so only a ``car`` passed by hand can disagree)."""
         m, car = self.model, self.config.car
         body = {n: m.body_pos[self._id(mujoco.mjtObj.mjOBJ_BODY, n)]
                 for n in ("rear_left_wheel", "rear_right_wheel", "front_left_knuckle")}
@@ -190,7 +194,8 @@ class World:
             if abs(getattr(car, key) - value) > 1e-4:
                 raise UserInputError(
                     f"CarParams.{key} = {getattr(car, key)} does not match the car model "
-                    f"{self.config.car_xml} ({value:.5f}); edit one to match the other"
+                    f"{self.config.car_xml} built to car profile {self.profile.name!r} "
+                    f"({value:.5f}); the car's geometry comes from its profile (chassis)"
                 )
 
     def _chassis_reach(self) -> float:

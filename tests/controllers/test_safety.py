@@ -85,10 +85,11 @@ def test_clamps_and_rate_limits_are_never_exceeded(seq: list[tuple[float, float,
         layer.on_odometry(odom(t, prev.speed))
         out = layer.filter(cmd(speed, steer, t), t)
         assert cfg.min_speed - 1e-12 <= out.speed <= cfg.max_speed + 1e-12
-        assert abs(out.steering_angle) <= cfg.max_steer + 1e-12
+        assert abs(out.steering_angle) <= layer.max_steer + 1e-12
         elapsed = min(dt, cfg.rate_dt_cap_s)
-        assert abs(out.speed - prev.speed) <= cfg.max_accel * elapsed + 1e-9
-        assert abs(out.steering_angle - prev.steering_angle) <= cfg.max_steer_rate * elapsed + 1e-9
+        assert abs(out.speed - prev.speed) <= layer.max_accel * elapsed + 1e-9
+        assert (abs(out.steering_angle - prev.steering_angle)
+                <= layer.max_steer_rate * elapsed + 1e-9)
         prev = out
 
 

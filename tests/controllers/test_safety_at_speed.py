@@ -8,10 +8,8 @@ import pytest
 
 from sbamp_twin.controllers.safety import SafetyConfig, SafetyLayer
 from sbamp_twin.messages import DriveCommand, Pose2D
-from sbamp_twin.params import CarParams
 from sbamp_twin.sensors.lidar import Lidar, LidarConfig
 from sbamp_twin.sensors.odometry import OdometrySensor
-from sbamp_twin.sim.car_profile import profile_limits
 from sbamp_twin.sim.tracks import load_track
 from sbamp_twin.sim.world import World
 
@@ -26,7 +24,7 @@ def drive(speed: float, config: SafetyConfig, scans_until: float = np.inf, start
     world.reset(Pose2D(start_x, 0.0, 0.0))
     lidar = Lidar(world, LidarConfig(noise_std=0.02), rng=np.random.default_rng(0))
     odom = OdometrySensor(world)
-    safety = SafetyLayer(config, profile_limits(CarParams(), world.profile))
+    safety = SafetyLayer(config, world.profile.car_params())
     trace = []
     for tick in range(round(seconds * 1000)):
         t = tick * 1e-3

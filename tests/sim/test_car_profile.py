@@ -33,7 +33,7 @@ def test_world_takes_the_profile_mass_and_cg(open_floor_xml: Path):
     root = world.base_body
     assert world.model.body_subtreemass[root] == pytest.approx(3.74)
     assert world.data.subtree_com[root][0] == pytest.approx(
-        world.profile.lr(world.config.car.wheelbase), abs=1e-3)
+        world.profile.lr, abs=1e-3)
 
 
 def test_a_users_profile_file_drives_the_world(open_floor_xml: Path, tmp_path: Path):

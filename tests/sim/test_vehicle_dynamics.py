@@ -30,7 +30,7 @@ def steady_twin(world: World, speed: float, delta: float) -> tuple[float, float]
 def grid(request: pytest.FixtureRequest) -> dict[tuple[float, float], tuple]:
     floor = Path(__file__).resolve().parents[1] / "fixtures" / "open_floor.xml"
     world = World(floor)
-    p = params_from_profile(world.profile, world.config.car.wheelbase)
+    p = params_from_profile(world.profile)
     out = {}
     for v in SPEEDS:
         for d in DELTAS:
@@ -110,7 +110,7 @@ def test_full_throttle_launch_keeps_every_tyre_on_the_ground(straight_xml: Path,
 
 def test_step_steer_response_follows_the_single_track_model(open_floor_xml: Path):
     world = World(open_floor_xml)
-    p = params_from_profile(world.profile, world.config.car.wheelbase)
+    p = params_from_profile(world.profile)
     world.apply(DriveCommand(0.0, 3.0, 0.0))
     world.step(3000)
     world.apply(DriveCommand(world.time, 3.0, 0.1))

@@ -291,4 +291,4 @@ def test_car_params_override_limits_and_must_match_the_model_geometry(open_floor
     drive(world, 0.5, 0.4, 0.5)
     assert world.setpoints[1] == pytest.approx(0.2)
     with pytest.raises(UserInputError, match="wheelbase"):
-        World(open_floor_xml, car=F1TENTH.replace(lf=0.2))
+        World(open_floor_xml, car=F1TENTH.replace(wheelbase=0.4))
