@@ -19,6 +19,10 @@ drivetrain:
   wheel_inertia: 1.0e-4
   center_coupling: 0.1
 sources:
+  chassis: "f1tenth_gym's geometry: l_f + l_r, length, width (the project's chassis, CarParams' defaults); lidar 0.275 m ahead (f1tenth_gym_ros racecar URDF)"
+  steering.max_angle: "f1tenth_gym s_max (the default)"
+  steering.max_rate: "f1tenth_gym sv_max (the default)"
+  drivetrain.max_speed: "f1tenth_gym v_max, v_min (the defaults)"
   tyres.front: "f1tenth_gym C_Sf = 4.718 (1/rad, per unit load); linear, saturating at mu F_z here"
   tyres.rear: "f1tenth_gym C_Sr = 5.4562"
   tyres.longitudinal: "f1tenth_gym has no longitudinal tyre: Pacejka's generic dry-road shape, D = 1"

@@ -23,6 +23,8 @@ drivetrain:
   wheel_inertia: 1.0e-4
   center_coupling: 0.1
 sources:
+  chassis: "the project's F1/10 Traxxas chassis (models/roboracer.xml: f1tenth_gym's geometry, CarParams' defaults); the NUC2's own l_f + l_r = 0.307 m is not used, its load split is"
+  steering.max_angle: "not in NUC2_pacejka.yaml: f1tenth_gym s_max (the project's default)"
   tyres.front: "race_stack NUC2_pacejka.yaml (C_Pf: B, C, D, E)"
   tyres.rear: "race_stack NUC2_pacejka.yaml (C_Pr: B, C, D, E)"
   tyres.longitudinal: "not identified by ForzaETH: Pacejka's generic dry-road shape (B 10, C 1.9, E 0.97) with D = mu = 1 (the car reaches ax_max 9.1 m/s^2, ggv_glc_pacejka.csv, within it)"

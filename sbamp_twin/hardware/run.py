@@ -22,7 +22,6 @@ import numpy as np
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.hardware.node import StackNode
 from sbamp_twin.messages import Odometry, Pose2D, Scan, Twist2D
-from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import NullRecorder, StaticScene
 from sbamp_twin.recording.factory import open_recorders
 from sbamp_twin.ros.config import HardwareConfig, hardware_config
@@ -187,7 +186,7 @@ def _open_recorder(scenario: Scenario, out: Path | None) -> Any:
     recorder = open_recorders(Path(out), rerun=False, mcap=True, every_n=1)
     recorder.begin(StaticScene(
         track_name=track.name, walls=list(track.walls), centerline=track.centerline.points,
-        centerline_closed=track.centerline.closed, car=F1TENTH, bounds=track.bounds,
+        centerline_closed=track.centerline.closed, car=scenario.car, bounds=track.bounds,
         metadata={"scenario": scenario.name, "arm": scenario.arm, "backend": "hardware"},
     ))  # fmt: skip
     return recorder

@@ -13,6 +13,7 @@ import yaml
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import ScenarioError
 from sbamp_twin.messages import DriveCommand, Pose2D
+from sbamp_twin.params import CarParams
 from sbamp_twin.runtime.sim_runner import run_scenario
 from sbamp_twin.runtime.stack import Stack
 from sbamp_twin.scenario import load_scenario
@@ -149,3 +150,12 @@ def test_changing_the_profile_of_a_scenario_derives_its_car_again(tmp_path: Path
     assert gym.car.max_accel == 9.51 and gym.stack_config().car == gym.car
     assert sc.with_overrides(seed=4).car == sc.car
 
+
+
+def test_the_stack_defaults_are_the_f1tenth_gym_profiles_car():
+    """``CarParams()`` (a stack built without a scenario) is f1tenth_gym's car, as its
+    profile gives it: the two cannot drift apart."""
+    gym = load_profile("f1tenth_gym").car_params()
+    default = CarParams()
+    for name in CarParams.model_fields:
+        assert getattr(gym, name) == pytest.approx(getattr(default, name), rel=1e-4), name
