@@ -114,15 +114,17 @@ def _twist_from_poses(o: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True)
-def _setpoints(speed: np.ndarray, steer: np.ndarray, accel: float, rate: float, dt: float,
-               tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The twin's ramps on the held commands, and the steering servo's lagged angle."""
+def _setpoints(speed: np.ndarray, steer: np.ndarray, accel: float, decel: float, rate: float,
+               dt: float, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The twin's ramps on the held commands (speeding up at ``accel``, slowing down at
+    ``decel``), and the steering servo's lagged angle."""
     n = speed.shape[0]
     v_ref, d_ref, lag = np.empty(n), np.empty(n), np.empty(n)
     v, d, g = 0.0, 0.0, 0.0
     blend = 1.0 if tau <= 0.0 else -math.expm1(-dt / tau)
     for k in range(n):
-        v += min(max(speed[k] - v, -accel * dt), accel * dt)
+        lim = (decel if (speed[k] - v) * v < 0.0 else accel) * dt
+        v += min(max(speed[k] - v, -lim), lim)
         d += min(max(steer[k] - d, -rate * dt), rate * dt)
         g += blend * (d - g)
         v_ref[k], d_ref[k], lag[k] = v, d, g
@@ -156,7 +158,8 @@ class _Problem:
         return p
 
     def predict(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        v_ref, d_ref, lag = _setpoints(self.speed, self.steer, self.car.max_accel,
+        # the twin ramps at its profile's limits: the candidate's
+        v_ref, d_ref, lag = _setpoints(self.speed, self.steer, p[st.P_A_MAX], p[st.P_A_DEC],
                                        self.car.max_steer_rate,
                                        DT, p[st.P_TAU_STEER])
         lr = p[st.P_LR]

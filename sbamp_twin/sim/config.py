@@ -15,7 +15,8 @@ class WorldConfig(ConfigModel):
     physics_dt: float = Field(0.001, gt=0.0, le=0.01)
     """s, physics step (1 kHz; the scenario's ``rates.physics_dt``)."""
     max_accel: float | None = Field(None, gt=0.0, le=100.0)
-    """m/s^2, ramp of the wheel-speed set point; None: ``car.max_accel``."""
+    """m/s^2, ramp of the wheel-speed set point; None: ``car.max_accel`` speeding up and
+    ``car.max_decel`` slowing down."""
     max_steer_rate: float | None = Field(None, gt=0.0, le=100.0)
     """rad/s, ramp of the bicycle angle; None: ``car.max_steer_rate``."""
     obstacle_slots: int = Field(8, ge=0, le=1000)

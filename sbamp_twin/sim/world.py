@@ -96,7 +96,7 @@ class World:
     ``config.car`` is derived from it unless the config states one). ``car`` (optional)
     replaces ``config.car``: its limits (steering, speed) are used as given, its geometry
     must match the MJCF car (checked). The ramp rates come from ``config.max_accel`` /
-    ``config.max_steer_rate``, by default the car's.
+    ``config.max_steer_rate``, by default the car's (slowing down at its ``max_decel``).
     """
 
     def __init__(
@@ -110,6 +110,8 @@ class World:
         self.profile: CarProfile = load_profile(config.profile)
         if car is None:
             car = config.car if "car" in config.model_fields_set else self.profile.car_params()
+        # Slowing down ramps at the car's braking limit unless the config sets one ramp.
+        self._brake_rate = config.max_accel or car.max_decel
         # Fill what the config leaves to the car and the packaged model: one source each.
         self.config = config.replace(
             car=car, car_xml=config.car_xml or CAR_XML,
@@ -222,6 +224,7 @@ class World:
         self._v_ref = 0.0  # ramped speed set point
         self._d_ref = 0.0  # ramped bicycle angle set point
         self._a_lim = self.config.max_accel * self.config.physics_dt
+        self._b_lim = self._brake_rate * self.config.physics_dt
         self._s_lim = self.config.max_steer_rate * self.config.physics_dt
         self._ramping = False
         self.vehicle.reset()
@@ -246,17 +249,20 @@ class World:
         self._d_cmd = min(max(command.steering_angle, -car.max_steer), car.max_steer)
         dt = self.config.physics_dt
         accel, rate = self.config.max_accel, self.config.max_steer_rate
+        brake = self._brake_rate
         if command.acceleration > 0.0:
             accel = min(accel, command.acceleration)
+            brake = min(brake, command.acceleration)
         if command.steering_angle_velocity > 0.0:
             rate = min(rate, command.steering_angle_velocity)
-        self._a_lim, self._s_lim = accel * dt, rate * dt
+        self._a_lim, self._b_lim, self._s_lim = accel * dt, brake * dt, rate * dt
         self._ramping = self._v_ref != self._v_cmd or self._d_ref != self._d_cmd
 
     def _advance_ramps(self) -> None:
         dv = self._v_cmd - self._v_ref
-        self._v_ref = (self._v_cmd if abs(dv) <= self._a_lim
-                       else self._v_ref + math.copysign(self._a_lim, dv))
+        lim = self._b_lim if dv * self._v_ref < 0.0 else self._a_lim  # slowing: brakes
+        self._v_ref = (self._v_cmd if abs(dv) <= lim
+                       else self._v_ref + math.copysign(lim, dv))
         dd = self._d_cmd - self._d_ref
         if dd != 0.0:  # the trigonometry only when the steering moves
             self._d_ref = (self._d_cmd if abs(dd) <= self._s_lim
