@@ -9,15 +9,14 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator
 
+from sbamp_twin.config_model import ConfigModel
 from sbamp_twin.errors import ScenarioError
 
 
-class BridgeConfig(BaseModel):
+class BridgeConfig(ConfigModel):
     """``hardware.bridge``: the MuJoCo twin served as a ROS 2 car (``sbamp-twin bridge``)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     node_name: str = "sbamp_twin_car"
     """The car node's name."""
@@ -37,10 +36,8 @@ class BridgeConfig(BaseModel):
     run; 0 = start at once."""
 
 
-class HardwareConfig(BaseModel):
+class HardwareConfig(ConfigModel):
     """``hardware:``: topics, frames and timing of the node on the car (and the bridge)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     scan_topic: str = "/scan"
     """sensor_msgs/LaserScan from the lidar driver."""

@@ -106,8 +106,9 @@ class FakeRos:
 class FakeStack:
     """Records calls; drives at 1 m/s through a real SafetyLayer once a plan arrived.
 
-    It flags any overlap between its short calls (which the node must serialise) and
-    counts control steps made while ``run_planner`` is in progress.
+    Like the real Stack it guards itself (the node calls it from three threads), and it
+    flags what must never happen: two planning cycles at once, or two control steps at
+    once. It counts control steps made while ``run_planner`` is in progress.
     """
 
     def __init__(
@@ -122,11 +123,11 @@ class FakeStack:
         self.controls_during_planning = 0
         self.overlap = False
         self._busy = threading.Lock()
+        self._planners = 0  # planning cycles in progress
+        self._controls = 0  # control steps in progress
 
     def _enter(self) -> None:
-        if not self._busy.acquire(blocking=False):
-            self.overlap = True
-            self._busy.acquire()
+        self._busy.acquire()
 
     def on_scan(self, scan: Scan) -> None:
         self._enter()
@@ -146,10 +147,13 @@ class FakeStack:
         return t if self.odoms else None
 
     def run_planner(self, request: float) -> PlanResult:
+        self._planners += 1
+        self.overlap |= self._planners > 1
         self.planning.set()
         if self.plan_gate is not None:
             self.plan_gate()
         self.planning.clear()
+        self._planners -= 1
         path = Path(request, np.array([[0.0, 0.0], [1.0, 0.0]]))
         return PlanResult(request, "solved", path, np.array([1.0, 0.0]), compute_time_s=0.1)
 
@@ -159,12 +163,15 @@ class FakeStack:
         self._busy.release()
 
     def control(self, t: float) -> tuple[DriveCommand, ControllerState]:
+        self._controls += 1
+        self.overlap |= self._controls > 1
         self._enter()
         if self.planning.is_set():
             self.controls_during_planning += 1
         speed = 1.0 if self.plans else 0.0
         cmd = self.safety.filter(DriveCommand(t, speed, 0.05), t)
         self._busy.release()
+        self._controls -= 1
         return cmd, ControllerState(t, "fake", bool(self.plans))
 
 

@@ -30,6 +30,11 @@ def test_bad_hardware_fields_name_the_field() -> None:
         hardware_config({"bridge": {"drive_timeout_s": 0}}, "car.yaml")
     with pytest.raises(ScenarioError, match=r"hardware.bogus: Extra inputs"):
         hardware_config({"bogus": 1}, "car.yaml")
+    # strict and finite, as every other section of a scenario
+    with pytest.raises(ScenarioError, match=r"hardware.bridge.drive_timeout_s: .*finite"):
+        hardware_config({"bridge": {"drive_timeout_s": float("inf")}}, "car.yaml")
+    with pytest.raises(ScenarioError, match=r"hardware.qos_depth: .*integer"):
+        hardware_config({"qos_depth": "10"}, "car.yaml")
     assert hardware_config({"odom_topic": "/pf/pose/odom"}, "x").odom_topic == "/pf/pose/odom"
     # a bare YAML on/off is a boolean
     assert hardware_config({"use_sim_time": False}, "x").use_sim_time == "off"
