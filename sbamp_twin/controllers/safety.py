@@ -11,7 +11,8 @@ Every command passes ``SafetyLayer.filter`` once per control step, in this order
    when no usable scan or odometry arrived yet, or when the latest usable one is older
    than ``stale_timeout_s`` at the control time (``watchdog``);
 5. **AEB**: zero speed when the instantaneous time-to-collision on the latest scan is
-   below ``aeb_ttc_s`` (``aeb``).
+   below ``aeb_threshold`` (``aeb``); moving forward, only obstacles in the car's swept
+   path count (``aeb_path_margin_m``).
 
 Nothing is trusted that cannot be checked (``scan_check``): a scan with a broken or
 mismatching header, too few valid beams, or a stamp that is not newer than the last one
@@ -39,6 +40,7 @@ read ("AEB fired twice"), steps tell how long the layer overrode the controller
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -58,10 +60,25 @@ KINDS: tuple[str, ...] = ("clamp", "rate_limit", "watchdog", "aeb")
 """Intervention kinds, from the mildest to the most severe."""
 
 _TOL = 1e-9  # changes smaller than this are float noise, not interventions
+_MIN_YAW_SPEED = 0.1  # m/s; below it yaw rate / speed says nothing about the path
 _TINY_CLOSING = 1e-6  # m/s; below this a beam is not approaching
 # Odometry refusals that stop the car at once (not after stale_timeout_s): a pose or twist
 # that is not a number says localisation has lost the car.
 _LOST = ("non_finite_pose", "non_finite_twist")
+
+
+@dataclass(frozen=True)
+class _Beams:
+    """AEB's view of a scan: per obstacle beam, cos(angle), the range left to contact
+    with the car's body, and the obstacle point in base_link."""
+
+    cos: NDArray[np.float64]
+    to_contact: NDArray[np.float64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+
+
+_NO_BEAMS = _Beams(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0))
 
 
 def beam_exit_distance(
@@ -83,17 +100,35 @@ def beam_exit_distance(
 
 
 def min_ttc(
-    cos_angles: NDArray[np.float64], ranges_to_contact: NDArray[np.float64], speed: float
+    cos_angles: NDArray[np.float64], ranges_to_contact: NDArray[np.float64], speed: float,
+    path: SweptPath | None = None,
 ) -> float:
     """Smallest instantaneous time-to-collision over the beams for a forward ``speed``.
 
     Range rate of a static point on a beam at angle a is -speed cos(a); only approaching
     beams (negative range rate) count, so beams behind when moving forward and beams in
-    front when reversing are ignored. Returns +inf when nothing approaches.
+    front when reversing are ignored. With a ``path`` and a forward speed, only beams whose
+    obstacle lies in that swept path count. Returns +inf when nothing approaches.
     """
     cos_angles = np.ascontiguousarray(cos_angles, dtype=np.float64)
     ranges_to_contact = np.ascontiguousarray(ranges_to_contact, dtype=np.float64)
-    return float(_min_ttc(cos_angles, ranges_to_contact, float(speed), _TINY_CLOSING))
+    if path is None or speed <= 0.0:
+        return float(_min_ttc(cos_angles, ranges_to_contact, float(speed), _TINY_CLOSING))
+    return float(_min_ttc_in_path(cos_angles, ranges_to_contact, path.x, path.y,
+                                  path.curvatures, path.half_width, float(speed),
+                                  _TINY_CLOSING))
+
+
+class SweptPath:
+    """Where the car's body goes if it keeps driving forward on one of ``curvatures``
+    (1/m, about the rear axle): the points within ``half_width`` of one of those arcs.
+    ``x``, ``y`` are the beams' obstacle points in base_link."""
+
+    def __init__(self, x: NDArray[np.float64], y: NDArray[np.float64],
+                 curvatures: NDArray[np.float64], half_width: float) -> None:
+        self.x, self.y = x, y
+        self.curvatures = np.ascontiguousarray(curvatures, dtype=np.float64)
+        self.half_width = float(half_width)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -104,6 +139,40 @@ def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, speed: float, tiny: flo
     for k in range(cos_angles.shape[0]):
         c = speed * cos_angles[k]
         if c > tiny:
+            v = ranges[k] / c
+            if math.isnan(v):
+                return math.nan
+            if v < best:
+                best = v
+    return best
+
+
+@nb.njit(cache=True, nogil=True)
+def _in_path(x: float, y: float, curvatures: np.ndarray, half_width: float) -> bool:
+    for kappa in curvatures:
+        if abs(kappa) < 1e-9:
+            off = abs(y)  # straight ahead
+        else:
+            r = 1.0 / kappa  # the turning centre is at (0, r): distance from the arc
+            off = abs(math.hypot(x, y - r) - abs(r))
+        if off <= half_width:
+            return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True)
+def _min_ttc_in_path(cos_angles: np.ndarray, ranges: np.ndarray, px: np.ndarray,
+                     py: np.ndarray, curvatures: np.ndarray, half_width: float, speed: float,
+                     tiny: float) -> float:
+    # _min_ttc over the beams whose obstacle point lies in the swept path (a NaN point is
+    # never outside it: a NaN range still propagates).
+    best = math.inf
+    for k in range(cos_angles.shape[0]):
+        c = speed * cos_angles[k]
+        if c > tiny:
+            if not (math.isnan(px[k]) or math.isnan(py[k])) and not _in_path(
+                    px[k], py[k], curvatures, half_width):
+                continue
             v = ranges[k] / c
             if math.isnan(v):
                 return math.nan
@@ -145,14 +214,14 @@ class SafetyLayer:
         self.last_min_ttc: float = math.inf
         self._active: set[str] = set()
         self._prev: DriveCommand | None = None
+        self._steer_now = 0.0  # this step's steering after the limits (AEB's path)
         self._now: float | None = None  # the last finite control time
         self._scan_stamp: float | None = None  # of the last usable scan
         self._scan_reject: str | None = None  # why scans were refused since then
         self._odom: Odometry | None = None  # the last usable odometry
         self._odom_reject: str | None = None
-        empty = (np.zeros(0), np.zeros(0))
-        self._aeb_usable = empty  # (cos(angle), range to contact) of the last usable scan
-        self._aeb_refused = empty  # obstacles of a refused scan whose header was sane
+        self._aeb_usable = _NO_BEAMS  # AEB's beams of the last usable scan
+        self._aeb_refused = _NO_BEAMS  # obstacles of a refused scan whose header was sane
 
     # -- inputs -----------------------------------------------------------------------
     def on_scan(self, scan: Scan) -> ScanVerdict:
@@ -166,7 +235,7 @@ class SafetyLayer:
         if verdict.header_ok:
             beams = self._contact_beams(scan)
             if verdict.usable:
-                self._aeb_usable, self._aeb_refused = beams, (np.zeros(0), np.zeros(0))
+                self._aeb_usable, self._aeb_refused = beams, _NO_BEAMS
             else:
                 self._aeb_refused = beams  # obstacles count, whatever else is wrong
         if verdict.usable:
@@ -234,6 +303,7 @@ class SafetyLayer:
             reasons.append(f"rate-limited speed {speed:.2f}->{rs:.2f}, steer {steer:.3f}->{rt:.3f}")
         speed, steer = rs, rt
 
+        self._steer_now = steer
         # 4. watchdog (clock, command, inputs), then 5. AEB, which needs fresh inputs.
         # Stops count only when they change the command (a controller already asking for
         # zero speed was not overridden).
@@ -290,10 +360,12 @@ class SafetyLayer:
         else:
             self._odom_reject = reason
 
-    def _contact_beams(self, scan: Scan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _contact_beams(self, scan: Scan) -> _Beams:
         angles, ranges = aeb_beams(scan)
         exit_d = beam_exit_distance(angles, self.lidar_x, self.car)
-        return np.cos(angles), np.maximum(ranges - exit_d, 0.0)
+        cos, sin = np.cos(angles), np.sin(angles)
+        return _Beams(cos, np.maximum(ranges - exit_d, 0.0),
+                      self.lidar_x + ranges * cos, ranges * sin)
 
     def _clock_fault(self, t: float) -> tuple[str, str] | None:
         if not math.isfinite(t):
@@ -308,7 +380,7 @@ class SafetyLayer:
         ahead = t + self.config.max_future_stamp_s
         if self._scan_stamp is not None and self._scan_stamp > ahead:
             self._scan_stamp = None
-            self._aeb_usable = (np.zeros(0), np.zeros(0))
+            self._aeb_usable = _NO_BEAMS
             self._reject("scan", "future_stamp")
         if self._odom is not None and self._odom.stamp > ahead:
             self._odom = None
@@ -360,10 +432,27 @@ class SafetyLayer:
         ttc = math.inf
         for v in (self._measured_speed_or_zero(), commanded_speed):
             if abs(v) >= self.config.aeb_min_speed:
-                for cos, to_contact in (self._aeb_usable, self._aeb_refused):
-                    if cos.shape[0]:
-                        ttc = min(ttc, min_ttc(cos, to_contact, v))
+                for beams in (self._aeb_usable, self._aeb_refused):
+                    if beams.cos.shape[0]:
+                        path = self._swept_path(beams)
+                        ttc = min(ttc, min_ttc(beams.cos, beams.to_contact, v, path))
         return ttc
+
+    def _swept_path(self, beams: _Beams) -> SweptPath | None:
+        """The forward swept path at the commanded, the previous and the measured
+        curvature, and straight ahead (the wheels lag the command; any of them may be the
+        one the car is on)."""
+        margin = self.config.aeb_path_margin_m
+        if margin is None:
+            return None
+        L = self.car.wheelbase
+        kappas = [0.0, math.tan(self._steer_now) / L]
+        if self._prev is not None:
+            kappas.append(math.tan(self._prev.steering_angle) / L)
+        odom = self._odom
+        if odom is not None and abs(odom.twist.vx) > _MIN_YAW_SPEED:
+            kappas.append(odom.twist.omega / odom.twist.vx)
+        return SweptPath(beams.x, beams.y, np.array(kappas), self.car.half_width + margin)
 
     def _count(self, active: list[str], stop_reason: str | None) -> None:
         now = set(active)
