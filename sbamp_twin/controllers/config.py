@@ -227,14 +227,18 @@ class SafetyConfig(ConfigModel):
     the car profile) it sets the speed-dependent threshold ``aeb_threshold``."""
     aeb_margin_s: float = Field(0.05, ge=0.0, le=10.0)
     """s added to the stopping time in the speed-dependent threshold."""
-    aeb_path_margin_m: float | None = Field(0.25, ge=0.0, le=10.0)
-    """m. Moving forward, AEB counts only obstacles in the car's swept path: within
-    ``car.half_width`` + this of the arc the car drives at its current curvature (the
-    commanded, the previous and the measured one, and straight ahead), so a side wall
-    beside a fast car is not a wall in front of it. 0.25 m covers the front corners'
-    wider sweep at full lock (~0.11 m) plus tracking error, and up to 1.25 m/s every point
-    the plain iTTC can flag lies inside the straight corridor already (the paper's 1 m/s
-    experiments are unchanged). None: every approaching beam counts (plain iTTC)."""
+    aeb_path_margin_m: float | None = Field(None, ge=0.0, le=10.0)
+    """m, or None (the default): every approaching beam counts (plain iTTC). Set, moving
+    forward AEB counts only obstacles in the car's swept path: within ``car.half_width``
+    + this of the fan of arcs between straight ahead and the commanded, previous and
+    measured curvatures, along the measured velocity (sideslip), so a side wall beside a
+    fast car is not a wall in front of it. 0.25 m covers the front corners' wider sweep at
+    full lock (~0.11 m) plus tracking error; with it, up to 1.25 m/s every point the
+    plain iTTC can flag lies in the straight corridor already (1 m/s runs are unchanged).
+    Off by default: on the race circuit it lifts SBAMP's 5-6 m/s laps (no AEB episodes
+    instead of 2-24 per lap), but at 7 m/s both arms then spin at the hairpin and touch a
+    wall, where the plain iTTC's braking on the side walls had kept them slower
+    (docs/racing.md)."""
     aeb_min_speed: float = Field(0.1, ge=0.0, le=100.0)
     """m/s. Below this speed (measured and commanded) AEB stays quiet, so the car can stand
     or creep next to a wall; at 0.1 m/s it still brakes within 4 cm of contact."""

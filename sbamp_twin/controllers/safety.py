@@ -115,20 +115,21 @@ def min_ttc(
     if path is None or speed <= 0.0:
         return float(_min_ttc(cos_angles, ranges_to_contact, float(speed), _TINY_CLOSING))
     return float(_min_ttc_in_path(cos_angles, ranges_to_contact, path.x, path.y,
-                                  path.curvatures, path.half_width, float(speed),
-                                  _TINY_CLOSING))
+                                  path.curvature_min, path.curvature_max, path.half_width,
+                                  path.slip, float(speed), _TINY_CLOSING))
 
 
 class SweptPath:
-    """Where the car's body goes if it keeps driving forward on one of ``curvatures``
-    (1/m, about the rear axle): the points within ``half_width`` of one of those arcs.
+    """Where the car's body goes if it keeps driving forward on any curvature between
+    ``curvature_min`` and ``curvature_max`` (1/m, about the rear axle), its velocity at
+    ``slip`` rad from its heading: the fan of those arcs, widened by ``half_width``.
     ``x``, ``y`` are the beams' obstacle points in base_link."""
 
-    def __init__(self, x: NDArray[np.float64], y: NDArray[np.float64],
-                 curvatures: NDArray[np.float64], half_width: float) -> None:
+    def __init__(self, x: NDArray[np.float64], y: NDArray[np.float64], curvature_min: float,
+                 curvature_max: float, half_width: float, slip: float = 0.0) -> None:
         self.x, self.y = x, y
-        self.curvatures = np.ascontiguousarray(curvatures, dtype=np.float64)
-        self.half_width = float(half_width)
+        self.curvature_min, self.curvature_max = float(curvature_min), float(curvature_max)
+        self.half_width, self.slip = float(half_width), float(slip)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -148,30 +149,39 @@ def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, speed: float, tiny: flo
 
 
 @nb.njit(cache=True, nogil=True)
-def _in_path(x: float, y: float, curvatures: np.ndarray, half_width: float) -> bool:
-    for kappa in curvatures:
-        if abs(kappa) < 1e-9:
-            off = abs(y)  # straight ahead
-        else:
-            r = 1.0 / kappa  # the turning centre is at (0, r): distance from the arc
-            off = abs(math.hypot(x, y - r) - abs(r))
-        if off <= half_width:
-            return True
-    return False
+def _arc_offset(x: float, y: float, kappa: float) -> float:
+    """Distance of (x, y) from the arc of curvature ``kappa`` leaving the origin along x."""
+    if abs(kappa) < 1e-9:
+        return abs(y)
+    r = 1.0 / kappa  # the turning centre is at (0, r)
+    return abs(math.hypot(x, y - r) - abs(r))
+
+
+@nb.njit(cache=True, nogil=True)
+def _in_path(x: float, y: float, k_min: float, k_max: float, half_width: float,
+             cos_slip: float, sin_slip: float) -> bool:
+    # into the frame of the velocity (heading + slip)
+    u, w = x * cos_slip + y * sin_slip, -x * sin_slip + y * cos_slip
+    d2 = u * u + w * w
+    if u > 0.0 and d2 > 0.0 and k_min <= 2.0 * w / d2 <= k_max:
+        return True  # on one of the arcs of the fan (2 w / d^2: the arc through the point)
+    return (_arc_offset(u, w, k_min) <= half_width
+            or _arc_offset(u, w, k_max) <= half_width)
 
 
 @nb.njit(cache=True, nogil=True)
 def _min_ttc_in_path(cos_angles: np.ndarray, ranges: np.ndarray, px: np.ndarray,
-                     py: np.ndarray, curvatures: np.ndarray, half_width: float, speed: float,
-                     tiny: float) -> float:
+                     py: np.ndarray, k_min: float, k_max: float, half_width: float,
+                     slip: float, speed: float, tiny: float) -> float:
     # _min_ttc over the beams whose obstacle point lies in the swept path (a NaN point is
     # never outside it: a NaN range still propagates).
     best = math.inf
+    cs, sn = math.cos(slip), math.sin(slip)
     for k in range(cos_angles.shape[0]):
         c = speed * cos_angles[k]
         if c > tiny:
             if not (math.isnan(px[k]) or math.isnan(py[k])) and not _in_path(
-                    px[k], py[k], curvatures, half_width):
+                    px[k], py[k], k_min, k_max, half_width, cs, sn):
                 continue
             v = ranges[k] / c
             if math.isnan(v):
@@ -439,9 +449,10 @@ class SafetyLayer:
         return ttc
 
     def _swept_path(self, beams: _Beams) -> SweptPath | None:
-        """The forward swept path at the commanded, the previous and the measured
-        curvature, and straight ahead (the wheels lag the command; any of them may be the
-        one the car is on)."""
+        """The forward swept path: the fan of arcs between straight ahead and the
+        commanded, the previous and the measured curvature (the wheels lag the command, a
+        sliding car turns more or less than it steers: the car may be on any of them),
+        along the measured velocity's direction (its sideslip)."""
         margin = self.config.aeb_path_margin_m
         if margin is None:
             return None
@@ -449,10 +460,13 @@ class SafetyLayer:
         kappas = [0.0, math.tan(self._steer_now) / L]
         if self._prev is not None:
             kappas.append(math.tan(self._prev.steering_angle) / L)
+        slip = 0.0
         odom = self._odom
-        if odom is not None and abs(odom.twist.vx) > _MIN_YAW_SPEED:
+        if odom is not None and odom.twist.vx > _MIN_YAW_SPEED:
             kappas.append(odom.twist.omega / odom.twist.vx)
-        return SweptPath(beams.x, beams.y, np.array(kappas), self.car.half_width + margin)
+            slip = math.atan2(odom.twist.vy, odom.twist.vx)
+        return SweptPath(beams.x, beams.y, min(kappas), max(kappas),
+                         self.car.half_width + margin, slip)
 
     def _count(self, active: list[str], stop_reason: str | None) -> None:
         now = set(active)

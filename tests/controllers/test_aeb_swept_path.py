@@ -13,8 +13,8 @@ from sbamp_twin.messages import DriveCommand, Odometry, Pose2D, Scan, Twist2D
 from sbamp_twin.params import F1TENTH
 from tests.controllers.test_safety import ANGLE_INC, ANGLE_MIN, N_BEAMS, RANGE_MAX, walls_scan
 
-PLAIN = SafetyConfig(aeb_path_margin_m=None)  # every approaching beam counts
-SWEPT = SafetyConfig()
+PLAIN = SafetyConfig()  # the default: every approaching beam counts
+SWEPT = SafetyConfig(aeb_path_margin_m=0.25)
 
 
 def post_scan(stamp: float, x: float, y: float, radius: float = 0.03) -> Scan:
@@ -30,13 +30,13 @@ def post_scan(stamp: float, x: float, y: float, radius: float = 0.03) -> Scan:
 
 
 def stops(config: SafetyConfig, scan_at: object, speed: float, steer: float = 0.0,
-          yaw_rate: float = 0.0, steps: int = 3) -> bool:
+          yaw_rate: float = 0.0, steps: int = 3, vy: float = 0.0) -> bool:
     """Whether AEB stops a car driving at ``speed`` with ``steer`` past the scan."""
     layer = SafetyLayer(config, F1TENTH)
     for k in range(steps):
         t = k / 60
         layer.on_scan(scan_at(t))  # type: ignore[operator]
-        layer.on_odometry(Odometry(t, Pose2D(0.0, 0.0, 0.0), Twist2D(speed, 0.0, yaw_rate)))
+        layer.on_odometry(Odometry(t, Pose2D(0.0, 0.0, 0.0), Twist2D(speed, vy, yaw_rate)))
         out = layer.filter(DriveCommand(t, speed, steer), t)
     return out.speed == 0.0 and layer.last_intervention == "aeb"
 
@@ -83,6 +83,34 @@ def test_an_obstacle_on_the_arc_the_car_turns_into_counts_and_off_it_does_not() 
     assert not stops(SWEPT, post, 3.0, steer=-0.3)  # turning away from it
     # Commanded straight but measured turning left (the wheels lag the command): it counts.
     assert stops(SWEPT, post, 3.0, steer=0.0, yaw_rate=3.0 / radius, steps=1)
+
+
+def test_every_curvature_between_straight_and_the_steering_counts() -> None:
+    # Steering 0.3 rad left; a post on the arc of half that curvature, 45 deg round it:
+    # 0.62 m left of straight ahead and 0.5 m outside the steering's arc, so only the fan
+    # of arcs between the two holds it (a car that understeers drives there).
+    kappa = 0.5 * math.tan(0.3) / F1TENTH.wheelbase
+    x, y = math.sin(math.pi / 4) / kappa, (1.0 - math.cos(math.pi / 4)) / kappa
+
+    def post(t: float) -> Scan:
+        return post_scan(t, x, y)
+
+    assert stops(PLAIN, post, 4.0, steer=0.3)
+    assert stops(SWEPT, post, 4.0, steer=0.3)
+    assert not stops(SWEPT, post, 4.0, steer=-0.3)
+
+
+def test_a_sliding_car_sweeps_along_its_velocity_not_its_heading() -> None:
+    # 6 m/s with 0.3 rad of sideslip to the left, no yaw: a post 2 m along the velocity
+    # lies 0.59 m left of the heading.
+    x, y = 2.0 * math.cos(0.3), 2.0 * math.sin(0.3)
+
+    def post(t: float) -> Scan:
+        return post_scan(t, x, y)
+
+    assert stops(PLAIN, post, 6.0)
+    assert not stops(SWEPT, post, 6.0)  # without the slip it is off the path
+    assert stops(SWEPT, post, 6.0, vy=6.0 * math.tan(0.3))
 
 
 @settings(max_examples=80, deadline=None)
