@@ -112,11 +112,12 @@ def min_ttc(
     """
     cos_angles = np.ascontiguousarray(cos_angles, dtype=np.float64)
     ranges_to_contact = np.ascontiguousarray(ranges_to_contact, dtype=np.float64)
-    if path is None or speed <= 0.0:
-        return float(_min_ttc(cos_angles, ranges_to_contact, float(speed), _TINY_CLOSING))
-    return float(_min_ttc_in_path(cos_angles, ranges_to_contact, path.x, path.y,
-                                  path.curvature_min, path.curvature_max, path.half_width,
-                                  path.slip, float(speed), _TINY_CLOSING))
+    if path is None or speed <= 0.0:  # every approaching beam (x, y unread)
+        return float(_min_ttc(cos_angles, ranges_to_contact, cos_angles, cos_angles, False,
+                              0.0, 0.0, 0.0, 0.0, float(speed), _TINY_CLOSING))
+    return float(_min_ttc(cos_angles, ranges_to_contact, path.x, path.y, True,
+                          path.curvature_min, path.curvature_max, path.half_width, path.slip,
+                          float(speed), _TINY_CLOSING))
 
 
 class SweptPath:
@@ -130,22 +131,6 @@ class SweptPath:
         self.x, self.y = x, y
         self.curvature_min, self.curvature_max = float(curvature_min), float(curvature_max)
         self.half_width, self.slip = float(half_width), float(slip)
-
-
-@nb.njit(cache=True, nogil=True)
-def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, speed: float, tiny: float) -> float:
-    # The numpy expression min(r[a] / c[a]) for a = (c = speed * cos) > tiny, in one pass
-    # (twice per control step on 800 beams); NaN propagates as in np.min.
-    best = math.inf
-    for k in range(cos_angles.shape[0]):
-        c = speed * cos_angles[k]
-        if c > tiny:
-            v = ranges[k] / c
-            if math.isnan(v):
-                return math.nan
-            if v < best:
-                best = v
-    return best
 
 
 @nb.njit(cache=True, nogil=True)
@@ -170,17 +155,19 @@ def _in_path(x: float, y: float, k_min: float, k_max: float, half_width: float,
 
 
 @nb.njit(cache=True, nogil=True)
-def _min_ttc_in_path(cos_angles: np.ndarray, ranges: np.ndarray, px: np.ndarray,
-                     py: np.ndarray, k_min: float, k_max: float, half_width: float,
-                     slip: float, speed: float, tiny: float) -> float:
-    # _min_ttc over the beams whose obstacle point lies in the swept path (a NaN point is
-    # never outside it: a NaN range still propagates).
+def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, px: np.ndarray, py: np.ndarray,
+             in_path_only: bool, k_min: float, k_max: float, half_width: float, slip: float,
+             speed: float, tiny: float) -> float:
+    # The numpy expression min(r[a] / c[a]) for a = (c = speed * cos) > tiny, in one pass
+    # (twice per control step on 800 beams), over the beams whose obstacle point lies in
+    # the swept path if ``in_path_only``; NaN propagates as in np.min (a NaN point is never
+    # outside the path).
     best = math.inf
     cs, sn = math.cos(slip), math.sin(slip)
     for k in range(cos_angles.shape[0]):
         c = speed * cos_angles[k]
         if c > tiny:
-            if not (math.isnan(px[k]) or math.isnan(py[k])) and not _in_path(
+            if in_path_only and not (math.isnan(px[k]) or math.isnan(py[k])) and not _in_path(
                     px[k], py[k], k_min, k_max, half_width, cs, sn):
                 continue
             v = ranges[k] / c
