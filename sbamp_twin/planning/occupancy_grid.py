@@ -171,6 +171,52 @@ class OccupancyGridMapper:
             self._snapshot = None
         return int(changed)
 
+    def clear_footprint(self, pose: Pose2D, rear: float, front: float,
+                        half_width: float) -> int:
+        """Mark the cells under the car free: the car is there, so nothing else can be.
+
+        ``rear`` / ``front`` (m, from ``pose`` along its heading) and ``half_width`` give
+        the footprint; a cell is cleared when its centre lies inside it. Scans fused at a
+        wrong pose (a localisation jump) can leave hits under the car, beside and behind
+        the laser, where no beam ever passes to clear them: the car then sees itself
+        inside an obstacle for good and stands still (nav2's costmaps clear the footprint
+        for the same reason). Returns the number of cells that were occupied.
+        """
+        if not pose.is_finite():
+            return 0
+        res = self.config.resolution
+        x0, x1, hw = -rear, front, half_width
+        if x1 <= x0 or hw <= 0.0:
+            return 0
+        corners = pose.transform_points(np.array([[x0, -hw], [x1, -hw], [x1, hw], [x0, hw]]))
+        h, w = self._logodds.shape
+        c0, r0 = np.floor((corners.min(axis=0) - self._origin) / res).astype(int)
+        c1, r1 = np.ceil((corners.max(axis=0) - self._origin) / res).astype(int)
+        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
+        if c0 >= c1 or r0 >= r1:
+            return 0
+        cols, rows = np.meshgrid(np.arange(c0, c1), np.arange(r0, r1))
+        cx = self._origin[0] + (cols + 0.5) * res - pose.x
+        cy = self._origin[1] + (rows + 0.5) * res - pose.y
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        lx, ly = c * cx + s * cy, -s * cx + c * cy
+        inside = (lx >= x0) & (lx <= x1) & (np.abs(ly) <= hw)
+        rows, cols = rows[inside], cols[inside]
+        cfg = self.config
+        self._logodds[rows, cols] = np.minimum(self._logodds[rows, cols], cfg.l_min)
+        self._known[rows, cols] = True
+        flipped = self._occ[rows, cols] > 0
+        if not flipped.any():
+            return 0
+        fr, fc = rows[flipped], cols[flipped]
+        self._occ[fr, fc] = 0
+        dr, dc = self._disk  # the inflation disk each flipped cell had added
+        rr, cc = (fr[:, None] + dr[None, :]).ravel(), (fc[:, None] + dc[None, :]).ravel()
+        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+        np.subtract.at(self._infl, (rr[ok], cc[ok]), 1)
+        self._snapshot = None
+        return int(flipped.sum())
+
     def message(self, stamp: float) -> OccupancyGrid:
         """The grid as a ROS-style message: -1 unknown, else occupancy probability 0..100."""
         p = 1.0 - 1.0 / (1.0 + np.exp(self._logodds.astype(np.float64)))

@@ -113,6 +113,9 @@ class Stack:
             if not usable or odom is None or not odom.pose.is_finite():
                 return
             self.mapper.update(scan, odom.pose.compose(self._lidar_mount))
+            car = self.config.car  # nothing can be where the car is (see clear_footprint)
+            self.mapper.clear_footprint(odom.pose, car.rear_overhang,
+                                        car.length - car.rear_overhang, car.half_width)
 
     # -- planning -------------------------------------------------------------------------
     def plan_request(self, t: float) -> PlanRequest | None:

@@ -168,3 +168,32 @@ def test_a_scan_with_a_broken_header_leaves_the_grid_unchanged(field: str, value
     scan = replace(corridor_scan(Pose2D(0.0, 0.0, 0.0)), **{field: value})
     assert mapper.update(scan, Pose2D(0.0, 0.0, 0.0)) == 0
     assert not mapper.occupied().any()
+
+
+def test_hits_under_the_car_are_cleared_and_only_those():
+    """Scans fused at a wrong pose (a localisation jump) leave hits beside and behind the
+    laser, where no beam passes to clear them; the car's own footprint is known free."""
+    m = OccupancyGridMapper(bounds=BOUNDS)
+    wrong, right = Pose2D(0.0, 0.9, 0.0), Pose2D(0.0, 0.0, 0.0)
+    for _ in range(3):  # the true walls y = +-1 seen from the right pose, fused 0.9 m off
+        m.update(corridor_scan(right), wrong)
+    car = dict(rear=0.12, front=0.46, half_width=0.155)
+    res = m.config.resolution
+    cells = np.argwhere(m.occupied())
+    xy = np.column_stack((m.origin.x + (cells[:, 1] + 0.5) * res,
+                          m.origin.y + (cells[:, 0] + 0.5) * res))
+    under = ((xy[:, 0] >= -car["rear"]) & (xy[:, 0] <= car["front"])
+             & (np.abs(xy[:, 1]) <= car["half_width"]))
+    assert under.any()  # the wall y = -1 fused 0.9 m up runs under the car
+    before = m.collision_map()
+    assert m.clear_footprint(right, **car) == int(under.sum())
+    occ = m.occupied()
+    assert not occ[cells[under, 0], cells[under, 1]].any()
+    assert occ[cells[~under, 0], cells[~under, 1]].all()  # the rest stays, walls included
+    # The inflated view is updated incrementally like a scan's flips: it matches a recount.
+    counts = m._infl.copy()
+    m._recount_inflation()
+    np.testing.assert_array_equal(counts, m._infl)
+    assert m.collision_map() is not before
+    assert m.clear_footprint(right, **car) == 0  # nothing left to clear
+    assert m.clear_footprint(Pose2D(math.nan, 0.0, 0.0), **car) == 0
