@@ -74,3 +74,20 @@ def test_the_report_lists_every_failure_with_seed_time_kind_and_rerun(tmp_path: 
     assert "--arm rrt_pure_pursuit --seed 7 --duration 186" in text  # capped at the run
     assert "| sbamp | lidar_blackout | 1 | 0 (0.0%) | 0 | 0.110 | 0.400 | 0.250 |" in text
     assert "| rrt_pure_pursuit | rotation | 1 | 0 (0.0%) | 1 |" in text
+
+
+@pytest.mark.slow
+def test_a_pose_jump_beside_a_wall_does_not_strand_the_car() -> None:
+    """The failure the full campaign found (office floor, SBAMP, seed 14): a 0.3 m pose
+    jump at t = 34.5 s fused scans that left hits inside the car's footprint, beside the
+    laser, where no beam clears them; the car stood still until a teleport moved it. The
+    car's footprint is now known free in the grid (``clear_footprint``)."""
+    from sbamp_twin.runtime.sim_runner import SimRun
+
+    sc = load_scenario(ROOT / "scenarios" / "campaign_office_floor.yaml").with_overrides(
+        seed=14, duration_s=44.0, arm="sbamp")
+    m = SimRun(sc).run()
+    jump = next(d for d in m["disturbances"] if d["kind"] == "pose_jump")
+    assert jump["t"] == pytest.approx(34.48, abs=0.01)  # the same campaign draw
+    assert jump["recovered"], jump
+    assert m["collisions"] == 0
