@@ -94,11 +94,11 @@ class Chassis(_Strict):
     def _fits(self) -> Chassis:
         half = 0.5 * self.length
         if not (self.footprint_x - half <= 0.0 and self.wheelbase <= self.footprint_x + half):
-            raise ValueError("chassis: both axles must lie inside the footprint "
+            raise ValueError("both axles must lie inside the footprint "
                              "(footprint_x -+ length / 2 around 0 and wheelbase)")
         if self.track_width + 2.0 * 0.0225 > self.width + 0.1:
-            raise ValueError("chassis: track_width: the wheels stick out more than 5 cm "
-                             "beyond the footprint's width")
+            raise ValueError("track_width: the wheels stick out more than 5 cm beyond the "
+                             "footprint's width")
         return self
 
 
@@ -260,7 +260,8 @@ def load_profile(name_or_path: str | Path) -> CarProfile:
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"]) or "profile"
-        raise ProfileError(f"{path}: field '{where}': {err['msg']}") from None
+        msg = str(err["msg"]).removeprefix("Value error, ")
+        raise ProfileError(f"{path}: field '{where}': {msg}") from None
 
 
 def check_chassis(profile: CarProfile, wheel_mass: float, knuckle_mass: float) -> None:

@@ -81,3 +81,17 @@ def test_bad_profiles_fail_with_the_field_named(tmp_path: Path):
     path.write_text(yaml.safe_dump(raw))
     with pytest.raises(ProfileError, match="sources"):
         load_profile(path)
+
+
+def test_a_chassis_that_does_not_hold_together_fails_with_the_field_named(tmp_path: Path):
+    raw = load_profile(DEFAULT_PROFILE).model_dump(mode="json")
+    raw["chassis"] = {"wheelbase": 0.7}  # longer than the 0.58 m footprint
+    path = tmp_path / "long.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ProfileError, match=r"field 'chassis': both axles must lie inside"):
+        load_profile(path)
+    raw["chassis"] = {"wheelbase": 0.15, "track_width": 0.3}
+    raw["steering"]["max_angle"] = 0.8  # the inner wheel would turn past 90 deg
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ProfileError, match="inner front wheel"):
+        load_profile(path)
