@@ -28,6 +28,7 @@ import numpy as np
 from sbamp_twin.messages import FloatArray
 from sbamp_twin.params import CarParams
 from sbamp_twin.planning.config import SpeedProfileConfig
+from sbamp_twin.planning.polyline_kernels import project_on
 
 
 @dataclass(frozen=True)
@@ -190,19 +191,20 @@ class PathSpeedProfile:
     def __init__(self, points: FloatArray, limits: GGLimits, spacing: float = 0.1) -> None:
         self.points = np.asarray(points, dtype=np.float64)
         seg = np.diff(self.points, axis=0)
+        self._a = np.ascontiguousarray(self.points[:-1])
         self._seg = seg
-        self._len2 = np.maximum((seg * seg).sum(1), 1e-12)
         self._cum = np.concatenate(([0.0], np.cumsum(np.sqrt((seg * seg).sum(1)))))
+        self._all = np.arange(seg.shape[0])
         self.s, self.v = path_profile(self.points, limits, v_start=limits.v_max, v_end=0.0,
                                       spacing=spacing)
 
     def arc_length(self, xy: FloatArray) -> float:
-        """Arc length of the path point nearest to ``xy``."""
-        a = self.points[:-1]
-        u = np.clip(np.einsum("ij,ij->i", xy - a, self._seg) / self._len2, 0.0, 1.0)
-        d = a + u[:, None] * self._seg - xy
-        j = int(np.argmin((d * d).sum(1)))
-        return float(self._cum[j] + u[j] * math.sqrt(self._len2[j]))
+        """Arc length of the path point nearest to ``xy`` (the first of equally near ones).
+
+        Called at every control step, twice while SBAMP blends two fields: compiled
+        (``polyline_kernels.project_on``), ~200 us of numpy call overhead otherwise."""
+        return float(project_on(float(xy[0]), float(xy[1]), self._a, self._seg, self._cum,
+                                self._all)[0])
 
     def speed_at(self, xy: FloatArray) -> float:
         """Profile speed (m/s) at the path point nearest to ``xy``."""

@@ -106,3 +106,23 @@ def test_horizon_covers_stopping_reaction_and_margin():
 def test_bad_fractions_are_refused():
     with pytest.raises(ValidationError, match="brake_fraction"):
         SpeedProfileConfig(brake_fraction=0.0)
+
+
+def _arc_length_numpy(points: np.ndarray, xy: np.ndarray) -> float:
+    """The numpy expression the compiled ``PathSpeedProfile.arc_length`` replaced."""
+    a, seg = points[:-1], np.diff(points, axis=0)
+    len2 = np.maximum((seg * seg).sum(1), 1e-12)
+    cum = np.concatenate(([0.0], np.cumsum(np.sqrt((seg * seg).sum(1)))))
+    u = np.clip(np.einsum("ij,ij->i", xy - a, seg) / len2, 0.0, 1.0)
+    d = a + u[:, None] * seg - xy
+    j = int(np.argmin((d * d).sum(1)))
+    return float(cum[j] + u[j] * math.sqrt(len2[j]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(pts=paths, xy=st.tuples(st.floats(-25, 25), st.floats(-25, 25)))
+def test_path_arc_length_is_bit_identical_to_the_numpy_expression(pts, xy):
+    points = np.array(pts)
+    profile = PathSpeedProfile(points, GGLimits(5.0, 5.0, 5.0, 3.0))
+    q = np.array(xy)
+    assert profile.arc_length(q) == _arc_length_numpy(points, q)
