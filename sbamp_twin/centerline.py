@@ -7,10 +7,11 @@ the car all share this one reader (projection runs in a compiled kernel, loaded 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sbamp_twin.errors import TrackError
 from sbamp_twin.messages import FloatArray
@@ -28,6 +29,12 @@ class Centerline:
     w_right: FloatArray  # (N,)
     w_left: FloatArray  # (N,)
     closed: bool
+    # Derived in __post_init__ (not arguments, not compared).
+    _seg_len: FloatArray = field(init=False, repr=False, compare=False)  # (M,) segment lengths
+    _s: FloatArray = field(init=False, repr=False, compare=False)  # (M + 1,) arc length at vertices
+    _a: FloatArray = field(init=False, repr=False, compare=False)  # (M, 2) segment starts
+    _seg: FloatArray = field(init=False, repr=False, compare=False)  # (M, 2) segment vectors
+    _all: NDArray[np.intp] = field(init=False, repr=False, compare=False)  # 0..M-1
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -89,12 +96,12 @@ class Centerline:
     @property
     def length(self) -> float:
         """Total arc length (including the closing segment of a loop)."""
-        return float(self._s[-1])  # type: ignore[attr-defined]
+        return float(self._s[-1])
 
     @property
     def arc_length(self) -> FloatArray:
         """Arc length at each point, (N,)."""
-        return self._s[: len(self)]  # type: ignore[attr-defined]
+        return self._s[: len(self)]
 
     def headings(self) -> FloatArray:
         """Direction of travel at each point, (N,)."""
@@ -122,7 +129,7 @@ class Centerline:
         # (bit-identical).
         p = np.asarray(xy, dtype=np.float64).reshape(2)
         px, py = float(p[0]), float(p[1])
-        a_all, seg_all, arc = self._a, self._seg, self._s  # type: ignore[attr-defined]
+        a_all, seg_all, arc = self._a, self._seg, self._s
         n = len(a_all)
         if hint is not None and 2 * window + 1 < n:
             idx = np.arange(hint - window, hint + window + 1)
@@ -133,19 +140,19 @@ class Centerline:
             inside = i not in (idx[0], idx[-1]) or (not self.closed and i in (0, n - 1))
             if inside and abs(lateral) <= max(self.w_left[i], self.w_right[i]):
                 return s, lateral, i
-        return project_on(px, py, a_all, seg_all, arc, self._all)  # type: ignore[attr-defined]
+        return project_on(px, py, a_all, seg_all, arc, self._all)
 
     def point_at(self, s: float) -> FloatArray:
         """The point at arc length ``s`` (wrapped on loops, clamped on open lines)."""
         total = self.length
         s = s % total if self.closed else float(np.clip(s, 0.0, total))
-        arc: FloatArray = self._s  # type: ignore[attr-defined]
+        arc: FloatArray = self._s
         i = int(np.searchsorted(arc, s, side="right")) - 1
-        i = min(max(i, 0), len(self._seg_len) - 1)  # type: ignore[attr-defined]
+        i = min(max(i, 0), len(self._seg_len) - 1)
         a = self.points[i]
         b = self.points[(i + 1) % len(self)]
-        seg_len = self._seg_len[i]  # type: ignore[attr-defined]
-        t = 0.0 if seg_len <= 0 else (s - self._s[i]) / seg_len  # type: ignore[attr-defined]
+        seg_len = self._seg_len[i]
+        t = 0.0 if seg_len <= 0 else (s - self._s[i]) / seg_len
         return a + t * (b - a)
 
     def progress(self, s_from: float, s_to: float) -> float:

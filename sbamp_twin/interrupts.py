@@ -22,11 +22,15 @@ from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
+from typing import Any
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
+# What signal.signal takes and returns: a function, SIG_DFL / SIG_IGN, or None (a handler
+# not installed from Python).
+Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 _received: list[int] = []  # signals turned into interrupts, in order (for exit codes)
 
 
@@ -89,20 +93,20 @@ def interrupt_deferred() -> Iterator[None]:
     def hold(signum: int, frame: FrameType | None) -> None:
         pending.append((signum, frame))
 
-    previous: dict[int, object] = {}
+    previous: dict[int, Handler] = {}
     try:
         for sig in HANDLED:
             previous[sig] = signal.signal(sig, hold)
     except (ValueError, TypeError):
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)  # type: ignore[arg-type]
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         yield
         return
     try:
         yield
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)  # type: ignore[arg-type]
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         if pending:
             signum, frame = pending[0]
             handler = previous[signum]

@@ -27,6 +27,10 @@ FloatArray = NDArray[np.float64]
 Arm = Literal["sbamp", "rrt_pure_pursuit", "policy"]
 """Which controller drives the car: SBAMP, the RRT* + pure-pursuit baseline, or an outside
 policy (``runtime/policy_arm.py``)."""
+CommandSource = Literal["sbamp", "rrt_pure_pursuit", "policy", "excitation", "external"]
+"""Who decided a drive command (``ControllerState.arm``): one of the ``Arm`` s, the
+calibration's excitation drive (``sim/excitation.py``), or an outside stack driving the
+twin through the ROS bridge (``bridge/run.py``)."""
 PlanStatus = Literal["solved", "no_path", "start_in_collision", "goal_in_collision",
                      "goal_off_map", "start_off_map"]
 """Why a planning cycle ended as it did (see ``PlanResult``)."""
@@ -264,7 +268,7 @@ class ControllerState:
     """
 
     stamp: float
-    arm: Arm
+    arm: CommandSource
     valid_reference: bool
     desired_velocity: FloatArray = field(default_factory=lambda: np.zeros(2))
     attractor: FloatArray | None = None

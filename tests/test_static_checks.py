@@ -18,17 +18,12 @@ def test_ruff_passes() -> None:
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
-# The typed configuration tree and the public contract; the rest of the package is not
-# mypy-clean yet (imported modules are checked silently).
-TYPED = ["sbamp_twin/__init__.py", "sbamp_twin/config_model.py", "sbamp_twin/params.py",
-         "sbamp_twin/scenario.py", "sbamp_twin/messages.py", "sbamp_twin/errors.py",
-         "sbamp_twin/metrics_report.py", "sbamp_twin/runtime/config.py",
-         *(f"sbamp_twin/{p}/config.py" for p in ("planning", "controllers", "sensors", "sim",
-                                                 "hardware"))]
-
-
 @pytest.mark.slow
-def test_mypy_passes_on_the_config_tree_and_the_public_contract() -> None:
-    proc = subprocess.run([sys.executable, "-m", "mypy", "--follow-imports=silent", *TYPED],
-                          cwd=ROOT, capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+def test_mypy_passes_on_the_whole_package() -> None:
+    """Every module of sbamp_twin, with pyproject.toml's [tool.mypy] (pydantic plugin).
+    mypy's incremental cache (.mypy_cache, git-ignored) makes reruns take seconds; a clean
+    clone checks from scratch (~25 s of CPU)."""
+    proc = subprocess.run([sys.executable, "-m", "mypy", "sbamp_twin"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr[-2000:]
+    assert "no issues found" in proc.stdout and "source files" in proc.stdout, proc.stdout

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from typing import Any, Protocol, runtime_checkable
 
-from sbamp_twin.messages import ControllerState, DriveCommand, FreeSpace, Odometry, PlanResult
+from sbamp_twin.messages import (
+    Arm,
+    ControllerState,
+    DriveCommand,
+    FreeSpace,
+    Odometry,
+    PlanResult,
+)
 
 
 @runtime_checkable
@@ -22,7 +29,7 @@ class Controller(Protocol):
     runs under the caller's lock.
     """
 
-    arm: str
+    arm: Arm
 
     def prepare_plan(self, result: PlanResult) -> Any:
         """What a new plan becomes (``result.path`` is None when the planner failed);

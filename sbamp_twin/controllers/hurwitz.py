@@ -70,7 +70,7 @@ def _check_eps(eps: float) -> None:
         raise ValueError(f"eps must be > 0 (lambda_max(A + A^T) <= -eps), got {eps}")
 
 
-def lambda_max_sym(A: FloatArray) -> FloatArray:
+def lambda_max_sym(A: FloatArray) -> FloatArray | float:
     """lambda_max(A + A^T) for a (2, 2) or (K, 2, 2) array (float or (K,))."""
     B, single = _as_batch(A)
     a = 2.0 * B[:, 0, 0]
@@ -160,6 +160,8 @@ def estimate_shared_lyapunov(
         Pv = _solve_tight(prob, P)
     except RuntimeError:
         return np.eye(2), -np.inf
+    if t.value is None:  # solved means every variable has a value; never taken
+        return np.eye(2), -np.inf
     Pv = 0.5 * (Pv + Pv.T)
     return Pv, float(t.value)
 
@@ -196,9 +198,9 @@ def project_shared_lyapunov(
     return (out[0] if single else out), P
 
 
-def lambda_max_lyapunov(A: FloatArray, P: FloatArray) -> FloatArray:
-    """lambda_max(A^T P + P A) for (2, 2) or (K, 2, 2) A and a (2, 2) P."""
+def lambda_max_lyapunov(A: FloatArray, P: FloatArray) -> FloatArray | float:
+    """lambda_max(A^T P + P A) for (2, 2) or (K, 2, 2) A and a (2, 2) P (float or (K,))."""
     B, single = _as_batch(A)
     Q = np.swapaxes(B, 1, 2) @ P + P @ B
-    lam = np.linalg.eigvalsh(0.5 * (Q + np.swapaxes(Q, 1, 2)))[:, -1]
+    lam = np.asarray(np.linalg.eigvalsh(0.5 * (Q + np.swapaxes(Q, 1, 2)))[:, -1], np.float64)
     return lam[0] if single else lam

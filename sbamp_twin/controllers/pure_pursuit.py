@@ -20,6 +20,7 @@ import numpy as np
 from sbamp_twin.controllers.ackermann import CommandLimiter
 from sbamp_twin.controllers.config import PurePursuitConfig
 from sbamp_twin.messages import (
+    Arm,
     ControllerState,
     DriveCommand,
     FloatArray,
@@ -35,7 +36,7 @@ from sbamp_twin.planning.speed_profile import PathSpeedProfile, plan_limits, spe
 class PurePursuitController:
     """Pure pursuit on the latest valid RRT* path; stops without one."""
 
-    arm = "rrt_pure_pursuit"
+    arm: Arm = "rrt_pure_pursuit"
 
     def __init__(self, config: PurePursuitConfig = PurePursuitConfig(), car: CarParams = F1TENTH,
                  *, speed_profile: SpeedProfileConfig | None = None):

@@ -34,6 +34,7 @@ from sbamp_twin.controllers.ackermann import AckermannMapper
 from sbamp_twin.controllers.config import AckermannConfig, DemoConfig, SbampConfig
 from sbamp_twin.controllers.seds import SegmentDS, fit
 from sbamp_twin.messages import (
+    Arm,
     ControllerState,
     DriveCommand,
     FloatArray,
@@ -87,7 +88,7 @@ class SbampStats:
 class SbampController:
     """SBAMP: a blended, Lyapunov-stable field towards the reachable RRT* waypoint."""
 
-    arm = "sbamp"
+    arm: Arm = "sbamp"
 
     def __init__(
         self, config: SbampConfig = SbampConfig(), car: CarParams = F1TENTH, *, seed: int = 0,
@@ -219,12 +220,12 @@ class SbampController:
     def _update_attractor(self, x: FloatArray, free: FreeSpace | None, t: float) -> None:
         dwell_ok = t - self._switch_t >= self.config.dwell_time_s
         if self._pending is not None and (dwell_ok or self._ds is None):
-            plan = self._pending
-            j = self._choose_index(plan, x, free)
+            new = self._pending
+            j = self._choose_index(new, x, free)
             if j is not None or self._ds is None:
-                plan.index = j if j is not None else 1
-                self._plan, self._pending = plan, None
-                self._switch_to(plan.models[plan.index - 1], t)
+                new.index = j if j is not None else 1
+                self._plan, self._pending = new, None
+                self._switch_to(new.models[new.index - 1], t)
                 return
             # Nothing of the new plan is in sight: keep the current attractor.
             self._pending = None

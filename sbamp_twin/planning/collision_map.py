@@ -72,7 +72,8 @@ class CollisionMap:
     @property
     def shape(self) -> tuple[int, int]:
         """(rows, cols) = (height, width) in cells."""
-        return self._blocked.shape  # type: ignore[return-value]
+        rows, cols = self._blocked.shape
+        return rows, cols
 
     @property
     def blocked(self) -> NDArray[np.uint8]:

@@ -13,6 +13,7 @@ paper's "waypoint misidentification" after a large rotation).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import UserInputError
@@ -62,7 +63,7 @@ class NextWaypointSelector:
         total = self.centerline.length
         return s % total if self.centerline.closed else np.clip(s, 0.0, total)
 
-    def _frame_at(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def _frame_at(self, s: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.intp]]:
         """Points, unit left normals and segment indices at arc lengths ``s`` (wrapped)."""
         s = self._wrap_s(np.asarray(s, dtype=np.float64))
         i = np.clip(np.searchsorted(self._s0, s, side="right") - 1, 0, len(self._len) - 1)
@@ -84,10 +85,10 @@ class NextWaypointSelector:
     def _localize(self, xy: FloatArray, theta: float) -> tuple[float, bool]:
         cfg = self.config
         dist, s_foot = self._project_all(xy)
-        tracking = (self._last_s is not None and self._last_xy is not None
-                    and float(np.linalg.norm(xy - self._last_xy)) <= cfg.relocalize_distance_m)
-        if tracking:
-            window = np.abs(self._arc_diff(self._last_s, s_foot)) <= cfg.track_window_m
+        last_s = self._last_s
+        if (last_s is not None and self._last_xy is not None
+                and float(np.linalg.norm(xy - self._last_xy)) <= cfg.relocalize_distance_m):
+            window = np.abs(self._arc_diff(last_s, s_foot)) <= cfg.track_window_m
             i = int(np.argmin(np.where(window, dist, np.inf))) if window.any() else None
         else:
             i = None

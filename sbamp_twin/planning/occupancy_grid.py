@@ -134,7 +134,8 @@ class OccupancyGridMapper:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self._logodds.shape  # type: ignore[return-value]
+        rows, cols = self._logodds.shape
+        return rows, cols
 
     def update(self, scan: Scan, laser_pose: Pose2D) -> int:
         """Fuse one scan taken at ``laser_pose`` (the laser frame in ``map``).

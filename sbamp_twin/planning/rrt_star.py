@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.messages import FloatArray, Path, PlanResult, Pose2D
+from sbamp_twin.messages import FloatArray, Path, PlanResult, PlanStatus, Pose2D
 from sbamp_twin.planning.collision_map import CollisionMap
 from sbamp_twin.planning.config import RRTStarConfig
 from sbamp_twin.planning.neighbor_grid import grid_build, grid_insert, grid_nearest, grid_within
@@ -513,7 +513,8 @@ class RRTStar:
         g = np.asarray(goal, dtype=np.float64).reshape(-1)
         goal_out = g[:2].copy() if g.size >= 2 else np.full(2, np.nan)
 
-        def result(status: str, path: Path | None = None, iterations: int = 0) -> PlanResult:
+        def result(status: PlanStatus, path: Path | None = None,
+                   iterations: int = 0) -> PlanResult:
             edges = np.zeros((0, 2, 2))
             if self.config.report_tree_edges and self._n > 1 and status != "start_off_map":
                 kids = np.flatnonzero(self._parent[: self._n] >= 0)
@@ -526,7 +527,8 @@ class RRTStar:
             return result("goal_off_map")
         if not start.is_finite() or not free.contains(start.xy)[0]:
             return result("start_off_map")
-        status, root_xy = "solved", start.xy
+        status: PlanStatus = "solved"
+        root_xy = start.xy
         if not free.points_free(root_xy)[0]:
             status = "start_in_collision"
             esc = free.nearest_free(root_xy, self.config.escape_radius)

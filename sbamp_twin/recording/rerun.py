@@ -52,6 +52,7 @@ from sbamp_twin.recording.rerun_convert import (
 from sbamp_twin.recording.rerun_layout import default_blueprint
 from sbamp_twin.recording.rerun_scene import log_scene
 from sbamp_twin.recording.rerun_send import (
+    PlanRow,
     send_commands,
     send_grids,
     send_plans,
@@ -144,7 +145,7 @@ class RerunRecorder:
         self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
         self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
-        self._plans: list[tuple[float, int, np.ndarray, np.ndarray | None, np.ndarray]] = []
+        self._plans: list[PlanRow] = []
         self.trail = Trail()  # the path driven, for the map
         self._n_events = 0
         self._bytes = 0
@@ -166,13 +167,13 @@ class RerunRecorder:
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
 
-    def _log(self, entity: str, *archetypes: object, static: bool = False) -> None:
+    def _log(self, entity: str, archetype: rr.AsComponents, *, static: bool = False) -> None:
         if self.closed:
             return
         with interrupt_deferred():
             self.rec.set_time("sim_time", duration=self._t)
             self.rec.set_time("step", sequence=self._step)
-            self.rec.log(entity, *archetypes, static=static)
+            self.rec.log(entity, archetype, static=static)
 
     def flush(self) -> None:
         """Send every buffered sample to the recording stream, as columns."""

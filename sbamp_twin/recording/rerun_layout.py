@@ -12,6 +12,8 @@ events table.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import rerun.blueprint as rrb
 
 from sbamp_twin.recording.base import StaticScene
@@ -67,29 +69,29 @@ def _whole_run() -> rrb.VisibleTimeRange:
     )
 
 
+def _map_view(name: str, eye_controls: rrb.EyeControls3D | None) -> rrb.Spatial3DView:
+    return rrb.Spatial3DView(
+        name=name,
+        eye_controls=eye_controls,
+        origin="/map",
+        background=rrb.Background(kind="SolidColor", color=(250, 250, 252)),
+        line_grid=rrb.LineGrid3D(visible=False),
+    )
+
+
 def default_blueprint(
     scene: StaticScene | None = None,
     *,
     start: tuple[float, float] = (0.0, 0.0),
     track_car: bool = True,
-    play_state: str = "paused",
+    play_state: Literal["paused", "playing", "following"] = "paused",
 ) -> rrb.Blueprint:
     """The stored layout. ``start`` is where the follow camera starts (it then tracks the
     car unless ``track_car`` is off); ``play_state`` is the time panel's ("paused",
     "playing", "following": the cursor at the latest data)."""
-    map_kwargs = {
-        "origin": "/map",
-        "background": rrb.Background(kind="SolidColor", color=(250, 250, 252)),
-        "line_grid": rrb.LineGrid3D(visible=False),
-    }
-    follow = rrb.Spatial3DView(
-        name="Map: following the car", eye_controls=_follow_eye(start, track_car), **map_kwargs
-    )
-    track = rrb.Spatial3DView(
-        name="Map: whole track",
-        eye_controls=_whole_track_eye(scene) if scene is not None else None,
-        **map_kwargs,
-    )
+    follow = _map_view("Map: following the car", _follow_eye(start, track_car))
+    track = _map_view("Map: whole track",
+                      _whole_track_eye(scene) if scene is not None else None)
     plots = {
         title: rrb.TimeSeriesView(
             name=title,

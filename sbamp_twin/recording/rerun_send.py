@@ -6,6 +6,8 @@ positions are placed by ``rerun_convert``'s conventions (map frame, z by ``rerun
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 import rerun as rr
 
@@ -65,9 +67,10 @@ def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarra
 
 def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
     idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
-    data = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
-    if len({d.size for d in data}) == 1:
-        data = np.stack(data)  # one contiguous copy: rerun's fast path for equal blobs
+    blobs = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
+    data: list[np.ndarray] | np.ndarray = blobs
+    if len({d.size for d in blobs}) == 1:
+        data = np.stack(blobs)  # one contiguous copy: rerun's fast path for equal blobs
     fmt = [
         rr.components.ImageFormat(
             width=g.width, height=g.height, color_model="L", channel_datatype="U8"
@@ -84,7 +87,11 @@ def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyG
     send_rows(rec, "map/grid", idx, cols)
 
 
-def send_plans(rec: rr.RecordingStream, plans: list) -> None:
+# One buffered plan: (sim time, step, tree strips or None, path or None, goal).
+PlanRow = tuple[float, int, np.ndarray | None, np.ndarray | None, np.ndarray]
+
+
+def send_plans(rec: rr.RecordingStream, plans: list[PlanRow]) -> None:
     idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
     with_tree = [p[2] is not None for p in plans]
     if any(with_tree):
@@ -106,7 +113,8 @@ def send_plans(rec: rr.RecordingStream, plans: list) -> None:
     send_rows(rec, "map/plan/goal", idx, cols)
 
 
-def send_rows(rec: rr.RecordingStream, entity: str, rows: np.ndarray, columns: object) -> None:
+def send_rows(rec: rr.RecordingStream, entity: str, rows: np.ndarray,
+              columns: Iterable[rr.ComponentColumn]) -> None:
     """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
     idx = [
         rr.TimeColumn("sim_time", duration=rows[:, 0]),

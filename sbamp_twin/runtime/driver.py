@@ -10,12 +10,24 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
-from sbamp_twin.messages import ControllerState, DriveCommand, PlanResult
+from sbamp_twin.messages import ControllerState, DriveCommand, OccupancyGrid, PlanResult
 from sbamp_twin.recording.base import NullRecorder, Recorder
 from sbamp_twin.runtime.scheduler import Periodic, latency_ticks
-from sbamp_twin.runtime.stack import Stack
+from sbamp_twin.runtime.stack import PlanRequest
 from sbamp_twin.scenario import Latency, Rates
+
+
+class DrivenStack(Protocol):
+    """What the driver calls: ``runtime.stack.Stack``, or the policy arm's ``PolicyStack``
+    (whose ``plan_request`` is always None, so it is never asked to plan)."""
+
+    def plan_request(self, t: float) -> PlanRequest | None: ...
+    def run_planner(self, request: PlanRequest) -> PlanResult: ...
+    def grid_message(self, stamp: float) -> OccupancyGrid: ...
+    def on_plan(self, result: PlanResult) -> None: ...
+    def control(self, t: float) -> tuple[DriveCommand, ControllerState]: ...
 
 
 @dataclass
@@ -26,7 +38,7 @@ class PendingPlan:
 
 
 class StackDriver:
-    def __init__(self, stack: Stack, rates: Rates, latency: Latency, recorder: Recorder,
+    def __init__(self, stack: DrivenStack, rates: Rates, latency: Latency, recorder: Recorder,
                  on_plan: Callable[[float, PlanResult, float], None] | None = None) -> None:
         self.stack = stack
         self.dt = rates.physics_dt

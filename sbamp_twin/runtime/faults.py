@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -92,14 +92,14 @@ class BeamDropout(_Fault):
         return self.fraction
 
 
-DEFECTS = ("all_nan", "all_zero", "all_minus_one", "half_nan", "no_beams",
-           "nan_angle_increment", "nan_range_max")
+Defect = Literal["all_nan", "all_zero", "all_minus_one", "half_nan", "no_beams",
+                 "nan_angle_increment", "nan_range_max"]
+DEFECTS: tuple[Defect, ...] = get_args(Defect)
 
 
 class ScanDefect(_Fault):
     kind: Literal["scan_defect"]
-    defect: Literal["all_nan", "all_zero", "all_minus_one", "half_nan", "no_beams",
-                    "nan_angle_increment", "nan_range_max"]
+    defect: Defect
 
     @property
     def blind(self) -> bool:
@@ -157,12 +157,13 @@ FAULT_TYPES = (LidarBlackout, LidarFreeze, BeamDropout, ScanDefect, OdometryDrop
                PoseJump, PlannerStall, LostDrive, SteeringBias, WeakMotor)
 Fault = (LidarBlackout | LidarFreeze | BeamDropout | ScanDefect | OdometryDropout | PoseJump
          | PlannerStall | LostDrive | SteeringBias | WeakMotor)
-FAULT_KINDS: tuple[str, ...] = tuple(t.model_fields["kind"].annotation.__args__[0]  # type: ignore[union-attr]
-                                     for t in FAULT_TYPES)
-POSE_KINDS = ("translation", "rotation")
 CampaignKind = Literal["translation", "rotation", "lidar_blackout", "lidar_freeze",
                        "beam_dropout", "scan_defect", "odometry_dropout", "pose_jump",
                        "planner_stall", "lost_drive", "steering_bias", "weak_motor"]
+# Each fault type's ``kind``, read off its Literal annotation.
+FAULT_KINDS: tuple[CampaignKind, ...] = tuple(get_args(t.model_fields["kind"].annotation)[0]
+                                              for t in FAULT_TYPES)
+POSE_KINDS: tuple[CampaignKind, ...] = ("translation", "rotation")
 
 
 class FaultCampaign(BaseModel):
@@ -178,7 +179,7 @@ class FaultCampaign(BaseModel):
     count: int = Field(ge=1, le=1000)
     min_spacing_s: float = Field(6.0, gt=0, le=600)
     max_spacing_s: float = Field(9.0, gt=0, le=600)
-    kinds: tuple[CampaignKind, ...] = (*POSE_KINDS, *FAULT_KINDS)  # type: ignore[assignment]
+    kinds: tuple[CampaignKind, ...] = (*POSE_KINDS, *FAULT_KINDS)
     translation_m: tuple[float, float] = (0.3, 0.7)
     rotation_rad: tuple[float, float] = (0.4, 1.2)
 
@@ -214,7 +215,7 @@ def draw_fault(kind: str, at: float, rng: np.random.Generator) -> Fault:
                            value=value)
     if kind == "scan_defect":
         defect = DEFECTS[int(rng.integers(len(DEFECTS)))]
-        return ScanDefect(kind=kind, at=at, duration_s=dur, defect=defect)  # type: ignore[arg-type]
+        return ScanDefect(kind=kind, at=at, duration_s=dur, defect=defect)
     if kind == "odometry_dropout":
         return OdometryDropout(kind=kind, at=at, duration_s=dur)
     if kind == "pose_jump":
@@ -304,7 +305,7 @@ class FaultInjector:
         self.active.append(item)
         self.watched.append(item)
 
-    def _now(self, t: float, kind: type) -> list[_Active]:
+    def _now(self, t: float, kind: type | tuple[type, ...]) -> list[_Active]:
         self.active = [a for a in self.active if t < a.end - 1e-12]
         return [a for a in self.active if isinstance(a.fault, kind)]
 
@@ -312,7 +313,7 @@ class FaultInjector:
     def scan(self, scan: Scan, t: float) -> Scan | None:
         """The scan the stack receives (None: none arrives)."""
         out: Scan | None = scan
-        for a in self._now(t, (LidarBlackout, LidarFreeze, BeamDropout, ScanDefect)):  # type: ignore[arg-type]
+        for a in self._now(t, (LidarBlackout, LidarFreeze, BeamDropout, ScanDefect)):
             f = a.fault
             if out is None:
                 break
@@ -333,7 +334,7 @@ class FaultInjector:
 
     def odometry(self, odom: Odometry, t: float) -> Odometry | None:
         out: Odometry | None = odom
-        for a in self._now(t, (OdometryDropout, PoseJump)):  # type: ignore[arg-type]
+        for a in self._now(t, (OdometryDropout, PoseJump)):
             f = a.fault
             if isinstance(f, OdometryDropout) or out is None:
                 out = None
@@ -345,12 +346,13 @@ class FaultInjector:
 
     def plan_delay(self, t: float) -> float:
         """Extra latency (s) of a planning cycle that starts at ``t``."""
-        return sum(a.fault.delay_s for a in self._now(t, PlannerStall))  # type: ignore[union-attr]
+        return sum((f.delay_s for a in self._now(t, PlannerStall)
+                    if isinstance(f := a.fault, PlannerStall)), 0.0)
 
     def drive(self, cmd: DriveCommand, t: float, max_accel: float) -> DriveCommand | None:
         """The command that reaches the car's actuators (None: the car keeps the last)."""
         out: DriveCommand | None = cmd
-        for a in self._now(t, (LostDrive, SteeringBias, WeakMotor)):  # type: ignore[arg-type]
+        for a in self._now(t, (LostDrive, SteeringBias, WeakMotor)):
             f = a.fault
             if out is None:
                 break

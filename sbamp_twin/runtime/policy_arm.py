@@ -18,14 +18,25 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sbamp_twin.controllers.safety import SafetyLayer
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.messages import ControllerState, DriveCommand, Odometry, PlanResult, Scan
+from sbamp_twin.messages import (
+    Arm,
+    ControllerState,
+    DriveCommand,
+    OccupancyGrid,
+    Odometry,
+    PlanResult,
+    Scan,
+)
 from sbamp_twin.runtime.config import StackConfig
+
+if TYPE_CHECKING:  # the Stack (planner, numba kernels) is not needed to run a policy
+    from sbamp_twin.runtime.stack import PlanRequest
 
 Observation = dict[str, Any]
 Policy = Callable[[Observation], Any]
@@ -93,7 +104,7 @@ def load_policy(spec: str, field: str = "policy") -> Policy:
     fn = getattr(module, attr, None)
     if fn is None or not callable(fn):
         raise PolicyError(f"field '{field}': {module_name!r} has no callable {attr!r}")
-    return fn  # type: ignore[no-any-return]
+    return fn
 
 
 def to_command(action: Any, t: float) -> DriveCommand:
@@ -112,7 +123,7 @@ class PolicyStack:
     odometry, asks the policy for an action at each control step and passes it through
     the safety layer (``safety=False``: only the car's actuator limits, in the World)."""
 
-    arm = "policy"
+    arm: Arm = "policy"
 
     def __init__(self, config: StackConfig, policy: str | Policy | None,
                  observe: Callable[[float], Observation], *, safety: bool = True) -> None:
@@ -141,6 +152,12 @@ class PolicyStack:
 
     def on_plan(self, result: PlanResult) -> None:  # pragma: no cover - never called
         pass
+
+    def run_planner(self, request: PlanRequest) -> PlanResult:  # pragma: no cover
+        raise RuntimeError("the policy arm has no planner (plan_request is always None)")
+
+    def grid_message(self, stamp: float) -> OccupancyGrid:  # pragma: no cover
+        raise RuntimeError("the policy arm has no occupancy grid (it never plans)")
 
     def set_action(self, action: Any) -> None:
         """The next control step's action (an environment's ``step``)."""

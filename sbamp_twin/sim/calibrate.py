@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -80,7 +81,8 @@ def read_drive_log(path: Path, odom_topic: str | None = None) -> DriveLog:
                     f"({', '.join(ODOM_TOPICS)}); it has {', '.join(sorted(topics)) or 'none'}")
             conns = [c for c in reader.connections if c.topic in (DRIVE_TOPIC, otopic)]
             for conn, _, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
+                # A rosbags message class of the connection's type (drive or odometry).
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
                 if conn.topic == DRIVE_TOPIC:
                     cmds.append((stamp, float(msg.drive.speed), float(msg.drive.steering_angle)))

@@ -297,9 +297,10 @@ def read_image(path: str | Path, *, with_alpha_in_mean: bool = True
     if path.suffix.lower() in (".pgm", ".pnm") or magic in (b"P2", b"P5"):
         return _read_netpbm(path), None
     try:
-        with Image.open(path) as img:
-            _check_pixels(path, *img.size)
-            img.load()
+        with Image.open(path) as opened:
+            _check_pixels(path, *opened.size)
+            opened.load()
+            img: Image.Image = opened
             if img.mode == "P":
                 img = img.convert("RGBA" if "transparency" in img.info else "RGB")
             elif img.mode in ("1", "CMYK", "YCbCr", "HSV", "LAB"):
@@ -405,7 +406,7 @@ def merge_rectangles(mask: NDArray[np.bool_], *, overlap: bool = True,
     best = by_rows if len(by_rows) <= len(by_cols) else by_cols
     if overlap and len(best) > 1:
         best = _grow_and_prune(mask, best, progress)
-    return [tuple(int(v) for v in r) for r in best]  # type: ignore[misc]
+    return [(int(r0), int(c0), int(r1), int(c1)) for r0, c0, r1, c1 in best]
 
 
 def drop_specks(mask: NDArray[np.bool_], min_cells: int) -> NDArray[np.bool_]:

@@ -13,14 +13,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypeGuard
 
 import mujoco
 import numpy as np
 
 from sbamp_twin.errors import UserInputError
-from sbamp_twin.messages import Obstacle, Pose2D
+from sbamp_twin.messages import Obstacle, ObstacleShape, Pose2D
 
-SHAPES = ("box", "cylinder")
+SHAPES: tuple[ObstacleShape, ...] = ("box", "cylinder")
+
+
+def _is_shape(shape: str) -> TypeGuard[ObstacleShape]:
+    return shape in SHAPES
 LIDAR_GROUP = 0  # walls and run-time obstacles: the only group the lidar casts against
 HIDDEN_GROUP = 5  # disabled obstacle geoms: invisible to the lidar and to renderers
 WORLD_CONTYPE = 1  # TRACK CONTRACT: world geoms use contype=1 conaffinity=1
@@ -31,7 +36,7 @@ WORLD_CONAFFINITY = 1
 class _Slot:
     body: int
     mocap: int
-    geoms: dict[str, int]  # shape -> geom id
+    geoms: dict[ObstacleShape, int]  # shape -> geom id
     parked: np.ndarray  # (3,) parking position
     obstacle: Obstacle | None = None
 
@@ -98,7 +103,7 @@ class ObstaclePool:
     ) -> Obstacle:
         if name in self._by_name:
             raise UserInputError(f"an obstacle named {name!r} exists already; move or remove it")
-        if shape not in SHAPES:
+        if not _is_shape(shape):
             raise UserInputError(f"obstacle {name!r}: shape must be one of {SHAPES}, got {shape!r}")
         hx, hy = (float(half_extents[0]), float(half_extents[1]))
         if shape == "cylinder":
@@ -162,7 +167,7 @@ class ObstaclePool:
         half = 0.5 * pose.theta
         self._d.mocap_quat[slot.mocap] = (math.cos(half), 0.0, 0.0, math.sin(half))
 
-    def _enable(self, slot: _Slot, shape: str, hx: float, hy: float) -> None:
+    def _enable(self, slot: _Slot, shape: ObstacleShape, hx: float, hy: float) -> None:
         m = self._m
         hz = 0.5 * self._height
         g = slot.geoms[shape]

@@ -25,7 +25,7 @@ import numpy as np
 
 from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import TrackError
-from sbamp_twin.messages import FloatArray, Obstacle, OccupancyGrid, Pose2D
+from sbamp_twin.messages import FloatArray, Obstacle, ObstacleShape, OccupancyGrid, Pose2D
 from sbamp_twin.sim import map_import
 from sbamp_twin.sim.model_files import models_dir as models_dir  # re-exported
 from sbamp_twin.sim.model_files import tracks_dir
@@ -197,6 +197,7 @@ def walls_from_xml(xml_path: str | Path) -> list[Obstacle]:
         if model.geom_bodyid[g] != 0 or model.geom_group[g] != WALL_GROUP:
             continue
         gtype = model.geom_type[g]
+        shape: ObstacleShape
         if gtype == mujoco.mjtGeom.mjGEOM_BOX:
             shape, half = "box", (float(model.geom_size[g, 0]), float(model.geom_size[g, 1]))
         elif gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:

@@ -117,6 +117,8 @@ class World:
             car=car, car_xml=config.car_xml or CAR_XML,
             max_accel=config.max_accel or car.max_accel,
             max_steer_rate=config.max_steer_rate or car.max_steer_rate)
+        self._max_accel: float = self.config.max_accel or car.max_accel
+        self._max_steer_rate: float = self.config.max_steer_rate or car.max_steer_rate
         self.track_xml = Path(track_xml)
         self.spec = compose(track_xml, self.config, self.profile)
         names, extents = box_walls(self.spec)
@@ -223,9 +225,9 @@ class World:
         self._d_cmd = 0.0  # commanded bicycle steering angle (rad)
         self._v_ref = 0.0  # ramped speed set point
         self._d_ref = 0.0  # ramped bicycle angle set point
-        self._a_lim = self.config.max_accel * self.config.physics_dt
+        self._a_lim = self._max_accel * self.config.physics_dt
         self._b_lim = self._brake_rate * self.config.physics_dt
-        self._s_lim = self.config.max_steer_rate * self.config.physics_dt
+        self._s_lim = self._max_steer_rate * self.config.physics_dt
         self._ramping = False
         self.vehicle.reset()
         self._steps = 0
@@ -248,7 +250,7 @@ class World:
         self._v_cmd = min(max(command.speed, car.min_speed), car.max_speed)
         self._d_cmd = min(max(command.steering_angle, -car.max_steer), car.max_steer)
         dt = self.config.physics_dt
-        accel, rate = self.config.max_accel, self.config.max_steer_rate
+        accel, rate = self._max_accel, self._max_steer_rate
         brake = self._brake_rate
         if command.acceleration > 0.0:
             accel = min(accel, command.acceleration)
