@@ -8,6 +8,7 @@ cleanly (recordings closed, the part that ran written) with code 130 or 143.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import sys
@@ -16,9 +17,20 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.hardware import run_hardware
 from sbamp_twin.interrupts import exit_code, sigterm_as_interrupt
+from sbamp_twin.metrics_report import metrics_schema
+from sbamp_twin.outputs import check_out_dir
+from sbamp_twin.scenario import load_scenario, scenario_schema
+from sbamp_twin.sim.car_profile import load_profile
+
+# The machinery of each command (MuJoCo, numba, matplotlib, the ROS 2 client, the
+# viewer) is imported inside the command, marked "lazy": `sbamp-twin --help` and a
+# one-line user error then answer without loading any of it. What is imported above is
+# what the package root loads anyway (the typed scenario tree) or costs nothing.
 
 # Nothing needs a window; make MuJoCo/GLFW headless before anything imports them.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -43,6 +55,7 @@ def _policy_changes(policy: str | None) -> dict[str, str]:
     """Scenario changes for ``--policy`` (checked here, so a typo fails before any run)."""
     if policy is None:
         return {}
+    # lazy: the policy arm brings the safety layer and numba's kernels
     from sbamp_twin.runtime.policy_arm import load_policy
 
     load_policy(policy, "--policy")
@@ -68,9 +81,6 @@ def run(
 ) -> None:
     """Run one scenario offscreen; writes OUT/metrics.json, trajectory.csv and, as recorded,
     recording.rrd / run.mcap. An earlier run in OUT is kept if this one fails."""
-    from sbamp_twin.outputs import check_out_dir
-    from sbamp_twin.scenario import load_scenario
-
     sc = load_scenario(scenario)
     changes: dict[str, object] = {}
     if arm is not None:
@@ -83,12 +93,11 @@ def run(
     if changes:
         sc = sc.with_overrides(**changes)
     if hardware or sc.backend == "hardware":
-        from sbamp_twin.hardware import run_hardware
-
         raise typer.Exit(run_hardware(sc, None if record is False else out,
                                       duration_s=duration))
     check_out_dir(out)
 
+    # lazy: the progress bar (rich.progress, ~30 ms) only for commands that show one
     from rich.progress import (
         BarColumn,
         Progress,
@@ -98,6 +107,7 @@ def run(
         TimeRemainingColumn,
     )
 
+    # lazy: the simulator (MuJoCo, numba's kernels, the recorders)
     from sbamp_twin.runtime.sim_runner import run_scenario
 
     # The spinner and the elapsed time keep moving while a large world loads.
@@ -136,8 +146,7 @@ def sweep(
     """Run a scenario's sweep (conditions x arms x seeds); writes OUT/summary.json.
 
     Finished trials are kept: run it again with the same OUT to resume."""
-    from sbamp_twin.outputs import check_out_dir
-    from sbamp_twin.scenario import load_scenario
+    # lazy: the sweep runs the simulator (MuJoCo, numba) and may start Ray
     from sbamp_twin.sweep import run_sweep
 
     sc = load_scenario(scenario)
@@ -157,6 +166,7 @@ def report(
     sweep_dir: Annotated[Path, typer.Argument(help="A directory written by `sweep`.")],
 ) -> None:
     """Write SWEEP_DIR/report.md with tables (mean, 95% CI) and PNG plots."""
+    # lazy: matplotlib and scipy's statistics (seconds to import)
     from sbamp_twin.report import write_report
 
     path = write_report(sweep_dir)
@@ -171,6 +181,7 @@ def view(
                            "run's run.mcap next to it and say how to open both.")] = False,
 ) -> None:
     """Open a run's recording in the Rerun viewer (or set it up for Foxglove)."""
+    # lazy: the viewer launcher and the recorders' registry (~30 ms)
     from sbamp_twin.recording.viewer import foxglove_layout, open_viewer
 
     if foxglove:
@@ -194,8 +205,10 @@ def import_map(
     Put a centerline CSV (f1tenth_racetracks format) next to the world as NAME.csv and
     scenarios can use the track by name.
     """
+    # lazy: the progress bar, as in run
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    # lazy: the map importer (Pillow, numba's kernels)
     from sbamp_twin.sim.map_import import check_import_options, check_out_xml
     from sbamp_twin.sim.map_import import import_map as do_import
 
@@ -225,8 +238,8 @@ def replay(
     Messages are replayed in recorded time order on the simulator's tick grid, so an MCAP
     written by `sbamp-twin run` (record.every_n: 1) reproduces that run's commands.
     """
+    # lazy: the MCAP reader and the whole stack (numba's kernels)
     from sbamp_twin.runtime.replay import replay_log
-    from sbamp_twin.scenario import load_scenario
 
     res = replay_log(log, load_scenario(scenario), out, odom_topic=odom_topic,
                      scan_topic=scan_topic)
@@ -257,6 +270,7 @@ def calibrate(
         help="The twin's car profile for --record-excitation.")] = "forzaeth_nuc2",
 ) -> None:
     """Fit a car profile (tyres, steering lag, acceleration limits) to a recorded drive."""
+    # lazy: the excitation manoeuvre's kinematics (numba)
     from sbamp_twin.sim import excitation
 
     if excitation_csv is not None:
@@ -265,6 +279,7 @@ def calibrate(
                       "the path spans about 40 x 30 m)", highlight=False)
         return
     if record_excitation is not None:
+        # lazy: MuJoCo, only to drive the twin
         from sbamp_twin.sim.world import World, WorldConfig
 
         world = World(excitation.open_floor_xml(), WorldConfig(profile=profile))
@@ -275,13 +290,13 @@ def calibrate(
     if log is None:
         raise UserInputError("calibrate: give a LOG to fit, or --excitation-csv / "
                              "--record-excitation")
+    # lazy: the fit (scipy's least squares, numba, the rosbags reader)
     from sbamp_twin.sim.calibrate import calibrate as fit_profile
     from sbamp_twin.sim.calibrate import (
         excitation_hint,
         format_fit,
         read_drive_log,
     )
-    from sbamp_twin.sim.car_profile import load_profile
 
     start = load_profile(base)
     data = read_drive_log(log, odom_topic)
@@ -304,11 +319,6 @@ def schema(
 ) -> None:
     """Write the JSON schema of scenario files, for completion and validation in an editor:
     put '# yaml-language-server: $schema=PATH' at the top of a scenario (see README)."""
-    import json
-
-    from sbamp_twin.metrics_report import metrics_schema
-    from sbamp_twin.scenario import scenario_schema
-
     text = json.dumps(metrics_schema() if metrics else scenario_schema(), indent=2) + "\n"
     if out is None:
         sys.stdout.write(text)
@@ -340,9 +350,9 @@ def bridge(
     speed). Waits for a node on /drive, runs the scenario, writes OUT/metrics.json and
     the recordings as `run` does. Start the stack with `sbamp-twin run SCENARIO --hardware`.
     """
+    # lazy: the ROS 2 client (rclpy, an optional extra) and the simulator
     from sbamp_twin.bridge.run import run_bridge
     from sbamp_twin.ros.rclpy_adapter import require_ros_messages
-    from sbamp_twin.scenario import load_scenario
 
     if not scenario.is_file():
         raise UserInputError(f"scenario file not found: {scenario}")
@@ -366,6 +376,7 @@ def setup_ros() -> None:
     time (~40 s); later calls install from the cache in ~1 s, offline. On a car with
     /opt/ros/jazzy sourced the system packages are used and this does nothing.
     """
+    # lazy: the ROS 2 message build tooling (the optional ros extra)
     from sbamp_twin.ros.build_msgs import ensure_ros_messages
 
     ensure_ros_messages(log=lambda s: console.print(s, highlight=False))
@@ -375,6 +386,7 @@ def setup_ros() -> None:
 @app.command()
 def tracks() -> None:
     """List the built-in tracks."""
+    # lazy: the track registry compiles worlds with MuJoCo
     from sbamp_twin.sim.tracks import list_tracks
 
     for name in list_tracks():
@@ -437,8 +449,7 @@ def main() -> None:
 
 
 def _print_error(message: str) -> None:
-    from rich.markup import escape  # "[ros]" in an install line is not a style tag
-
+    # escape: "[ros]" in an install line is not a style tag
     console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
 
 

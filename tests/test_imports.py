@@ -9,9 +9,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "sbamp_twin"
-# The entry point imports each command's machinery when that command runs, so that
-# --help and a one-line user error answer without loading MuJoCo and numba.
-DISPATCHERS = {"sbamp_twin.cli"}
 
 
 def module_name(path: Path) -> str:
@@ -118,8 +115,6 @@ def test_function_level_imports_are_commented_lazy_ones() -> None:
     _, lazy, files = scan()
     bad = []
     for name, imports in lazy.items():
-        if name in DISPATCHERS:
-            continue
         lines = files[name].read_text(encoding="utf-8").splitlines()
         for line, target in imports:
             i = line - 1  # walk up over the import block to its comment
