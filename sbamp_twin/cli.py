@@ -16,9 +16,11 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+import yaml
 from rich.console import Console
 from rich.markup import escape
 
+from sbamp_twin.builtin_scenarios import list_scenarios, resolve_scenario, scenarios_dir
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.hardware import run_hardware
 from sbamp_twin.interrupts import exit_code, sigterm_as_interrupt
@@ -45,7 +47,9 @@ app = typer.Typer(
 )
 console = Console(stderr=True)
 
-ScenarioArg = Annotated[Path, typer.Argument(help="A scenario YAML file (see scenarios/).")]
+ScenarioArg = Annotated[Path, typer.Argument(
+    help="A scenario YAML file, or the name of a built-in one (`sbamp-twin scenarios` "
+         "lists them).")]
 PolicyHelp = ("An outside controller as the arm: module:function or file.py:function, "
               "called with each observation, returning (steering_angle, speed); "
               "see docs/environments.md.")
@@ -354,8 +358,8 @@ def bridge(
     from sbamp_twin.bridge.run import run_bridge
     from sbamp_twin.ros.rclpy_adapter import require_ros_messages
 
-    if not scenario.is_file():
-        raise UserInputError(f"scenario file not found: {scenario}")
+    if not resolve_scenario(scenario).is_file():
+        load_scenario(scenario)  # the "not found" error, before any ROS message
     require_ros_messages()
     sc = load_scenario(scenario)
     m = run_bridge(sc, out, rate=rate, record=record, on_ready=lambda: console.print(
@@ -391,6 +395,19 @@ def tracks() -> None:
 
     for name in list_tracks():
         typer.echo(name)
+
+
+@app.command()
+def scenarios() -> None:
+    """List the built-in scenarios (run one by name: `sbamp-twin run straightaway`)."""
+    folder = scenarios_dir()
+    for name in list_scenarios():
+        try:
+            data = yaml.safe_load((folder / f"{name}.yaml").read_text(encoding="utf-8"))
+        except (OSError, yaml.YAMLError):
+            data = None
+        about = data.get("description", "") if isinstance(data, dict) else ""
+        typer.echo(f"{name:<28} {about}".rstrip())
 
 
 class _ConsoleLogHandler(logging.Handler):

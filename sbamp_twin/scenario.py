@@ -30,6 +30,7 @@ from pydantic import (
     model_validator,
 )
 
+from sbamp_twin.builtin_scenarios import not_found_hint, resolve_scenario
 from sbamp_twin.config_model import (
     ConfigModel,
     FilePath,
@@ -420,12 +421,13 @@ def _validate(data: Any, source: str, base_dir: Path | None = None) -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; raises ScenarioError with a one-line message.
+    """Read and validate a scenario file, or a built-in scenario by name
+    (``builtin_scenarios``); raises ScenarioError with a one-line message.
 
     Relative paths in the file are resolved against the file's directory."""
-    path = Path(path)
+    path = resolve_scenario(path)
     if not path.is_file():
-        raise ScenarioError(f"scenario file not found: {path}")
+        raise ScenarioError(f"scenario file not found: {path}{not_found_hint(path)}")
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:

@@ -28,7 +28,8 @@ def test_every_subpackage_is_listed_for_the_wheel() -> None:
     assert not missing, (
         f"add {sorted(missing)} to [tool.setuptools] packages in pyproject.toml, or the "
         "wheel ships without them")
-    assert listed - found == {"sbamp_twin.models"}  # the mapped data package, nothing stale
+    # the mapped data packages, nothing stale
+    assert listed - found == {"sbamp_twin.models", "sbamp_twin.scenarios"}
 
 
 def test_every_model_file_is_matched_by_the_package_data_globs() -> None:
@@ -39,6 +40,16 @@ def test_every_model_file_is_matched_by_the_package_data_globs() -> None:
     assert data
     unshipped = [str(p.relative_to(ROOT)) for p in data if p.suffix not in suffixes]
     assert not unshipped, f"model files the wheel would leave out: {unshipped}"
+
+
+def test_every_scenario_file_is_shipped_as_package_data() -> None:
+    project = _pyproject()["tool"]["setuptools"]
+    assert project["package-dir"]["sbamp_twin.scenarios"] == "scenarios"
+    globs = project["package-data"]["sbamp_twin.scenarios"]
+    files = [p for p in (ROOT / "scenarios").iterdir() if p.is_file()]
+    assert files
+    unshipped = [p.name for p in files if not any(p.match(g) for g in globs)]
+    assert not unshipped, f"scenario files the wheel would leave out: {unshipped}"
 
 
 def _clean_env(**extra: str) -> dict[str, str]:
@@ -54,7 +65,7 @@ def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(tmp_pa
     src = tmp_path / "src"
     src.mkdir()
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
-    for name in ("sbamp_twin", "models"):
+    for name in ("sbamp_twin", "models", "scenarios"):
         shutil.copytree(ROOT / name, src / name, ignore=ignore)
     for name in ("pyproject.toml", "README.md"):
         shutil.copy2(ROOT / name, src / name)
@@ -77,27 +88,35 @@ def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(tmp_pa
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    scenario = elsewhere / "straightaway.yaml"
-    shutil.copy2(ROOT / "scenarios" / "straightaway.yaml", scenario)
+    own = elsewhere / "my_scenario.yaml"  # a user's own copy loads as well
+    shutil.copy2(ROOT / "scenarios" / "straightaway.yaml", own)
     env = _clean_env()
     where = subprocess.run(
         [str(python), "-c", "import sbamp_twin.sim.tracks as t, sbamp_twin.sim.world as w, "
-         "sbamp_twin.sim.car_profile as c; print(t.__file__); print(t.models_dir()); "
-         "print(w.CAR_XML); print(c.CARS_DIR)"],
+         "sbamp_twin.sim.car_profile as c, sbamp_twin.builtin_scenarios as b, sbamp_twin; "
+         "print(t.__file__); print(t.models_dir()); print(w.CAR_XML); print(c.CARS_DIR); "
+         "print(b.scenarios_dir()); print(sbamp_twin.load_scenario('my_scenario.yaml').track)"],
         cwd=elsewhere, env=env, capture_output=True, text=True, check=True, timeout=60)
-    module, models, car, cars = (Path(line) for line in where.stdout.split())
+    module, models, car, cars, scenarios, own_track = where.stdout.split()
     site = venv / "lib"
-    assert site in module.parents and site in models.parents, where.stdout
-    assert car.is_file() and car.parent == models
-    assert cars.parent == models and (not (ROOT / "models" / "cars").is_dir()
-                                      or any(cars.glob("*.yaml")))  # car profiles shipped
+    assert site in Path(module).parents and site in Path(models).parents, where.stdout
+    assert Path(car).is_file() and Path(car).parent == Path(models)
+    assert Path(cars).parent == Path(models) and (
+        not (ROOT / "models" / "cars").is_dir() or any(Path(cars).glob("*.yaml")))  # profiles
+    assert site in Path(scenarios).parents and own_track == "straightaway", where.stdout
 
     cli = venv / "bin" / "sbamp-twin"
     tracks = subprocess.run([str(cli), "tracks"], cwd=elsewhere, env=env, capture_output=True,
                             text=True, timeout=60)
     assert tracks.returncode == 0, tracks.stderr
     assert {"corridor_5x2", "indoor_loop", "straightaway"} <= set(tracks.stdout.split())
-    run = subprocess.run([str(cli), "run", str(scenario), "--duration", "1.5", "--no-record",
+    listed = subprocess.run([str(cli), "scenarios"], cwd=elsewhere, env=env,
+                            capture_output=True, text=True, timeout=60)
+    assert listed.returncode == 0, listed.stderr
+    names = {line.split()[0] for line in listed.stdout.splitlines()}
+    assert names == {p.stem for p in (ROOT / "scenarios").glob("*.yaml")}
+    # A built-in scenario by name, with no checkout in sight.
+    run = subprocess.run([str(cli), "run", "straightaway", "--duration", "1.5", "--no-record",
                           "--out", "out"], cwd=elsewhere, env=env, capture_output=True,
                          text=True, timeout=300)
     assert run.returncode == 0, run.stderr
