@@ -442,8 +442,9 @@ def main() -> None:
     except KeyboardInterrupt:
         code = 130
     except typer.TyperException as exc:  # usage errors: bad option, missing argument
-        if type(exc).__name__ == "NoArgsIsHelpError":  # `sbamp-twin` alone: the help
-            exc.show()  # type: ignore[attr-defined]
+        show = getattr(exc, "show", None)  # typer's error classes are not exported
+        if type(exc).__name__ == "NoArgsIsHelpError" and callable(show):  # `sbamp-twin`
+            show()  # alone: the help
             sys.exit(getattr(exc, "exit_code", 2))
         fmt = getattr(exc, "format_message", None)
         message = " ".join((fmt() if callable(fmt) else str(exc)).split())

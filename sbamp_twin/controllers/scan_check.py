@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -144,8 +145,8 @@ def check_odometry(odom: Odometry) -> tuple[str, str] | None:
     return None
 
 
-def _finite(value: object) -> bool:
+def _finite(value: Any) -> bool:  # anything a malformed message may carry
     try:
-        return math.isfinite(float(value))  # type: ignore[arg-type]
+        return math.isfinite(float(value))
     except (TypeError, ValueError):
         return False

@@ -423,9 +423,9 @@ class RRTStar:
                 self._init_tree(root_xy)
         self._map = free
         self._refresh_goal(goal, free)
-        self._prune_to_margin()
+        self._prune_to_margin(free)
 
-    def _prune_to_margin(self) -> None:
+    def _prune_to_margin(self, free: CollisionMap) -> None:
         """Drop the nodes that cannot come within ``prune_margin_m`` of the best path's cost.
 
         Nodes far behind the car or off to the side cannot shorten this cycle's path; keeping
@@ -440,9 +440,9 @@ class RRTStar:
         keep = f <= self._best_cost + self.config.prune_margin_m
         if not keep.all():
             self._keep_only(keep)
-            self._refresh_goal(self._goal, self._map)  # type: ignore[arg-type]
+            self._refresh_goal(self._goal, free)
 
-    def _bound_tree(self) -> bool:
+    def _bound_tree(self, free: CollisionMap) -> bool:
         """When full, drop nodes that cannot lead to a better path. False if none could go."""
         if self._best < 0:
             return False
@@ -452,7 +452,7 @@ class RRTStar:
         if keep.all():
             return False
         self._keep_only(keep)
-        self._refresh_goal(self._goal, self._map)  # type: ignore[arg-type]
+        self._refresh_goal(self._goal, free)
         return True
 
     def _shortcut(self, free: CollisionMap) -> None:
@@ -502,7 +502,7 @@ class RRTStar:
                 self._best_cost, self._stack, self._near, self._near_d,
                 self._grid_next)
             done += it
-            if it < k and not self._bound_tree():
+            if it < k and not self._bound_tree(free):
                 break  # the tree is full and nothing can be pruned
         return done
 
@@ -546,7 +546,7 @@ class RRTStar:
             return result("no_path" if status == "solved" else status, None, iterations)
         if self.config.shortcut:
             self._shortcut(free)
-        self._prune_to_margin()
+        self._prune_to_margin(free)
         pts = self._xy[self._chain()]
         if np.linalg.norm(pts[-1] - g) > 1e-9:
             pts = np.vstack((pts, g))

@@ -37,6 +37,7 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
+    McapRecord,
     Metadata,
     MetadataIndex,
     Schema,
@@ -104,10 +105,10 @@ class McapBatchWriter:
         self._crc = zlib.crc32(data, self._crc)
         self._pos += len(data)
 
-    def _write_record(self, record: object) -> int:
+    def _write_record(self, record: McapRecord) -> int:
         """Serialize one small record with the mcap library; returns its length."""
         builder = RecordBuilder()
-        record.write(builder)  # type: ignore[attr-defined]
+        record.write(builder)
         data = builder.end()
         self._write(data)
         return len(data)
