@@ -94,8 +94,9 @@ def test_the_readme_python_example_runs_and_reads_its_metrics(tmp_path: Path) ->
     readme = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", readme, re.S)
     example = next(b for b in blocks if "run_scenario" in b)
+    # From a directory of its own: the example names a built-in scenario, no repo path.
     proc = subprocess.run([sys.executable, "-c", example], capture_output=True, text=True,
-                          timeout=600, cwd=ROOT)
+                          timeout=600, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "collisions" in proc.stdout
 
