@@ -65,6 +65,18 @@ def sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def raise_if_terminated() -> None:
+    """Raise ``Terminated`` if a SIGTERM arrived in this process.
+
+    The handler's exception can be lost: raised while Python runs a ``__del__`` (a
+    recorder's stream finalised at the end of a trial) or a callback that swallows
+    exceptions, it is printed as "Exception ignored" and the program runs on. Long loops
+    call this between units of work (each simulated tick, each finished sweep trial), so a
+    SIGTERM always stops them. Cheap: one list lookup."""
+    if _received and signal.SIGTERM in _received:
+        raise Terminated(f"terminated by signal {int(signal.SIGTERM)} (raised again)")
+
+
 def was_terminated() -> bool:
     """True if a SIGTERM was turned into an interrupt in this process."""
     return signal.SIGTERM in _received
@@ -116,5 +128,5 @@ def interrupt_deferred() -> Iterator[None]:
                 signal.raise_signal(signum)
 
 
-__all__ = ["Terminated", "exit_code", "interrupt_deferred", "sigterm_as_interrupt",
-           "was_terminated"]
+__all__ = ["Terminated", "exit_code", "interrupt_deferred", "raise_if_terminated",
+           "sigterm_as_interrupt", "was_terminated"]

@@ -25,7 +25,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from sbamp_twin.errors import ScenarioError, UserInputError
-from sbamp_twin.interrupts import interrupt_deferred
+from sbamp_twin.interrupts import interrupt_deferred, raise_if_terminated
 from sbamp_twin.outputs import check_out_dir, make_out_dir, write_json
 from sbamp_twin.runtime.sim_runner import run_scenario
 from sbamp_twin.runtime.track_checks import check_scenario_on_track
@@ -209,12 +209,16 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
         with progress:
             task = progress.add_task(f"sweep {scenario.name}", total=len(planned),
                                      completed=len(results))
+            def advance() -> None:
+                progress.advance(task)
+                raise_if_terminated()  # a SIGTERM lost inside a trial still stops the sweep
+
             if executor == "ray":
                 _run_ray(data, scenario.source, planned, todo, record, workers, results,
-                         lambda: progress.advance(task))
+                         advance)
             else:
                 _run_local(data, scenario.source, planned, todo, record, workers, results,
-                           lambda: progress.advance(task))
+                           advance)
     except KeyboardInterrupt:
         interrupted = True
         # A trial can finish (its metrics.json written) between the last result the

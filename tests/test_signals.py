@@ -18,6 +18,7 @@ from sbamp_twin.interrupts import (
     exit_code,
     interrupt_deferred,
     sigterm_as_interrupt,
+    was_terminated,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -138,3 +139,26 @@ def test_sigterm_stops_a_sweep_with_a_summary_and_readable_trial_recordings(
 
 def _no_constants(name: str) -> None:
     raise AssertionError(f"metrics hold {name}: not strict JSON")
+
+
+def test_a_sigterm_whose_exception_was_lost_in_a_finaliser_still_stops_a_run(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # Seen in CI: SIGTERM landed in rerun's RecordingStream.__del__, the Terminated raised
+    # there was printed as "Exception ignored" and the sweep ran to its end with exit 0.
+    import sbamp_twin.interrupts as interrupts
+    from sbamp_twin.runtime.sim_runner import run_scenario
+    from sbamp_twin.scenario import load_scenario
+
+    monkeypatch.setattr(interrupts, "_received", [])
+
+    class Finaliser:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler raises here: lost
+
+    sc = load_scenario(ROOT / "scenarios" / "straightaway.yaml").with_overrides(duration_s=1.0)
+    with sigterm_as_interrupt():
+        f = Finaliser()
+        del f
+        assert was_terminated()
+        with pytest.raises(Terminated, match="raised again"):
+            run_scenario(sc, None, record=False)

@@ -22,7 +22,7 @@ import numpy as np
 
 from sbamp_twin.controllers.config import LidarSpec
 from sbamp_twin.errors import ScenarioError, UserInputError
-from sbamp_twin.interrupts import interrupt_deferred
+from sbamp_twin.interrupts import interrupt_deferred, raise_if_terminated
 from sbamp_twin.laps import LapMetrics
 from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
@@ -234,6 +234,7 @@ class SimRun:
         self.recorder.begin(self._scene())
         try:
             while tick < end_tick:
+                raise_if_terminated()  # see interrupts.raise_if_terminated
                 t = tick * dt
                 self.recorder.set_time(t, tick)
                 teleported = self._apply_disturbances(queue, t, driver.plan_starts_at(tick))
