@@ -32,6 +32,7 @@ HANDLED = (signal.SIGINT, signal.SIGTERM)
 # not installed from Python).
 Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 _received: list[int] = []  # signals turned into interrupts, in order (for exit codes)
+_terminated_in_block = [False]  # a SIGTERM arrived inside the current sigterm_as_interrupt
 
 
 class Terminated(KeyboardInterrupt):
@@ -40,6 +41,7 @@ class Terminated(KeyboardInterrupt):
 
 def _raise_terminated(signum: int, frame: FrameType | None) -> None:
     _received.append(signum)
+    _terminated_in_block[0] = True
     raise Terminated(f"terminated by signal {signum}")
 
 
@@ -59,10 +61,12 @@ def sigterm_as_interrupt() -> Iterator[None]:
     except (ValueError, TypeError):  # an embedded interpreter without signals
         yield
         return
+    outer, _terminated_in_block[0] = _terminated_in_block[0], False
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+        _terminated_in_block[0] = outer
 
 
 def raise_if_terminated() -> None:
@@ -72,8 +76,9 @@ def raise_if_terminated() -> None:
     recorder's stream finalised at the end of a trial) or a callback that swallows
     exceptions, it is printed as "Exception ignored" and the program runs on. Long loops
     call this between units of work (each simulated tick, each finished sweep trial), so a
-    SIGTERM always stops them. Cheap: one list lookup."""
-    if _received and signal.SIGTERM in _received:
+    SIGTERM always stops them. Only a SIGTERM inside the current ``sigterm_as_interrupt``
+    block counts (one handled earlier in the process, e.g. a test's, does not). Cheap."""
+    if _terminated_in_block[0]:
         raise Terminated(f"terminated by signal {int(signal.SIGTERM)} (raised again)")
 
 

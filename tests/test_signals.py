@@ -150,6 +150,7 @@ def test_a_sigterm_whose_exception_was_lost_in_a_finaliser_still_stops_a_run(
     from sbamp_twin.scenario import load_scenario
 
     monkeypatch.setattr(interrupts, "_received", [])
+    monkeypatch.setattr(interrupts, "_terminated_in_block", [False])
 
     class Finaliser:
         def __del__(self) -> None:
@@ -162,3 +163,4 @@ def test_a_sigterm_whose_exception_was_lost_in_a_finaliser_still_stops_a_run(
         assert was_terminated()
         with pytest.raises(Terminated, match="raised again"):
             run_scenario(sc, None, record=False)
+    run_scenario(sc, None, record=False)  # outside the block an old SIGTERM stops nothing
