@@ -10,6 +10,17 @@ with mirrored steering (the same formula with v < 0, so the yaw rate keeps its s
 drives forward again once the forward arc is free, the heading error is small, or the
 space behind runs out: alternating, this is a multi-point turn.
 
+Escape (a bounded stall): a car held at zero for ``min_mode_time_s`` whose commanded arc
+and whose mirrored reverse arc are both blocked (tail swing beside an obstacle, a map
+that moved under the car) tries the other arcs: forward and reverse, full left, straight
+and full right, each ``escape_distance_m`` long. An arc qualifies if it keeps the stop
+clearance, or if it ends with more clearance than the car has now and never dips more
+than ``escape_slack_m`` below min(now, stop clearance) on the way (checked on a fine
+outline every ``escape_check_step_m``, so the footprint cannot slide over a cell between
+two samples); the car creeps along the one that ends with the most clearance, then hands
+back to the mapping. Only a car boxed in on every arc stays at rest: the one safe command
+left.
+
 Collision checks use ``FreeSpace.clearance`` on circles covering the car footprint along
 exact bicycle-model arcs; with ``free=None`` there is no clearance logic and no reversing.
 Every command goes through ``CommandLimiter``: steering within +-max_steer and its rate
@@ -26,6 +37,8 @@ import numpy as np
 from sbamp_twin.controllers.config import AckermannConfig
 from sbamp_twin.messages import DriveCommand, FloatArray, FreeSpace, Odometry, Pose2D, wrap_angle
 from sbamp_twin.params import F1TENTH, CarParams
+
+_CREEP = 0.3  # speed factor of a car creeping where the clearance alone would stop it
 
 
 def footprint_circles(car: CarParams, n: int) -> tuple[FloatArray, float]:
@@ -133,6 +146,11 @@ class AckermannMapper:
         self._reach = float(np.linalg.norm(self._circles, axis=1).max()) + self._radius
         self._cx = np.ascontiguousarray(self._circles[:, 0], dtype=np.float64)
         self._cy = np.ascontiguousarray(self._circles[:, 1], dtype=np.float64)
+        # Escapes start where the clearance is near zero: the outline and the poses are
+        # sampled finely enough that no cell can slip between them unseen.
+        dense = car.footprint_outline(config.escape_check_step_m)
+        self._dense_x = np.ascontiguousarray(dense[:, 0], dtype=np.float64)
+        self._dense_y = np.ascontiguousarray(dense[:, 1], dtype=np.float64)
         self.reset()
 
     def reset(self) -> None:
@@ -141,20 +159,25 @@ class AckermannMapper:
         self._mode_since = -math.inf
         self._settle_until = -math.inf
         self._stalled_since: float | None = None  # forward, held at zero by clearance
+        # An escape manoeuvre: direction (+-1), steering, clearance floor, start point.
+        self._escape: tuple[float, float, float, FloatArray] | None = None
+        self.escapes = 0  # escape manoeuvres started (a counter for metrics and tests)
         self._turn_sign = 1.0
         self._axle_key: tuple[FreeSpace, Pose2D] | None = None
         self._axle_clearance = math.nan
 
     # -- collision checks ------------------------------------------------------------
     def _arc_clearances(self, pose: Pose2D, steer: float, distance: float,
-                        free: FreeSpace) -> FloatArray:
-        """Footprint clearance (m) at each pose along an arc, the start pose first."""
-        n = max(2, math.ceil(abs(distance) / self.config.check_step_m) + 1)
+                        free: FreeSpace, dense: bool = False) -> FloatArray:
+        """Footprint clearance (m) at each pose along an arc, the start pose first
+        (``dense``: the escape checks' fine outline and pose spacing)."""
+        step = self.config.escape_check_step_m if dense else self.config.check_step_m
+        n = max(2, math.ceil(abs(distance) / step) + 1)
         k = math.tan(steer) / self.car.wheelbase
-        pts = _footprint_along_arc(pose.x, pose.y, pose.theta, k, float(distance), n,
-                                   self._cx, self._cy)
+        cx, cy = (self._dense_x, self._dense_y) if dense else (self._cx, self._cy)
+        pts = _footprint_along_arc(pose.x, pose.y, pose.theta, k, float(distance), n, cx, cy)
         d = free.clearance(pts).reshape(n, -1)
-        return d.min(axis=1) - self._radius
+        return d.min(axis=1) - (0.0 if dense else self._radius)
 
     def _arc_clearance(self, pose: Pose2D, steer: float, distance: float,
                        free: FreeSpace) -> tuple[float, bool]:
@@ -212,7 +235,7 @@ class AckermannMapper:
         if free is not None:
             self._update_mode(pose, e, turn, free, t)
         else:
-            self.reversing = False
+            self.reversing, self._escape = False, None
 
         if self.reversing:
             speed = -min(cfg.reverse_speed, cfg.nominal_speed)
@@ -220,9 +243,12 @@ class AckermannMapper:
             speed = speed_fwd
         v_steer = math.copysign(max(abs(speed), cfg.min_steer_speed), speed)
         steer = math.atan(car.wheelbase * omega / v_steer)  # v < 0 mirrors the steering
+        if self._escape is not None:
+            direction, steer = self._escape[0], self._escape[1]
+            speed = direction * min(cfg.reverse_speed, cfg.nominal_speed) * _CREEP
         if t < self._settle_until:
             return self.limiter.apply(0.0, steer, t, dt), self.reversing
-        if free is not None:
+        if free is not None and self._escape is None:
             # Slow down with the clearance along the short arc about to be driven.
             # The horizon grows with the speed already commanded, so a stopped car may
             # still creep up to the wall while a fast one brakes early.
@@ -233,7 +259,7 @@ class AckermannMapper:
             factor = min(1.0, max(0.0, (clr - cfg.stop_clearance_m) / span))
             # Creep rather than stall while there is still room to move, or while the
             # motion only takes the car away from what is too close.
-            speed *= max(factor, 0.3 if clr > cfg.stop_clearance_m or escaping else 0.0)
+            speed *= max(factor, _CREEP if clr > cfg.stop_clearance_m or escaping else 0.0)
             if speed == 0.0 and not self.reversing:
                 if self._stalled_since is None:
                     self._stalled_since = t
@@ -245,6 +271,16 @@ class AckermannMapper:
         cfg, car = self.config, self.car
         full = turn * car.max_steer
         dwell_ok = t - self._mode_since >= cfg.min_mode_time_s
+        if self._escape is not None:
+            if t >= self._settle_until and not self._escape_goes_on(pose, free):
+                direction = self._escape[0]
+                self._escape = None  # done (or blocked): the mapping decides again
+                self.reversing = False
+                if direction < 0:
+                    self._switch(t, full)  # forward again: wait for the steering
+                else:
+                    self._stalled_since, self._mode_since = None, t
+            return
         if not self.reversing:
             # Stalled: the arc actually commanded (its steering is sharper than the
             # gentle one checked below when the speed is low) keeps the car at zero.
@@ -261,6 +297,8 @@ class AckermannMapper:
             if back_now and (not fwd_now or stalled or (not fwd_ok and dwell_ok)):
                 self.reversing = True
                 self._switch(t, -full)
+            elif stalled:
+                self._start_escape(pose, free, t)
         else:
             back_now = self._arc_free(pose, -full, -cfg.immediate_distance_m, free)
             fwd_ok = self._arc_free(pose, full, cfg.check_distance_m, free)
@@ -268,6 +306,41 @@ class AckermannMapper:
             if not back_now or (done and dwell_ok):
                 self.reversing = False
                 self._switch(t, full)
+
+    def _start_escape(self, pose: Pose2D, free: FreeSpace, t: float) -> None:
+        """Deadlock: neither the commanded arc nor the mirrored reverse one is drivable.
+        Take the arc (forward or reverse; full left, straight, full right) that qualifies
+        as an escape and ends with the most clearance; none qualifies: stay at rest."""
+        cfg, full = self.config, self.car.max_steer
+        best: tuple[float, float, float, float] | None = None
+        for direction in (1.0, -1.0):
+            for steer in (full, 0.0, -full):
+                clr = self._arc_clearances(pose, steer, direction * cfg.escape_distance_m, free,
+                                           dense=True)
+                floor = max(min(float(clr[0]), cfg.stop_clearance_m) - cfg.escape_slack_m, 0.0)
+                end, low = float(clr[-1]), float(clr[1:].min())
+                if not (low > cfg.stop_clearance_m or (end > clr[0] and low >= floor)):
+                    continue
+                if best is None or end > best[0] + 1e-9:
+                    best = (end, direction, steer, floor)
+        if best is None:
+            self._stalled_since = t  # boxed in: look again after another dwell
+            return
+        self._escape = (best[1], best[2], best[3], pose.xy.copy())
+        self.reversing = best[1] < 0
+        self.escapes += 1
+        self._switch(t, best[2])
+
+    def _escape_goes_on(self, pose: Pose2D, free: FreeSpace) -> bool:
+        """Whether the escape still has way to go and the rest of its arc keeps the floor
+        it started with (a fixed floor: the car can never ratchet closer step by step)."""
+        assert self._escape is not None
+        direction, steer, floor, start = self._escape
+        left = self.config.escape_distance_m - float(np.hypot(*(pose.xy - start)))
+        if left <= 0.0:
+            return False
+        dist = direction * max(left, self.config.check_step_m)
+        return bool(self._arc_clearances(pose, steer, dist, free, dense=True).min() >= floor)
 
     def _switch(self, t: float, steer: float) -> None:
         """A forward/reverse switch at ``t`` towards ``steer``: wait for the steering."""

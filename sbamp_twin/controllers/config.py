@@ -59,6 +59,15 @@ class AckermannConfig(ConfigModel):
     max_steer_rate, so it moves only once the (lagging) servo has the new angle: a
     multi-point turn driven while the wheels still swing turns the car the wrong way
     first and barely at all (NUC2 servo: time constant 0.158 s; 0.3 s ~ 2 of them)."""
+    escape_distance_m: float = Field(0.3, gt=0.0, le=20.0)
+    """m of arc an escape manoeuvre drives (and checks) out of a deadlock: about a
+    footprint's half length, enough to swing the tail or nose clear of what blocked it."""
+    escape_slack_m: float = Field(0.005, ge=0.0, le=1.0)
+    """m an escape arc may dip below the clearance it starts from (distances to grid cell
+    centres wobble by a few mm as the fine outline slides along a row of cells)."""
+    escape_check_step_m: float = Field(0.01, gt=0.0, le=1.0)
+    """m, spacing of the outline points and of the poses of an escape check: a cell that
+    the footprint would slide over comes within ~7 mm of a sample."""
     footprint_circles: int = Field(4, ge=1, le=100)
     """Circles covering the footprint (footprint_mode "circles")."""
     footprint_mode: FootprintMode = "outline"
@@ -123,6 +132,10 @@ class SbampConfig(ConfigModel):
     """m of clearance beyond the half width a sight line must keep."""
     los_step_m: float = Field(0.05, gt=0.0, le=10.0)
     """m, spacing of the points checked along a sight line."""
+    los_slack_m: float = Field(0.03, ge=0.0, le=1.0)
+    """m a sight line from a car inside the margin may dip below the best clearance it
+    reached so far (about half a 0.05 m cell: distances are to cell centres, so they step
+    as the line crosses cells)."""
     field_grid_n: int = Field(7, ge=1, le=1000)
     """The logged field is sampled on an n x n grid around the car."""
     field_half_extent_m: float = Field(1.0, gt=0.0, le=100.0)

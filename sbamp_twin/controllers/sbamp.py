@@ -171,6 +171,13 @@ class SbampController:
         to the next. Testing the body's own clearance keeps the paper's rule (commit only
         to what the car can reach) with the slack that the footprint checks of the
         Ackermann mapping guard anyway.
+
+        A car that is already closer than that (pushed beside a wall, or an obstacle
+        mapped beside it) can still reach what lies along a line that takes it away: the
+        clearance needed at each point is the best one so far along the line, up to the
+        margin, less ``los_slack_m`` for the grid's cell steps. Otherwise every waypoint,
+        the planner's escape from the inflated zone included, fails at the car's own
+        position and the car keeps an attractor it cannot drive to.
         """
         if free is None:
             return True
@@ -179,7 +186,11 @@ class SbampController:
         k = max(2, math.ceil(n / self.config.los_step_m) + 1)
         pts = x + np.linspace(0.0, 1.0, k)[:, None] * d
         need = self.car.half_width + self.config.los_margin_m
-        return bool(np.all(free.clearance(pts) >= need))
+        c = free.clearance(pts)
+        if not c[0] < need:  # the usual case (NaN included: not reachable below)
+            return bool(np.all(c >= need))
+        best = np.minimum(np.maximum.accumulate(c), need)
+        return bool(np.all(c >= best - self.config.los_slack_m))
 
     def _choose_index(self, plan: _ActivePlan, x: FloatArray, free: FreeSpace | None) -> int | None:
         """Index of the next reachable, not yet reached waypoint (None if none is)."""

@@ -2,13 +2,15 @@ import math
 
 import numpy as np
 import pytest
-from controller_worlds import BoxWorld, EmptyPlane
+from controller_worlds import BoxWorld, EmptyPlane, KinematicCar
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sbamp_twin.controllers.ackermann import AckermannConfig, AckermannMapper, arc_poses
 from sbamp_twin.messages import Odometry, Pose2D
 from sbamp_twin.params import F1TENTH
+from sbamp_twin.planning.collision_map import CollisionMap, inflate
+from sbamp_twin.planning.config import GridConfig
 
 DT = 1.0 / 60.0
 vel = st.tuples(st.floats(-5, 5), st.floats(-5, 5))
@@ -118,3 +120,58 @@ def test_compiled_footprint_arc_equals_arc_poses_and_the_numpy_transform_exactly
         got = _footprint_along_arc(pose.x, pose.y, pose.theta,
                                    math.tan(steer) / F1TENTH.wheelbase, dist, n, m._cx, m._cy)
         assert np.array_equal(got, ref)
+
+
+# -- deadlock: obstacles mapped under and beside a stopped car ---------------------------------
+# Cells (base_link frame, m) of the indoor_loop campaign run with seed 209739 after a
+# pose_jump fault: marked while odometry was off by ~0.4 m, at the right rear of the car,
+# behind the laser (its blind sector), so no later scan clears them. The commanded arc (a
+# gentle left turn) swings the tail into them and the mirrored reverse arc backs into them.
+_STUCK_CELLS = [(-0.201, -0.187), (-0.152, -0.178), (-0.112, -0.120), (-0.103, -0.169),
+                (-0.062, -0.111), (-0.054, -0.161), (-0.013, -0.103), (-0.004, -0.152),
+                (0.004, -0.201), (0.036, -0.094), (0.045, -0.143)]
+
+
+def _grid_world(cells, walls=(), res=0.05, extent=4.0):
+    """A CollisionMap of the car's surroundings: single cells and rectangular walls."""
+    n = int(2 * extent / res)
+    occ = np.zeros((n, n), dtype=bool)
+    for x, y in cells:
+        occ[int((y + extent) // res), int((x + extent) // res)] = True
+    for x0, y0, x1, y1 in walls:
+        occ[int((y0 + extent) // res): int((y1 + extent) // res) + 1,
+            int((x0 + extent) // res): int((x1 + extent) // res) + 1] = True
+    blocked = inflate(occ, GridConfig().inflation_radius, res)
+    return CollisionMap(blocked, occ, res, Pose2D(-extent, -extent, 0.0))
+
+
+def _drive(world, v, seconds):
+    m, car = AckermannMapper(), KinematicCar(Pose2D(0.0, 0.0, 0.0))
+    speeds, clearances = [], []
+    for k in range(int(seconds / DT)):
+        cmd, _ = m.command(np.asarray(v, float), car.odom(k * DT), world, k * DT, DT)
+        car.step(cmd, DT)
+        speeds.append(cmd.speed)
+        clearances.append(float(m._arc_clearances(car.pose, 0.0, 0.0, world, dense=True)[0]))
+    return m, car, np.array(speeds), np.array(clearances)
+
+
+def test_a_car_stalled_among_mapped_cells_escapes_along_a_free_arc_and_drives_on():
+    """Commanded arc blocked, mirrored reverse blocked, another arc free: the car must not
+    stand forever (it did: speed 0 for the rest of the run)."""
+    world = _grid_world(_STUCK_CELLS, walls=[(-0.8, -0.65, -0.2, -0.45)])
+    m, car, speeds, clr = _drive(world, [1.0, 0.19], 8.0)
+    assert m.escapes >= 1
+    assert car.pose.x > 1.0  # on its way to the attractor ahead
+    assert speeds[-60:].min() > 0.5
+    # never deeper into what it escapes from than the slack allows
+    assert clr.min() >= clr[0] - m.config.escape_slack_m - 1e-9
+
+
+def test_a_car_boxed_in_on_every_arc_stays_at_rest():
+    # cells 0.03-0.04 m round the footprint (x -0.12 .. 0.46, |y| <= 0.155)
+    ring = [(x, y) for x in np.arange(-0.16, 0.51, 0.05) for y in (-0.19, 0.19)]
+    ring += [(x, y) for x in (-0.16, 0.50) for y in np.arange(-0.19, 0.2, 0.05)]
+    m, car, speeds, _ = _drive(_grid_world(ring), [1.0, 0.19], 4.0)
+    assert m.escapes == 0 and np.all(speeds == 0.0)
+    assert math.hypot(car.pose.x, car.pose.y) < 1e-9

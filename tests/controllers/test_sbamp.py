@@ -196,3 +196,24 @@ def test_follows_a_replanned_path_along_an_open_corridor_at_nominal_speed():
             speeds.append(cmd.speed)
     assert np.linalg.norm(car.pose.xy - goal) < 0.15
     assert np.mean(speeds) > 0.8
+
+
+def test_a_car_inside_the_margin_commits_to_waypoints_along_lines_that_take_it_away():
+    """A car beside an obstacle (closer than half width + margin) used to fail every sight
+    line at its own position and keep an old attractor for ever; a line that never comes
+    closer than the car already is (up to the margin) is reachable, others still are not."""
+    world = BoxWorld(-5, -3, 5, 3, obstacles=[(-0.4, -0.3, 0.3, -0.1), (1.0, 0.6, 1.2, 2.0)],
+                     inflate=0.2)
+    c = SbampController()
+    c.on_plan(plan([[0.0, 0.5], [-2.0, 0.5]]), world)
+    _, st = c.compute(_odom(0.0, 0.5), world, 0.0)
+    np.testing.assert_allclose(st.attractor, [-2.0, 0.5])
+    need = c.car.half_width + c.config.los_margin_m
+    assert world.clearance(np.array([[0.0, 0.0]]))[0] < need  # the car below is inside it
+    c.on_plan(plan([[0.0, 0.0], [2.0, 0.3]], stamp=1.0), world)  # away from the obstacle
+    _, st = c.compute(_odom(0.0, 0.0, t=1.0), world, 1.0)
+    np.testing.assert_allclose(st.attractor, [2.0, 0.3])
+    for k, target in enumerate(([2.0, 1.2], [2.0, -0.5])):  # through a wall; closer
+        c.on_plan(plan([[0.0, 0.0], target], stamp=2.0 + k), world)
+        _, st = c.compute(_odom(0.0, 0.0, t=2.0 + k), world, 2.0 + k)
+        np.testing.assert_allclose(st.attractor, [2.0, 0.3])
