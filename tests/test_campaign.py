@@ -2,13 +2,19 @@
 on seeds the test picks itself (not the ones the docs report), SBAMP arm.
 
 The full campaign (1,000 disturbances per arm) is in docs/safety.md. Here each track runs
-one fresh seed with 8 disturbances (pose teleports and faults): no collision, at most
-one disturbance not recovered, and the report lists every failure with a re-run command.
+one seed with 8 disturbances (pose teleports and faults): no collision, at most one
+disturbance not recovered, and the report lists every failure with a re-run command.
+
+The seeds are fixed so that CI sees the same runs every time: indoor_loop 259367 is one
+that fresh seeds found stranding the car after a pose jump, office_floor 209739 the seed
+that stranded it on the indoor loop. ``SBAMP_CAMPAIGN_SEEDS=fresh`` draws two new ones
+(printed in the test id, for a re-run); ``SBAMP_CAMPAIGN_SEEDS=1,2`` names them.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import random
 from pathlib import Path
 
@@ -20,8 +26,18 @@ from sbamp_twin.scenario import load_scenario
 from sbamp_twin.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-# Fresh seeds every run (the campaign in the docs used 0..24); printed for a re-run.
-SEEDS = random.SystemRandom().sample(range(1000, 1_000_000), 2)
+
+
+def _seeds() -> list[int]:
+    chosen = os.environ.get("SBAMP_CAMPAIGN_SEEDS", "")
+    if chosen == "fresh":  # the campaign in the docs used 0..24
+        return random.SystemRandom().sample(range(1000, 1_000_000), 2)
+    if chosen:
+        return [int(s) for s in chosen.split(",")]
+    return [259367, 209739]
+
+
+SEEDS = _seeds()
 
 
 @pytest.mark.slow
