@@ -19,7 +19,6 @@ bridge sees the whole run.
 from __future__ import annotations
 
 import math
-import signal
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import Any
 from sbamp_twin.bridge.node import CarNode
 from sbamp_twin.bridge.track_map import track_grid
 from sbamp_twin.errors import UserInputError
+from sbamp_twin.interrupts import sigterm_as_interrupt
 from sbamp_twin.messages import ControllerState, DriveCommand, Pose2D
 from sbamp_twin.outputs import check_out_dir, make_out_dir
 from sbamp_twin.recording.base import NullRecorder
@@ -45,10 +45,6 @@ STANDSTILL_MPS = 0.02  # |speed| below this counts as standing still
 # look like a dead stack to the drive timeout (the run goes on at a lower real-time factor).
 SLIP_AFTER_S = 0.005
 DRIVE_POLL_S = 0.002  # physics steps between looks at the drive topic, at most
-
-
-def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
 
 
 def run_bridge(
@@ -97,19 +93,18 @@ def run_bridge(
     node = CarNode(ros, hw, RclpyTypes(), laser_offset=Pose2D(car.lidar_x, 0.0, 0.0),
                    laser_z=car.lidar_z)
     loop = BridgeLoop(sim, node, rate=rate, progress=progress)
-    previous_term = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     try:
-        ros.spin_in_background()
-        node.publish_static(track_grid(sim.track.walls, sim.track.bounds))
-        if on_ready is not None:
-            on_ready()
-        loop.wait_for_stack(hw.bridge.wait_for_drive_s)
-        try:
-            loop.run()
-        except KeyboardInterrupt:
-            loop.interrupted = True
+        with sigterm_as_interrupt():  # SIGTERM stops the car like Ctrl-C
+            ros.spin_in_background()
+            node.publish_static(track_grid(sim.track.walls, sim.track.bounds))
+            if on_ready is not None:
+                on_ready()
+            loop.wait_for_stack(hw.bridge.wait_for_drive_s)
+            try:
+                loop.run()
+            except KeyboardInterrupt:
+                loop.interrupted = True
     finally:
-        signal.signal(signal.SIGTERM, previous_term)
         sim.recorder.close()
         ros.close()
     metrics = loop.summary()

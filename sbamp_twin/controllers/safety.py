@@ -427,19 +427,24 @@ class SafetyLayer:
         ``aeb_min_speed`` are ignored so the car may stand or creep.
         """
         ttc = math.inf
-        for v in (self._measured_speed_or_zero(), commanded_speed):
-            if abs(v) >= self.config.aeb_min_speed:
-                for beams in (self._aeb_usable, self._aeb_refused):
-                    if beams.cos.shape[0]:
-                        path = self._swept_path(beams)
-                        ttc = min(ttc, min_ttc(beams.cos, beams.to_contact, v, path))
+        speeds = [v for v in (self._measured_speed_or_zero(), commanded_speed)
+                  if abs(v) >= self.config.aeb_min_speed]
+        if not speeds:
+            return ttc
+        fan = self._path_fan()  # one per step: the same for every beam set and speed
+        for beams in (self._aeb_usable, self._aeb_refused):
+            if beams.cos.shape[0]:
+                path = None if fan is None else SweptPath(beams.x, beams.y, *fan)
+                for v in speeds:
+                    ttc = min(ttc, min_ttc(beams.cos, beams.to_contact, v, path))
         return ttc
 
-    def _swept_path(self, beams: _Beams) -> SweptPath | None:
-        """The forward swept path: the fan of arcs between straight ahead and the
-        commanded, the previous and the measured curvature (the wheels lag the command, a
-        sliding car turns more or less than it steers: the car may be on any of them),
-        along the measured velocity's direction (its sideslip)."""
+    def _path_fan(self) -> tuple[float, float, float, float] | None:
+        """The forward swept path as (curvature_min, curvature_max, half_width, slip): the
+        fan of arcs between straight ahead and the commanded, the previous and the measured
+        curvature (the wheels lag the command, a sliding car turns more or less than it
+        steers: the car may be on any of them), along the measured velocity's direction (its
+        sideslip). None with ``aeb_path_margin_m`` unset."""
         margin = self.config.aeb_path_margin_m
         if margin is None:
             return None
@@ -452,8 +457,7 @@ class SafetyLayer:
         if odom is not None and odom.twist.vx > _MIN_YAW_SPEED:
             kappas.append(odom.twist.omega / odom.twist.vx)
             slip = math.atan2(odom.twist.vy, odom.twist.vx)
-        return SweptPath(beams.x, beams.y, min(kappas), max(kappas),
-                         self.car.half_width + margin, slip)
+        return min(kappas), max(kappas), self.car.half_width + margin, slip
 
     def _count(self, active: list[str], stop_reason: str | None) -> None:
         now = set(active)

@@ -10,7 +10,6 @@ sim run does, so every car run can be replayed (``sbamp-twin replay``).
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import threading
 import time
@@ -21,6 +20,7 @@ import numpy as np
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.hardware.node import StackNode
+from sbamp_twin.interrupts import sigterm_as_interrupt
 from sbamp_twin.messages import Odometry, Pose2D, Scan, Twist2D
 from sbamp_twin.recording.base import NullRecorder, StaticScene
 from sbamp_twin.recording.factory import open_recorders
@@ -109,10 +109,6 @@ def _follow_clock_when_published(ros: Any, clock_topic: str) -> None:
     ros.timer(0.25, check, "control")
 
 
-def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
 def _load(scenario: Path | str | Scenario) -> Scenario:
     if isinstance(scenario, str | Path):
         path = Path(scenario)
@@ -145,34 +141,33 @@ def run_hardware(
         _follow_clock_when_published(ros, hw.clock_topic)
     ros.log("info", f"stack warmed up in {warm_s:.1f} s")
     recorder = _open_recorder(scenario, out)
-    previous_term = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-    try:
-        node = StackNode(
-            ros,
-            stack,
-            hw,
-            control_hz=config.control_hz,
-            planner_period_s=config.planner_period_s,
-            types=RclpyTypes(),
-            recorder=recorder,
-        )
-        done = threading.Event()
-        if duration_s is not None:
-            t0 = ros.now()
-            ros.timer(0.05, lambda: done.set() if ros.now() - t0 >= duration_s else None,
-                      "control")
+    with sigterm_as_interrupt():  # SIGTERM stops the stack like Ctrl-C
         try:
-            ros.spin_in_background()
-            while not done.wait(0.1):
+            node = StackNode(
+                ros,
+                stack,
+                hw,
+                control_hz=config.control_hz,
+                planner_period_s=config.planner_period_s,
+                types=RclpyTypes(),
+                recorder=recorder,
+            )
+            done = threading.Event()
+            if duration_s is not None:
+                t0 = ros.now()
+                ros.timer(0.05, lambda: done.set() if ros.now() - t0 >= duration_s else None,
+                          "control")
+            try:
+                ros.spin_in_background()
+                while not done.wait(0.1):
+                    pass
+            except KeyboardInterrupt:
                 pass
-        except KeyboardInterrupt:
-            pass
+            finally:
+                node.shutdown()  # the zero-speed command, while the context is still up
         finally:
-            node.shutdown()  # the zero-speed command, while the context is still up
-    finally:
-        signal.signal(signal.SIGTERM, previous_term)
-        ros.close()
-        recorder.close()
+            ros.close()
+            recorder.close()
     return 0
 
 
