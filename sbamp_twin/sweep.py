@@ -14,7 +14,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import resource
 import signal
+import socket
+import tempfile
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
@@ -26,7 +29,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from sbamp_twin.errors import ScenarioError, UserInputError
 from sbamp_twin.interrupts import interrupt_deferred, raise_if_terminated
-from sbamp_twin.outputs import check_out_dir, make_out_dir, write_json
+from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.runtime.sim_runner import run_scenario
 from sbamp_twin.runtime.track_checks import check_scenario_on_track
 from sbamp_twin.scenario import ARMS, Scenario, _validate
@@ -205,6 +208,7 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
                         MofNCompleteColumn(), TimeRemainingColumn(), console=console,
                         transient=False)
     interrupted = False
+    cluster: dict[str, Any] | None = None
     try:
         with progress:
             task = progress.add_task(f"sweep {scenario.name}", total=len(planned),
@@ -214,8 +218,8 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
                 raise_if_terminated()  # a SIGTERM lost inside a trial still stops the sweep
 
             if executor == "ray":
-                _run_ray(data, scenario.source, planned, todo, record, workers, results,
-                         advance)
+                cluster = _run_ray(data, scenario.source, planned, todo, record, workers,
+                                   results, advance)
             else:
                 _run_local(data, scenario.source, planned, todo, record, workers, results,
                            advance)
@@ -235,6 +239,9 @@ def run_sweep(scenario: Scenario, out: Path, *, trials: int | None = None, worke
         "completed": len(results),
         "interrupted": interrupted,
         "wall_time_s": round(time.perf_counter() - t0, 2),
+        "executor": executor,
+        "workers": workers,
+        **({"ray": cluster} if cluster is not None else {}),
         "trials": [
             {**asdict(planned[i]), "metrics": results[i]} for i in sorted(results)
         ],
@@ -285,11 +292,53 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's handler, if inherited
 
 
+def _run_trial_collected(scenario_data: dict[str, Any], source: str, trial: Trial,
+                         record: bool) -> dict[str, Any]:
+    """Ray task: run the trial in a scratch directory on whichever node runs it and return
+    its files, so the nodes of a cluster need not share a filesystem with the driver."""
+    with tempfile.TemporaryDirectory(prefix="sbamp-trial-") as tmp:
+        out = Path(tmp) / "trial"
+        metrics = run_scenario(trial_scenario(_validate(scenario_data, source), trial), out,
+                               record=record).metrics
+        files = {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()}
+    # ru_maxrss is KiB on Linux; a Ray worker process is reused, so this is its peak so far
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {"metrics": metrics, "files": files, "peak_rss_mib": peak_mib,
+            "node": socket.gethostname()}
+
+
+def _store_collected(trial: Trial, collected: dict[str, Any]) -> dict[str, Any]:
+    """Write a Ray trial's files into its directory; metrics.json last (it marks the trial
+    done for a resumed sweep)."""
+    out = make_out_dir(trial.out_dir)
+    files: dict[str, bytes] = collected["files"]
+    for name in sorted(files, key=lambda n: n == "metrics.json"):
+        with atomic_path(out / name) as tmp:
+            tmp.write_bytes(files[name])
+    metrics: dict[str, Any] = collected["metrics"]
+    return metrics
+
+
+def _check_reachable(address: str) -> None:
+    """Refuse a RAY_ADDRESS of the form host:port that nothing listens on at once (ray.init
+    would retry for minutes); other forms (auto, ray://...) are left to Ray."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "/" in host or not host:
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=5.0).close()
+    except OSError as exc:
+        raise UserInputError(f"RAY_ADDRESS={address}: cannot connect to a Ray cluster there "
+                             f"({exc.strerror or exc})") from None
+
+
 def _run_ray(data: dict[str, Any], source: str, planned: list[Trial], todo: list[int],
              record: bool, workers: int, results: dict[int, dict[str, Any]],
-             advance: Any) -> None:
+             advance: Any) -> dict[str, Any]:
     """Trials as Ray tasks: on the cluster at $RAY_ADDRESS if set, else on a local Ray
-    instance with ``workers`` CPUs."""
+    instance with ``workers`` CPUs. Each task returns its trial's files, which the driver
+    writes under OUT. Returns what the summary says of the cluster: its address, the nodes
+    that ran trials, the workers' peak memory and the bytes collected."""
     try:
         # lazy: Ray is optional (the sweep's cluster executor)
         import ray
@@ -297,19 +346,35 @@ def _run_ray(data: dict[str, Any], source: str, planned: list[Trial], todo: list
         raise UserInputError(
             "executor 'ray' needs Ray: pip install 'sbamp-twin[ray]' (or use --executor local)"
         ) from None
+    address = os.environ.get("RAY_ADDRESS")
     if not ray.is_initialized():
-        if os.environ.get("RAY_ADDRESS"):
-            ray.init(log_to_driver=False)
+        if address:
+            _check_reachable(address)
+            try:
+                ray.init(address=address, log_to_driver=False)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                reason = " ".join(str(exc).split())[:200]
+                raise UserInputError(f"RAY_ADDRESS={address}: cannot connect to a Ray "
+                                     f"cluster there ({reason})") from None
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(_run_trial)
+    remote = ray.remote(_run_trial_collected)
     refs = {remote.remote(data, source, planned[i], record): i for i in todo}
+    nodes: set[str] = set()
+    peak, collected = 0.0, 0
     try:
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1)
             for r in ready:
-                results[refs.pop(r)] = ray.get(r)
+                i = refs.pop(r)
+                got = ray.get(r)
+                results[i] = _store_collected(planned[i], got)
+                nodes.add(got["node"])
+                peak = max(peak, got["peak_rss_mib"])
+                collected += sum(len(b) for b in got["files"].values())
                 advance()
     finally:
         for r in refs:
             ray.cancel(r)
+    return {"address": address or "local", "nodes": sorted(nodes),
+            "peak_worker_rss_mib": round(peak, 1), "collected_mib": round(collected / 2**20, 3)}
