@@ -27,7 +27,14 @@ class GridConfig(ConfigModel):
     from obstacles that the controller's clearance-based slow-down (ackermann) does not
     stall the car."""
     rolling_window_m: float = Field(20.0, ge=1.0, le=1000.0)
-    """m, side of the square window when no extent is known."""
+    """m, side of the square window when no extent is known (on the car) or the track is
+    too large for one grid (``max_track_cells``)."""
+    max_track_cells: int = Field(1_000_000, ge=0, le=10**9)
+    """The grid covers the whole track only up to this many cells (2,500 m^2 at 5 cm, more
+    than every built-in track); on a larger map (a real race track) it is a rolling window
+    of ``rolling_window_m`` around the car, the paper's local occupancy grid: every
+    collision snapshot, RRT*'s sampling area and each scan's bookkeeping then scale with
+    the window, not with the map."""
     l_hit: float = Field(1.5, gt=0.0, le=100.0)
     """Log-odds added to a beam's end cell (one hit marks it occupied)."""
     l_miss: float = Field(-0.45, ge=-100.0, le=0.0)

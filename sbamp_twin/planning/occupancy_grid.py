@@ -26,6 +26,13 @@ from sbamp_twin.planning.config import GridConfig
 from sbamp_twin.planning.raycast import disk_offsets, fuse_scan
 
 
+def _cells(bounds: tuple[float, float, float, float], res: float) -> float:
+    """Cells of a grid over ``bounds`` (inf when they are not finite: checked below)."""
+    xmin, ymin, xmax, ymax = (float(v) for v in bounds)
+    cells = ((xmax - xmin) / res) * ((ymax - ymin) / res)
+    return cells if math.isfinite(cells) else 0.0
+
+
 class OccupancyGridMapper:
     """Fuses scans into a map-frame grid and hands out inflated collision snapshots."""
 
@@ -38,6 +45,9 @@ class OccupancyGridMapper:
             raise UserInputError(f"GridConfig.resolution must be positive, got {config.resolution}")
         self.config = config
         self._disk = disk_offsets(config.inflation_radius, config.resolution)
+        if bounds is not None and prior is None and _cells(bounds, config.resolution) > \
+                config.max_track_cells:
+            bounds = None  # too large for one grid: a rolling window around the car
         self._rolling = bounds is None and prior is None
         self._origin = (0.0, 0.0)
         self._alloc(0, 0)

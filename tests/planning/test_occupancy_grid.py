@@ -94,6 +94,21 @@ def test_rolling_window_recentres_and_keeps_walls():
     assert cm.points_free(np.array([[11.0, 0.0]]))[0]
 
 
+def test_a_track_too_large_for_one_grid_gets_a_rolling_window():
+    big = (-100.0, -100.0, 100.0, 100.0)  # 16 million cells at 5 cm
+    cfg = GridConfig(rolling_window_m=8.0, max_track_cells=1_000_000)
+    m = OccupancyGridMapper(cfg, bounds=big)
+    whole = OccupancyGridMapper(GridConfig(max_track_cells=10**9), bounds=(-2.0, -3.0, 2.0, 3.0))
+    assert whole.shape == (120, 80)  # under the limit: the whole track, as before
+    for x in np.arange(40.0, 52.0, 0.5):
+        m.update(corridor_scan(Pose2D(x, 0.0, 0.0)), Pose2D(x, 0.0, 0.0))
+    cm = m.collision_map()
+    xmin, _, xmax, _ = cm.bounds
+    assert m.shape == (160, 160) and xmin < 51.5 < xmax and xmax - xmin == 8.0
+    assert not cm.points_free(np.array([[51.0, 1.0]]))[0]  # the wall beside the car
+    assert cm.points_free(np.array([[51.0, 0.0]]))[0]
+
+
 def test_prior_map_is_used_and_updated_by_scans():
     prior = box_grid(10.0, 4.0, boxes=[(4.0, 1.8, 4.4, 2.2)], border=False)
     m = OccupancyGridMapper(prior=prior)
