@@ -35,10 +35,11 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from bench_sim import ring_map
+from race_map import race_map
 
 from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.runtime.sim_runner import SimRun, run_scenario
-from sbamp_twin.scenario import load_scenario
+from sbamp_twin.scenario import _validate, load_scenario
 from sbamp_twin.sim.config import WorldConfig
 from sbamp_twin.sim.tracks import load_track
 from sbamp_twin.sim.world import World
@@ -59,6 +60,56 @@ def physics_only(track: str, duration: float, repeat: int = 1) -> float:
             world.step(10)
         best = max(best, duration / (time.perf_counter() - t0))
     return best
+
+
+BUILT_IN_TRACKS = ("corridor_5x2", "straightaway", "indoor_loop", "office_floor",
+                   "race_circuit")
+
+
+def track_scenario(track: str | Path, duration: float, arm: str = "sbamp"):
+    """A plain drive of ``track`` (no disturbances, recorders off, 1 m/s)."""
+    return _validate({"name": f"bench_{Path(str(track)).stem}", "track": str(track),
+                      "arm": arm, "duration_s": duration, "stop_at_end": False,
+                      "record": {"rerun": False, "mcap": False}}, "bench_stack")
+
+
+def stack_vs_physics(track: str | Path, duration: float, repeat: int) -> dict[str, float]:
+    """Loop seconds of the whole SBAMP stack on ``track`` (recorders off), and of the bare
+    physics replaying that run's own commands at the same ticks (same world, same contacts,
+    nothing else): the stack's share is the difference. Best of ``repeat`` each."""
+    sc = track_scenario(track, duration)
+    best_stack, best_phys, walls = math.inf, math.inf, 0
+    for _ in range(repeat):
+        run = SimRun(sc)
+        commands: list[tuple[int, DriveCommand]] = []
+        apply = run.world.apply
+
+        def recording_apply(cmd: DriveCommand, _apply=apply, _run=run,
+                            _log=commands) -> None:
+            _log.append((_run.world.step_count, cmd))
+            _apply(cmd)
+
+        run.world.apply = recording_apply  # type: ignore[method-assign]
+        start = run.world.pose()
+        metrics = run.run()
+        best_stack = min(best_stack, metrics["wall_time_s"])
+        walls = len(run.track.walls)
+        world = run.world
+        world.apply = apply  # type: ignore[method-assign]
+        world.reset(start)
+        t0 = time.perf_counter()
+        done = world.step_count
+        end = done + metrics["sim_steps"]
+        for tick, cmd in commands:
+            if tick > done:
+                world.step(tick - done)
+                done = tick
+            world.apply(cmd)
+        if end > done:
+            world.step(end - done)
+        best_phys = min(best_phys, time.perf_counter() - t0)
+    return {"walls": walls, "stack_s": best_stack, "physics_s": best_phys,
+            "sim_s": metrics["duration_s"]}
 
 
 def stack_rtf(scenario_path: Path, arm: str, duration: float, record: bool,
@@ -149,6 +200,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--repeat", type=int, default=3, help="runs per configuration (best)")
     ap.add_argument("--profile", type=int, default=25, help="rows of the profile (0: none)")
+    ap.add_argument("--race-r0", type=float, default=34.0,
+                    help="mean radius of the generated race map (34 m: ~4,000 wall boxes)")
     ap.add_argument("--start", action=argparse.BooleanOptionalAction, default=True,
                     help="time a first run after install (empty numba cache) vs a warm one")
     args = ap.parse_args()
@@ -163,6 +216,21 @@ def main() -> None:
         cold, warm = first_run(args.scenario)
         print(f"\nfirst run after install (empty numba cache) {cold:.1f} s, warm {warm:.1f} s: "
               f"{cold / warm:.2f}x  (goal <= 1.5x)\n")
+    print(f"\nSBAMP on every built-in track and a generated {args.race_r0:.0f} m race map, "
+          f"{args.duration:.0f} s, recorders off, one core, best of {args.repeat} (physics "
+          "only = the same world replaying the run's own commands):")
+    print(f"{'track':<16}{'walls':>7}{'physics only':>14}{'whole stack':>13}{'stack share':>13}"
+          f"{'goal':>8}")
+    with tempfile.TemporaryDirectory() as tmp:
+        tracks: list[str | Path] = [*BUILT_IN_TRACKS, race_map(Path(tmp) / "race",
+                                                                 r0=args.race_r0)]
+        for tr in tracks:
+            row = stack_vs_physics(tr, args.duration, args.repeat)
+            rtf_p, rtf_s = row["sim_s"] / row["physics_s"], row["sim_s"] / row["stack_s"]
+            share = 1.0 - row["physics_s"] / row["stack_s"]
+            name = Path(str(tr)).stem
+            print(f"{name:<16}{row['walls']:>7.0f}{rtf_p:>13.1f}x{rtf_s:>12.1f}x{share:>12.0%}"
+                  f"{'  >= 30x' if rtf_s < 30 else '  met':>8}")
     track = load_scenario(args.scenario).track
     startup = warm_up(args.scenario)
     base = physics_only(track, args.duration, args.repeat)
