@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from sbamp_twin.controllers.config import SafetyConfig
 from sbamp_twin.controllers.scan_check import (
     ScanVerdict,
-    aeb_beams,
+    aeb_selection,
     check_odometry,
     check_scan,
 )
@@ -219,6 +219,8 @@ class SafetyLayer:
         self._odom_reject: str | None = None
         self._aeb_usable = _NO_BEAMS  # AEB's beams of the last usable scan
         self._aeb_refused = _NO_BEAMS  # obstacles of a refused scan whose header was sane
+        self._table_key: tuple[float, float, int] | None = None  # see _beam_table
+        self._table: tuple[NDArray[np.float64], ...] = ()
 
     # -- inputs -----------------------------------------------------------------------
     def on_scan(self, scan: Scan) -> ScanVerdict:
@@ -358,11 +360,21 @@ class SafetyLayer:
             self._odom_reject = reason
 
     def _contact_beams(self, scan: Scan) -> _Beams:
-        angles, ranges = aeb_beams(scan)
-        exit_d = beam_exit_distance(angles, self.lidar_x, self.car)
-        cos, sin = np.cos(angles), np.sin(angles)
+        keep, ranges = aeb_selection(scan)
+        cos, sin, exit_d = (a[keep] for a in self._beam_table(scan))
         return _Beams(cos, np.maximum(ranges - exit_d, 0.0),
                       self.lidar_x + ranges * cos, ranges * sin)
+
+    def _beam_table(self, scan: Scan) -> tuple[NDArray[np.float64], ...]:
+        """cos, sin and footprint exit distance of every beam angle of ``scan``'s header,
+        made once per header (a lidar keeps its header: only the ranges change)."""
+        key = (float(scan.angle_min), float(scan.angle_increment), scan.num_beams)
+        if self._table_key != key:
+            angles = scan.angles()
+            self._table = (np.cos(angles), np.sin(angles),
+                           beam_exit_distance(angles, self.lidar_x, self.car))
+            self._table_key = key
+        return self._table
 
     def _clock_fault(self, t: float) -> tuple[str, str] | None:
         if not math.isfinite(t):

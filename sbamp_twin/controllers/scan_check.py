@@ -124,13 +124,19 @@ def aeb_beams(scan: Scan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     range_min become obstacles at range_min (something is touching the sensor); +inf,
     NaN and readings beyond range_max show nothing.
     """
+    keep, ranges = aeb_selection(scan)
+    return scan.angles()[keep], ranges
+
+
+def aeb_selection(scan: Scan) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """``aeb_beams`` as (mask of the obstacle beams, their ranges): the angles' functions
+    can then be taken from a table made once per header."""
     r = np.asarray(scan.ranges, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         close = (r == -np.inf) | (np.isfinite(r) & (r < scan.range_min))
         hit = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
     keep = close | hit
-    ranges = np.where(close, scan.range_min, r)[keep]
-    return scan.angles()[keep], ranges
+    return keep, np.where(close, scan.range_min, r)[keep]
 
 
 def check_odometry(odom: Odometry) -> tuple[str, str] | None:
