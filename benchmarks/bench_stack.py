@@ -12,8 +12,9 @@ short warm-up run per arm, so the table shows the steady state of the loop.
 It also prints the physics step on a generated 3,928-box imported map (a curved ring
 hallway, ``bench_sim.ring_map``) against the built-in straightaway, with the walls culled
 (the default above ``WorldConfig.cull_walls_above`` walls) and with every wall in the
-physics, interleaved in one process; and a first ``sbamp-twin run`` after install
-(``NUMBA_CACHE_DIR`` pointed at an empty directory: every kernel compiles) against a warm
+physics, interleaved in one process; and a first ``sbamp-twin run`` after installing a
+wheel of this tree (kernels compiled at build time, sbamp_twin/kernel_cache.py), and a
+source checkout's first run (an empty numba cache: every kernel compiles), against a warm
 one (``--no-start`` skips it).
 
     python benchmarks/bench_stack.py [--duration 20] [--repeat 3] [--scenario ...yaml]
@@ -26,6 +27,7 @@ import cProfile
 import math
 import os
 import pstats
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -157,19 +159,53 @@ def big_map_steps(repeat: int, steps: int = 2000, r_mid: float = 40.0
     return {"walls": float(walls), **best}
 
 
-def first_run(scenario_path: Path, duration: float = 2.0) -> tuple[float, float]:
-    """Wall seconds of ``sbamp-twin run`` in a fresh process with an empty numba cache (a
-    first run after install), then again with that cache warm."""
-    out = []
-    with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba")}
-        cmd = [sys.executable, "-m", "sbamp_twin.cli", "run", str(scenario_path), "--out",
-               str(Path(tmp) / "run"), "--duration", str(duration), "--no-record"]
-        for _ in range(2):
+def _wheel_venv(tmp: Path) -> Path:
+    """A fresh venv holding a wheel of this tree, built and installed as ``pip install .``
+    does (offline here: the environment's packages build it and fill the venv)."""
+    src, dist, venv = tmp / "src", tmp / "dist", tmp / "venv"
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
+    for name in ("sbamp_twin", "models", "scenarios", "build_support"):
+        shutil.copytree(ROOT / name, src / name, ignore=ignore)
+    for name in ("pyproject.toml", "README.md", "setup.py", "MANIFEST.in"):
+        shutil.copy2(ROOT / name, src / name)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "--no-index", "-q", "-w", str(dist), str(src)], env=env, check=True,
+                   capture_output=True)
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
+                    str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"),
+                    "install", "-q", "--no-deps", "--no-index", *map(str, dist.glob("*.whl"))],
+                   env=env, check=True, capture_output=True)
+    return venv / "bin" / "python"
+
+
+def first_run(scenario_path: Path, duration: float = 2.0) -> dict[str, float]:
+    """Wall seconds of ``sbamp-twin run`` (fresh processes, --no-record): the first run after
+    installing a wheel of this tree (its kernels compiled at build time), the same with an
+    empty ``NUMBA_CACHE_DIR`` (numba seeds it from the wheel's cache, as for a read-only
+    site-packages), a source checkout's first run (an empty cache: every kernel compiles), and
+    a warm run (best of 2)."""
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp_dir:
+        tmp = Path(tmp_dir)
+        python = _wheel_venv(tmp)
+        base = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+
+        def timed(python: str, **env: str) -> float:
+            cmd = [python, "-m", "sbamp_twin.cli", "run", str(scenario_path), "--out",
+                   str(tmp / "run"), "--duration", str(duration), "--no-record"]
             t0 = time.perf_counter()
-            subprocess.run(cmd, env=env, check=True, capture_output=True)
-            out.append(time.perf_counter() - t0)
-    return out[0], out[1]
+            subprocess.run(cmd, env={**base, **env}, cwd=tmp, check=True, capture_output=True)
+            return time.perf_counter() - t0
+
+        out["wheel: first run after pip install"] = timed(str(python))
+        out["wheel: empty NUMBA_CACHE_DIR (seeded)"] = timed(
+            str(python), NUMBA_CACHE_DIR=str(tmp / "user-cache"))
+        out["source checkout: empty cache (compiles)"] = timed(
+            sys.executable, PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp / "jit-cache"))
+        out["warm"] = min(timed(str(python)) for _ in range(2))
+    return out
 
 
 def warm_up(scenario_path: Path) -> float:
@@ -213,9 +249,14 @@ def main() -> None:
     for name, us in steps.items():
         print(f"  {name:<40}{us:>8.1f} us{us / base_us:>8.2f}x  (goal <= 1.3x)")
     if args.start:
-        cold, warm = first_run(args.scenario)
-        print(f"\nfirst run after install (empty numba cache) {cold:.1f} s, warm {warm:.1f} s: "
-              f"{cold / warm:.2f}x  (goal <= 1.5x)\n")
+        start = first_run(args.scenario)
+        warm = start.pop("warm")
+        print(f"\nfirst sbamp-twin run (2 s of sim, --no-record, fresh processes) vs a warm "
+              f"one ({warm:.1f} s):")
+        for i, (name, wall) in enumerate(start.items()):
+            goal = "  (goal <= 1.5x)" if i == 0 else ""
+            print(f"  {name:<42}{wall:>6.1f} s{wall / warm:>7.2f}x{goal}")
+        print()
     print(f"\nSBAMP on every built-in track and a generated {args.race_r0:.0f} m race map, "
           f"{args.duration:.0f} s, recorders off, one core, best of {args.repeat} (physics "
           "only = the same world replaying the run's own commands):")

@@ -65,15 +65,15 @@ def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(tmp_pa
     src = tmp_path / "src"
     src.mkdir()
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
-    for name in ("sbamp_twin", "models", "scenarios"):
+    for name in ("sbamp_twin", "models", "scenarios", "build_support"):
         shutil.copytree(ROOT / name, src / name, ignore=ignore)
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "setup.py", "MANIFEST.in"):
         shutil.copy2(ROOT / name, src / name)
     dist = tmp_path / "dist"
-    # Offline: the environment's setuptools builds it, and no dependency is fetched.
+    # Offline: the environment's setuptools builds it (and compiles the numba kernels into it).
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "--no-index", "-q", "-w", str(dist), str(src)],
-                   check=True, env=_clean_env(), capture_output=True, timeout=120)
+                   check=True, env=_clean_env(), capture_output=True, timeout=600)
     (wheel,) = dist.glob("sbamp_twin-*.whl")
 
     venv = tmp_path / "venv"

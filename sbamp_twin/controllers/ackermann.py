@@ -34,6 +34,7 @@ import math
 import numba as nb
 import numpy as np
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.controllers.config import AckermannConfig
 from sbamp_twin.messages import DriveCommand, FloatArray, FreeSpace, Odometry, Pose2D, wrap_angle
 from sbamp_twin.params import F1TENTH, CarParams

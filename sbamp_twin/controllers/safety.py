@@ -46,6 +46,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.controllers.config import SafetyConfig
 from sbamp_twin.controllers.scan_check import (
     ScanVerdict,

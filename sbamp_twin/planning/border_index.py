@@ -21,6 +21,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.messages import FloatArray
 
 _TILE = 8  # cells per tile side: ~0.4 m at 5 cm, a few dozen border cells per wall tile

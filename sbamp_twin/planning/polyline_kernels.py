@@ -14,6 +14,8 @@ import math
 import numba as nb
 import numpy as np
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
+
 
 @nb.njit(cache=True, nogil=True)
 def project_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarray,

@@ -21,6 +21,8 @@ import math
 import numba as nb
 import numpy as np
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
+
 # Segments closer than this (in cells) to a cell corner are treated as passing through it.
 _CORNER_EPS = 1e-9
 

@@ -23,6 +23,7 @@ import time
 import numba as nb
 import numpy as np
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, Path, PlanResult, PlanStatus, Pose2D
 from sbamp_twin.planning.collision_map import CollisionMap

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.errors import UserInputError
 
 DEFAULT_RESOLUTION = 0.05  # m, grid pitch when the walls lie on no lattice

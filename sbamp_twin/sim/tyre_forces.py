@@ -26,6 +26,8 @@ import math
 import numba as nb
 import numpy as np
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
+
 # -- float state layout ------------------------------------------------------------------
 MU, RADIUS, WHEEL_INERTIA, SPEED_GAIN, TORQUE_DRIVE, TORQUE_BRAKE, V_EPS, DT = range(8)
 OMEGA_REF, STEER_BLEND, DELTA_REF, DELTA_LAG, WHEELBASE, HALF_TRACK = range(8, 14)
