@@ -159,53 +159,60 @@ def big_map_steps(repeat: int, steps: int = 2000, r_mid: float = 40.0
     return {"walls": float(walls), **best}
 
 
-def _wheel_venv(tmp: Path) -> Path:
-    """A fresh venv holding a wheel of this tree, built and installed as ``pip install .``
-    does (offline here: the environment's packages build it and fill the venv)."""
-    src, dist, venv = tmp / "src", tmp / "dist", tmp / "venv"
+def _wheel(tmp: Path) -> Path:
+    """A wheel of this tree, built as ``pip install .`` builds it (offline here: with the
+    environment's packages)."""
+    src, dist = tmp / "src", tmp / "dist"
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
     for name in ("sbamp_twin", "models", "scenarios", "build_support"):
         shutil.copytree(ROOT / name, src / name, ignore=ignore)
     for name in ("pyproject.toml", "README.md", "setup.py", "MANIFEST.in"):
         shutil.copy2(ROOT / name, src / name)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "--no-index", "-q", "-w", str(dist), str(src)], env=env, check=True,
-                   capture_output=True)
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
-                    str(venv)], check=True)
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"),
-                    "install", "-q", "--no-deps", "--no-index", *map(str, dist.glob("*.whl"))],
-                   env=env, check=True, capture_output=True)
-    return venv / "bin" / "python"
+                    "--no-index", "-q", "-w", str(dist), str(src)], env=_clean_env(),
+                   check=True, capture_output=True)
+    (wheel,) = dist.glob("*.whl")
+    return wheel
 
 
-def first_run(scenario_path: Path, duration: float = 2.0) -> dict[str, float]:
-    """Wall seconds of ``sbamp-twin run`` (fresh processes, --no-record): the first run after
-    installing a wheel of this tree (its kernels compiled at build time), the same with an
-    empty ``NUMBA_CACHE_DIR`` (numba seeds it from the wheel's cache, as for a read-only
-    site-packages), a source checkout's first run (an empty cache: every kernel compiles), and
-    a warm run (best of 2)."""
-    out: dict[str, float] = {}
+def _clean_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+    return {**env, **extra}
+
+
+def first_run(scenario_path: Path, duration: float = 2.0, repeat: int = 3) -> dict[str, float]:
+    """Wall seconds of ``sbamp-twin run`` (fresh processes, --no-record), best of ``repeat``
+    fresh installs: the first run after installing a wheel of this tree into a new venv (its
+    kernels compiled at build time), a first run with an empty ``NUMBA_CACHE_DIR`` (numba
+    seeds it from the wheel's cache, as for a read-only site-packages), a warm run; and once,
+    a source checkout's first run (an empty numba cache: every kernel compiles)."""
+    runs: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp_dir:
         tmp = Path(tmp_dir)
-        python = _wheel_venv(tmp)
-        base = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}
+        wheel = _wheel(tmp)
 
-        def timed(python: str, **env: str) -> float:
-            cmd = [python, "-m", "sbamp_twin.cli", "run", str(scenario_path), "--out",
+        def timed(label: str, python: Path | str, **env: str) -> None:
+            cmd = [str(python), "-m", "sbamp_twin.cli", "run", str(scenario_path), "--out",
                    str(tmp / "run"), "--duration", str(duration), "--no-record"]
             t0 = time.perf_counter()
-            subprocess.run(cmd, env={**base, **env}, cwd=tmp, check=True, capture_output=True)
-            return time.perf_counter() - t0
+            subprocess.run(cmd, env=_clean_env(**env), cwd=tmp, check=True, capture_output=True)
+            runs.setdefault(label, []).append(time.perf_counter() - t0)
 
-        out["wheel: first run after pip install"] = timed(str(python))
-        out["wheel: empty NUMBA_CACHE_DIR (seeded)"] = timed(
-            str(python), NUMBA_CACHE_DIR=str(tmp / "user-cache"))
-        out["source checkout: empty cache (compiles)"] = timed(
-            sys.executable, PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp / "jit-cache"))
-        out["warm"] = min(timed(str(python)) for _ in range(2))
-    return out
+        for i in range(repeat):
+            venv = tmp / f"venv{i}"
+            subprocess.run([sys.executable, "-m", "venv", "--system-site-packages",
+                            "--without-pip", str(venv)], check=True)
+            python = venv / "bin" / "python"
+            subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install",
+                            "-q", "--no-deps", "--no-index", str(wheel)], env=_clean_env(),
+                           check=True, capture_output=True)
+            timed("wheel: first run after pip install", python)
+            timed("wheel: empty NUMBA_CACHE_DIR (seeded)", python,
+                  NUMBA_CACHE_DIR=str(tmp / f"user-cache{i}"))
+            timed("warm", python)
+        timed("source checkout: empty cache (compiles)", sys.executable, PYTHONPATH=str(ROOT),
+              NUMBA_CACHE_DIR=str(tmp / "jit-cache"))
+    return {label: min(walls) for label, walls in runs.items()}
 
 
 def warm_up(scenario_path: Path) -> float:
@@ -251,8 +258,8 @@ def main() -> None:
     if args.start:
         start = first_run(args.scenario)
         warm = start.pop("warm")
-        print(f"\nfirst sbamp-twin run (2 s of sim, --no-record, fresh processes) vs a warm "
-              f"one ({warm:.1f} s):")
+        print(f"\nfirst sbamp-twin run (2 s of sim, --no-record, fresh processes, best of 3 "
+              f"fresh installs) vs a warm one ({warm:.1f} s):")
         for i, (name, wall) in enumerate(start.items()):
             goal = "  (goal <= 1.5x)" if i == 0 else ""
             print(f"  {name:<42}{wall:>6.1f} s{wall / warm:>7.2f}x{goal}")
