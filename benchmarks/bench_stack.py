@@ -210,8 +210,9 @@ def first_run(scenario_path: Path, duration: float = 2.0, repeat: int = 3) -> di
             timed("wheel: empty NUMBA_CACHE_DIR (seeded)", python,
                   NUMBA_CACHE_DIR=str(tmp / f"user-cache{i}"))
             timed("warm", python)
-        timed("source checkout: empty cache (compiles)", sys.executable, PYTHONPATH=str(ROOT),
-              NUMBA_CACHE_DIR=str(tmp / "jit-cache"))
+        # the copy the wheel was built from: a tree's own __pycache__ would seed the cache
+        timed("source checkout: empty cache (compiles)", sys.executable,
+              PYTHONPATH=str(tmp / "src"), NUMBA_CACHE_DIR=str(tmp / "jit-cache"))
     return {label: min(walls) for label, walls in runs.items()}
 
 
