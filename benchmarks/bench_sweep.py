@@ -7,7 +7,10 @@ the speed-up over one worker, the peak memory of a trial's worker process and, f
 what the driver collected. On a shared machine the 2-worker speed-up can only be as good
 as the second core is free: the load average is printed before and after.
 
-    python benchmarks/bench_sweep.py [--scenario scenarios/exp2_combined.yaml] [--trials 4]
+    python benchmarks/bench_sweep.py [--scenario ...] [--trials 4] [--duration 40]
+
+The default is the indoor-loop safety campaign cut to 40 s of sim time per trial, so a
+trial's own work (not a worker's start-up) dominates, as in real sweeps.
 """
 
 from __future__ import annotations
@@ -42,9 +45,10 @@ def timed_sweep(scenario_path: Path, trials: int, workers: int, executor: str,
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "exp2_combined.yaml")
+    ap.add_argument("--scenario", type=Path,
+                    default=ROOT / "scenarios" / "campaign_indoor_loop.yaml")
     ap.add_argument("--trials", type=int, default=4, help="seeds per condition and arm")
-    ap.add_argument("--duration", type=float, default=None, help="override duration_s")
+    ap.add_argument("--duration", type=float, default=40.0, help="override duration_s")
     ap.add_argument("--no-ray", action="store_true", help="skip the Ray executor")
     args = ap.parse_args()
     print(f"load average before {os.getloadavg()[0]:.1f} (2 cores, shared); "
