@@ -1,5 +1,6 @@
 """Build hook: a wheel ships the numba kernels of a run compiled (sbamp_twin/kernel_cache.py),
-so the first ``sbamp-twin run`` after ``pip install .`` loads them instead of compiling them.
+and an editable install compiles them into the source tree, so the first ``sbamp-twin run``
+after ``pip install .`` or ``pip install -e .`` loads them instead of compiling them.
 Everything else about the package is declared in pyproject.toml."""
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ from setuptools.command.build_py import build_py
 class BuildPyWithKernels(build_py):
     def run(self) -> None:
         super().run()
-        if getattr(self, "editable_mode", False):
-            return  # an editable tree caches into its own __pycache__ on first use
-        root = Path(self.build_lib).resolve()
+        # A wheel's kernels go into the built tree; an editable install's into the source
+        # tree's own __pycache__, which its runs read.
+        editable = getattr(self, "editable_mode", False)
+        root = (Path(__file__).parent if editable else Path(self.build_lib)).resolve()
         # numba must write into the built tree's __pycache__ (its in-tree locator), not a
         # NUMBA_CACHE_DIR of the person building; the kernels must import from that tree.
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}

@@ -1,9 +1,9 @@
 """setuptools' build backend, plus what a wheel build needs to compile the numba kernels.
 
 setup.py imports the kernels' modules to compile them into the wheel, so an isolated wheel
-build needs the packages those modules import. They are added for wheels only (an editable
-install compiles nothing) and taken from pyproject.toml's dependencies, so the build compiles
-with the numba the install will run.
+build needs the packages those modules import. They are added for wheels and for editable
+installs (which compile into the source tree), taken from pyproject.toml's dependencies, so
+the build compiles with the numba the install will run.
 """
 
 from __future__ import annotations
@@ -28,3 +28,9 @@ def _kernel_requirements() -> list[str]:
 
 def get_requires_for_build_wheel(config_settings: dict[str, Any] | None = None) -> list[str]:
     return [*_setuptools.get_requires_for_build_wheel(config_settings), *_kernel_requirements()]
+
+
+def get_requires_for_build_editable(config_settings: dict[str, Any] | None = None
+                                    ) -> list[str]:
+    return [*_setuptools.get_requires_for_build_editable(config_settings),
+            *_kernel_requirements()]

@@ -14,7 +14,7 @@ numba reads the package's ``__pycache__`` when it is writable and ``NUMBA_CACHE_
 Otherwise (a read-only site-packages, a user's ``NUMBA_CACHE_DIR``) it caches elsewhere, so the
 locator hook registered here copies the shipped files into the directory numba picked when that
 directory holds no valid index of the kernel. Every module with kernels imports this one before
-its decorators. An editable install ships nothing: its own ``__pycache__`` is the cache.
+its decorators. An editable install compiles into the source tree's own ``__pycache__`` (setup.py).
 
 ``ENTRY_POINTS`` lists only kernels called from Python (compiling one compiles the kernels it
 calls). A signature is written as ``float64``/``int64``/``bool`` scalars and ``dtype[ndim]``

@@ -107,3 +107,34 @@ def test_a_first_run_after_installing_the_wheel_compiles_no_kernel(tmp_path: Pat
     log = first_run("straightaway", "sbamp", NUMBA_CACHE_DIR=str(user_cache))
     assert not _compiled(log), f"compiled {_compiled(log)} with an empty NUMBA_CACHE_DIR"
     assert any(user_cache.rglob("rrt_star._grow-*.nbi")), "NUMBA_CACHE_DIR was not seeded"
+
+
+@pytest.mark.slow
+def test_a_first_run_after_an_editable_install_compiles_no_kernel(tmp_path: Path) -> None:
+    """The README's install line (`pip install -e .`) compiles the kernels into the source
+    tree at install, so its first run loads them."""
+    src = tmp_path / "src"
+    src.mkdir()
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
+    for name in ("sbamp_twin", "models", "scenarios", "build_support"):
+        shutil.copytree(ROOT / name, src / name, ignore=ignore)
+    for name in ("pyproject.toml", "README.md", "setup.py", "MANIFEST.in"):
+        shutil.copy2(ROOT / name, src / name)
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
+                    str(venv)], check=True, timeout=60)
+    install = subprocess.run(
+        [sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install",
+         "-v", "--no-deps", "--no-build-isolation", "--no-index", "-e", str(src)],
+        env=_clean_env(), capture_output=True, text=True, timeout=600)
+    assert install.returncode == 0, install.stderr[-2000:]
+    assert "numba kernels not precompiled" not in install.stderr, install.stderr[-2000:]
+    assert any((src / "sbamp_twin").rglob("rrt_star._grow-*.nbi")), "nothing compiled at install"
+    run = subprocess.run(
+        [str(venv / "bin" / "sbamp-twin"), "run", "straightaway", "--duration", "1",
+         "--no-record", "--out", str(tmp_path / "out")], cwd=tmp_path,
+        env=_clean_env(NUMBA_DEBUG_CACHE="1"), capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    log = run.stdout + run.stderr
+    assert not _compiled(log), f"the first run compiled {_compiled(log)}"
+    assert "data loaded from" in log and str(src) in log  # from the source tree's cache
