@@ -37,6 +37,10 @@ class LidarConfig(ConfigModel):
     """"exact" (mj_multiRay), "hybrid" (distance field + obstacles) or "auto"."""
     hybrid_above_walls: int = Field(64, ge=0)
     """auto: hybrid when the track has more static wall geoms than this."""
+    hybrid_lattice_above_walls: int = Field(16, ge=0)
+    """auto: hybrid also when the track has more static wall geoms than this and they all
+    lie on one lattice (an imported map: the wall field is then exact, and faster than the
+    exact cast from a few dozen geoms on; the project's small tracks stay below it)."""
     field_resolution: float | None = Field(None, gt=0.0, le=1.0)
     """m, grid pitch of the hybrid's wall field; None = the walls' own lattice (exact on
     imported maps), else 0.05 m."""

@@ -21,9 +21,11 @@ exact to float rounding; its cost grows with the number of geoms (~0.14 ms on a 
 ray-marched on a distance field built once per world (``wall_field``: exact on imported
 maps, whose boxes lie on the map's lattice, else within one cell), and ``mj_multiRay``
 runs only against the run-time obstacles in a shadow model (``obstacle_rays``); each beam
-takes the nearer hit. ``auto`` (default) picks ``hybrid`` only when the track has more
-than ``hybrid_above_walls`` static wall geoms, so the project's own tracks (a few dozen)
-keep the exact cast, bit for bit.
+takes the nearer hit. ``auto`` (default) picks ``hybrid`` when the track has more than
+``hybrid_above_walls`` static wall geoms, or more than ``hybrid_lattice_above_walls`` that
+all lie on the field's lattice (an imported map such as Levine hall's 33 boxes, where the
+field is exact and ~3x faster than ``mj_multiRay``), so the project's small tracks keep the
+exact cast, bit for bit. With no obstacle spawned the obstacle cast is skipped.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import Scan
 from sbamp_twin.sensors.config import LidarConfig
 from sbamp_twin.sensors.obstacle_rays import ObstacleRays
@@ -60,10 +63,21 @@ def wall_field(world: World, resolution: float | None = None) -> WallField:
 
 
 def choose_mode(world: World, config: LidarConfig) -> str:
-    """``exact`` or ``hybrid``: the configured mode, or for ``auto`` by the wall count."""
+    """``exact`` or ``hybrid``: the configured mode, or for ``auto`` by the wall count, and
+    between ``hybrid_lattice_above_walls`` and ``hybrid_above_walls`` walls by whether the
+    wall field is exact (the walls lie on its lattice, as on an imported map)."""
     if config.mode != "auto":
         return config.mode
-    return "hybrid" if len(world.wall_geom_ids) > config.hybrid_above_walls else "exact"
+    walls = len(world.wall_geom_ids)
+    if walls > config.hybrid_above_walls:
+        return "hybrid"
+    if walls <= config.hybrid_lattice_above_walls:
+        return "exact"
+    try:
+        exact_field = wall_field(world, config.field_resolution).exact
+    except UserInputError:  # a wall the field cannot represent: the exact cast only
+        return "exact"
+    return "hybrid" if exact_field else "exact"
 
 
 class Lidar:
@@ -107,17 +121,20 @@ class Lidar:
         cfg = self.config
         pos, dirs = self.world_rays()
         if self.mode == "hybrid":
-            return self._cast_hybrid(pos, dirs, self._field.cast(pos, dirs, cfg.range_max,
-                                                                 self._dist))
-        self._vec[:] = dirs.ravel()
-        model, data = self.world.wall_scene  # all walls, even where the physics culls them
-        mujoco.mj_multiRay(
-            model, data, pos, self._vec, GEOMGROUP, True, -1,
-            self._geomid, self._dist, None, cfg.num_beams, cfg.range_max,
-        )
-        if self.world.culls_walls:  # the obstacles are in the physics model
-            return self._cast_hybrid(pos, dirs, self._dist)
-        return self._dist.copy()
+            walls = self._field.cast(pos, dirs, cfg.range_max, self._dist)
+        else:
+            self._vec[:] = dirs.ravel()
+            model, data = self.world.wall_scene  # all walls, even where the physics culls them
+            mujoco.mj_multiRay(
+                model, data, pos, self._vec, GEOMGROUP, True, -1,
+                self._geomid, self._dist, None, cfg.num_beams, cfg.range_max,
+            )
+            if not self.world.culls_walls:  # one cast saw walls and obstacles alike
+                return self._dist.copy()
+            walls = self._dist
+        if not self.world.obstacle_pool.in_use:  # nothing to cast the obstacle model for
+            return walls.copy()
+        return self._cast_hybrid(pos, dirs, walls)
 
     def _cast_hybrid(self, pos: NDArray[np.float64], dirs: NDArray[np.float64],
                      walls: NDArray[np.float64]) -> NDArray[np.float64]:

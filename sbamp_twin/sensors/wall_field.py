@@ -68,16 +68,20 @@ class WallField:
         """Distances (m) along 3-D unit ``dirs`` (N, 3) from ``origin`` to the walls, -1 for
         no wall within ``range_max``; written into ``out`` (N,)."""
         c, s = math.cos(self.yaw), math.sin(self.yaw)
-        o = self.to_grid(origin[:2])
-        _march(self.occupied, self.distance, float(o[0]), float(o[1]),
+        # to_grid of one point, in scalars (the same arithmetic, a fraction of the cost)
+        px, py = float(origin[0]) - self.origin[0], float(origin[1]) - self.origin[1]
+        res = self.resolution
+        _march(self.occupied, self.distance, (c * px + s * py) / res, (-s * px + c * py) / res,
                np.ascontiguousarray(dirs[:, 0]), np.ascontiguousarray(dirs[:, 1]), c, s,
-               1.0 / self.resolution, range_max, out)
+               1.0 / res, range_max, out)
         return out
 
 
 @numba.njit(cache=True, nogil=True)
 def _march(occ, dist, ox, oy, dx, dy, c, s, inv_res, range_max, out):  # pragma: no cover
-    ny, nx = occ.shape
+    # Only ``dist`` is read: an occupied cell is one at distance 0 (one array to fetch per
+    # step, not two); ``occ`` stays in the signature for the callers.
+    ny, nx = dist.shape
     for k in range(dx.shape[0]):
         # The beam in grid units: horizontal unit direction (ux, uy); `scale` turns cells
         # along the horizontal projection into metres along the 3-D beam.
@@ -92,13 +96,14 @@ def _march(occ, dist, ox, oy, dx, dy, c, s, inv_res, range_max, out):  # pragma:
         t_end = range_max / scale
         # Clip to the grid rectangle (outside it there are no walls).
         t0, t1 = 0.0, t_end
-        if abs(ux) < 1e-15:
+        x_axis, y_axis = abs(ux) >= 1e-15, abs(uy) >= 1e-15
+        if not x_axis:
             if ox < 0.0 or ox >= nx:
                 continue
         else:
             a, b = (0.0 - ox) / ux, (nx - ox) / ux
             t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
-        if abs(uy) < 1e-15:
+        if not y_axis:
             if oy < 0.0 or oy >= ny:
                 continue
         else:
@@ -109,38 +114,51 @@ def _march(occ, dist, ox, oy, dx, dy, c, s, inv_res, range_max, out):  # pragma:
         t = t0
         step_i = 1 if ux > 0.0 else -1
         step_j = 1 if uy > 0.0 else -1
+        edge_i = 1 if ux > 0.0 else 0  # the cell side the beam leaves through
+        edge_j = 1 if uy > 0.0 else 0
         hit = -1.0
-        while t < t1 and hit < 0.0:
-            i = min(max(int(math.floor(ox + t * ux)), 0), nx - 1)  # noqa: RUF046
-            j = min(max(int(math.floor(oy + t * uy)), 0), ny - 1)  # noqa: RUF046
-            if occ[j, i]:
+        while t < t1:
+            # inside the clipped rectangle the coordinates are >= 0 (up to rounding, which
+            # truncation maps to 0 as floor and the clamp would)
+            i = min(int(ox + t * ux), nx - 1)
+            j = min(int(oy + t * uy), ny - 1)
+            i, j = max(i, 0), max(j, 0)
+            d = dist[j, i]
+            if d == 0.0:
                 hit = t
                 break
             # Every point of an occupied cell is at least this far from any point of cell
             # (j, i): the centre distance less both cells' half diagonals.
-            free = dist[j, i] - _SQRT2
+            free = d - _SQRT2
             if free >= 1.0:
                 t += free
                 continue
             # Near a wall: walk the cells the beam crosses, exactly, until it enters an
-            # occupied one or comes back into open space.
+            # occupied one or comes back into open space. A crossing is recomputed only on
+            # the axis just stepped (same values as computing both every cell).
+            tx = ((i + edge_i) - ox) / ux if x_axis else 1e300
+            ty = ((j + edge_j) - oy) / uy if y_axis else 1e300
             while True:
-                bx = (i + 1 if step_i > 0 else i) - ox
-                by = (j + 1 if step_j > 0 else j) - oy
-                tx = bx / ux if abs(ux) >= 1e-15 else 1e300
-                ty = by / uy if abs(uy) >= 1e-15 else 1e300
                 if tx < ty:
                     t, i = tx, i + step_i
+                    if t >= t1 or i < 0 or i >= nx:
+                        t = t1
+                        break
+                    tx = ((i + edge_i) - ox) / ux
                 else:
                     t, j = ty, j + step_j
-                if t >= t1 or i < 0 or i >= nx or j < 0 or j >= ny:
-                    t = t1
-                    break
-                if occ[j, i]:
+                    if t >= t1 or j < 0 or j >= ny:
+                        t = t1
+                        break
+                    ty = ((j + edge_j) - oy) / uy
+                d = dist[j, i]
+                if d == 0.0:
                     hit = t
                     break
-                if dist[j, i] - _SQRT2 >= 2.0:  # open space again: back to long steps
+                if d - _SQRT2 >= 2.0:  # open space again: back to long steps
                     break
+            if hit >= 0.0:
+                break
         if hit >= 0.0:
             out[k] = hit * scale
     return out
@@ -193,7 +211,7 @@ def build_wall_field(footprints: list[_Footprint], resolution: float | None = No
     """Rasterise wall footprints and take their distance transform.
 
     ``resolution`` None: the walls' own lattice when all are boxes on one (pitch = the
-    smallest box side, divided down to <= 5 cm), else ``DEFAULT_RESOLUTION``.
+    smallest box side, or that divided down to <= 5 cm), else ``DEFAULT_RESOLUTION``.
     """
     if not footprints:
         raise UserInputError("the track has no static walls in the lidar plane to rasterise")
@@ -229,10 +247,14 @@ def build_wall_field(footprints: list[_Footprint], resolution: float | None = No
     if resolution is None:
         resolution = DEFAULT_RESOLUTION
         if exact:
-            pitch = float(np.min(hi_a - lo_a))
-            pitch /= max(1, math.ceil(pitch / DEFAULT_RESOLUTION - 1e-9))
-            if all(_lattice(np.concatenate((lo_a[:, a], hi_a[:, a])), pitch) for a in (0, 1)):
-                resolution = pitch
+            # the smallest box side, else that divided down to <= 5 cm (coarser cells,
+            # fewer steps per beam, the same exact ranges)
+            side = float(np.min(hi_a - lo_a))
+            for pitch in (side, side / max(1, math.ceil(side / DEFAULT_RESOLUTION - 1e-9))):
+                if all(_lattice(np.concatenate((lo_a[:, a], hi_a[:, a])), pitch)
+                       for a in (0, 1)):
+                    resolution = pitch
+                    break
             else:
                 exact = False
     else:

@@ -92,6 +92,11 @@ class ObstaclePool:
         return len(self._slots)
 
     @property
+    def in_use(self) -> bool:
+        """True when at least one obstacle is spawned."""
+        return bool(self._by_name)
+
+    @property
     def geom_ids(self) -> list[int]:
         """Ids of the geoms of the obstacles in use (for clearance queries)."""
         return [
@@ -185,6 +190,13 @@ class ObstaclePool:
         for other in SHAPES:
             if other != shape:
                 self._disable(slot.geoms[other])
+        self._body_collides(slot, True)
+
+    def _body_collides(self, slot: _Slot, on: bool) -> None:
+        # The broad phase skips a body whose compiled contype/conaffinity (the OR of its
+        # geoms') are 0: a parked slot then costs no bounding box, sort or pair test.
+        self._m.body_contype[slot.body] = WORLD_CONTYPE if on else 0
+        self._m.body_conaffinity[slot.body] = WORLD_CONAFFINITY if on else 0
 
     def _disable(self, g: int) -> None:
         self._m.geom_contype[g] = 0
@@ -195,5 +207,6 @@ class ObstaclePool:
         slot.obstacle = None
         for g in slot.geoms.values():
             self._disable(g)
+        self._body_collides(slot, False)
         self._d.mocap_pos[slot.mocap] = slot.parked
         self._d.mocap_quat[slot.mocap] = (1.0, 0.0, 0.0, 0.0)

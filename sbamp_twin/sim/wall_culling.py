@@ -39,6 +39,7 @@ from xml.etree import ElementTree
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from sbamp_twin.sim.obstacles import HIDDEN_GROUP, LIDAR_GROUP, WORLD_CONAFFINITY, WORLD_CONTYPE
 
@@ -141,6 +142,8 @@ class WallSlots:
         wm, wd, ids = walls.model, walls.data, walls.box_ids
         self._xy = wd.geom_xpos[ids, :2].copy()
         self._rbound = wm.geom_rbound[ids].copy()
+        self._rbound_max = float(self._rbound.max(initial=0.0)) * (1.0 + 1e-9) + 1e-9
+        self._tree = cKDTree(self._xy)  # a refresh looks only at the walls near the car
         self._pos = wd.geom_xpos[ids].copy()
         self._quat = np.empty((len(ids), 4))
         for k, g in enumerate(ids):
@@ -156,11 +159,15 @@ class WallSlots:
                               dtype=np.int64)
         self._mocap = np.array([model.body_mocapid[model.geom_bodyid[g]] for g in self.geoms],
                                dtype=np.int64)
+        self._bodies = model.geom_bodyid[self.geoms].astype(np.int64)
         self._park = _PARK + np.outer(np.arange(n), [0.0, 10.0, 0.0])
         self.reach = reach
         self.margin = margin
         self.centre = (math.inf, math.inf)
         self.radius2 = -1.0  # squared distance the base may move before the next refresh
+        # (centre x, centre y, radius2, 1): what the compiled step loop checks before each
+        # step (sim/step_loop.py), kept in step with centre and radius2
+        self.window = np.array([math.inf, math.inf, -1.0, 1.0])
         self.refreshes = 0
         self.overflows = 0  # refreshes that found more walls within reach than slots
         self.active: NDArray[np.int64] = np.zeros(0, dtype=np.int64)  # wall indices in slots
@@ -169,12 +176,17 @@ class WallSlots:
         """Fill the slots with the walls that could touch the chassis while the base stays
         within the (possibly shrunk) margin of (x, y)."""
         m, d, k = self._m, self._d, len(self.geoms)
-        lower = np.hypot(self._xy[:, 0] - x, self._xy[:, 1] - y) - self._rbound
-        near = np.flatnonzero(lower <= self.reach + self.margin)
+        # candidates from the k-d tree of wall centres: a superset of the walls within
+        # reach + margin, in index order, so `near` is what a pass over every wall finds
+        cand = np.sort(np.asarray(self._tree.query_ball_point(
+            (x, y), self.reach + self.margin + self._rbound_max), dtype=np.int64))
+        lower = np.hypot(self._xy[cand, 0] - x, self._xy[cand, 1] - y) - self._rbound[cand]
+        keep = lower <= self.reach + self.margin
+        near, lower = cand[keep], lower[keep]
         margin = self.margin
         if near.size > k:
-            order = near[np.argsort(lower[near], kind="stable")]
-            near, nxt = order[:k], order[k]
+            order = np.argsort(lower, kind="stable")
+            near, nxt = near[order[:k]], order[k]
             margin = 0.999 * (float(lower[nxt]) - self.reach)  # next wall strictly beyond
             if margin <= 0.0:  # more walls within reach than slots: the nearest, every step
                 margin = 0.0
@@ -187,14 +199,21 @@ class WallSlots:
             getattr(m, p)[s] = values[near]
         m.geom_contype[s] = WORLD_CONTYPE
         m.geom_conaffinity[s] = WORLD_CONAFFINITY
+        # the body bits too: the broad phase skips a body whose bits are 0 (no bounding
+        # box, sort or pair test for a parked slot; it never had a contact)
+        m.body_contype[self._bodies[:near.size]] = WORLD_CONTYPE
+        m.body_conaffinity[self._bodies[:near.size]] = WORLD_CONAFFINITY
         mocap = self._mocap[:near.size]
         d.mocap_pos[mocap] = self._pos[near]
         d.mocap_quat[mocap] = self._quat[near]
         rest = self.geoms[near.size:]
         m.geom_contype[rest] = 0
         m.geom_conaffinity[rest] = 0
+        m.body_contype[self._bodies[near.size:]] = 0
+        m.body_conaffinity[self._bodies[near.size:]] = 0
         d.mocap_pos[self._mocap[near.size:]] = self._park[near.size:]
         self.active = near
         self.centre = (x, y)
         self.radius2 = margin * margin
+        self.window[:3] = (x, y, self.radius2)
         self.refreshes += 1

@@ -26,11 +26,11 @@ import numpy as np
 from sbamp_twin.errors import TrackError, UserInputError
 from sbamp_twin.messages import DriveCommand, Obstacle, Pose2D, Twist2D, wrap_angle
 from sbamp_twin.params import CarParams
+from sbamp_twin.sim import step_loop as sl
 from sbamp_twin.sim.car_profile import CarProfile, load_profile
 from sbamp_twin.sim.config import WorldConfig
 from sbamp_twin.sim.model_files import models_dir
 from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
-from sbamp_twin.sim.tyre_forces import tyre_step
 from sbamp_twin.sim.vehicle import VehicleModel, apply_profile
 from sbamp_twin.sim.wall_culling import (
     WallModel,
@@ -153,6 +153,14 @@ class World:
         self._xfrc = self.data.xfrc_applied
         self._hit_adr = [int(m.sensor_adr[name(mujoco.mjtObj.mjOBJ_SENSOR, s)])
                          for s in ("chassis_contacts", "chassis_floor_contacts")]
+        # the compiled step loop's state (sim/step_loop.py): set points, collision episode
+        # counters and the wall-slot window, in arrays it reads and writes in place
+        self._ramp = np.zeros(sl.RAMP_SIZE)
+        self._state = np.zeros(sl.STATE_SIZE, dtype=np.int64)
+        self._state[sl.ALL_HITS], self._state[sl.FLOOR_HITS] = self._hit_adr
+        self._state[sl.FREE_Q] = self._free_q
+        self._window = np.zeros(4)  # no wall slots: never stop early (else theirs, below)
+        self._addr = (m._address, self.data._address)
         car = self.config.car
         self.vehicle = VehicleModel(m, self.profile, CAR_PREFIX, car.wheel_radius,
                                     car.wheelbase, 0.5 * car.track_width,
@@ -166,6 +174,7 @@ class World:
             self._wall_model = WallModel(str(self.track_xml), m.geom_size[self.chassis_geom])
             self.wall_slots = WallSlots(m, self.data, self._wall_model, self._chassis_reach(),
                                         _CULL_MARGIN)
+            self._window = self.wall_slots.window
             self._walls = self._wall_model.static_ids
         else:
             self._walls = self._static_wall_geoms()
@@ -221,20 +230,22 @@ class World:
         return np.asarray(ids, dtype=np.int64)
 
     def _reset_state(self) -> None:
-        self._v_cmd = 0.0  # commanded rear-axle speed (m/s)
-        self._d_cmd = 0.0  # commanded bicycle steering angle (rad)
-        self._v_ref = 0.0  # ramped speed set point
-        self._d_ref = 0.0  # ramped bicycle angle set point
-        self._a_lim = self._max_accel * self.config.physics_dt
-        self._b_lim = self._brake_rate * self.config.physics_dt
-        self._s_lim = self._max_steer_rate * self.config.physics_dt
-        self._ramping = False
+        r, dt = self._ramp, self.config.physics_dt
+        r[sl.V_CMD] = 0.0  # commanded rear-axle speed (m/s)
+        r[sl.D_CMD] = 0.0  # commanded bicycle steering angle (rad)
+        r[sl.V_REF] = 0.0  # ramped speed set point
+        r[sl.D_REF] = 0.0  # ramped bicycle angle set point
+        r[sl.A_LIM] = self._max_accel * dt
+        r[sl.B_LIM] = self._brake_rate * dt
+        r[sl.S_LIM] = self._max_steer_rate * dt
+        r[sl.RAMPING] = 0.0
         self.vehicle.reset()
         self._steps = 0
-        self._collisions = 0
-        self._colliding = False
-        self._release = max(1, round(self.config.collision_release_s / self.config.physics_dt))
-        self._free_steps = self._release  # steps since the last contact
+        st = self._state
+        st[sl.COUNT] = 0  # collision episodes
+        st[sl.HIT] = 0  # in contact as of the last step
+        st[sl.RELEASE] = max(1, round(self.config.collision_release_s / dt))
+        st[sl.FREE] = st[sl.RELEASE]  # steps since the last contact
 
     # -- commands and stepping ----------------------------------------------------------
     def apply(self, command: DriveCommand) -> None:
@@ -247,8 +258,9 @@ class World:
         car = self.config.car
         if not (math.isfinite(command.speed) and math.isfinite(command.steering_angle)):
             raise ValueError(f"drive command must be finite, got {command}")
-        self._v_cmd = min(max(command.speed, car.min_speed), car.max_speed)
-        self._d_cmd = min(max(command.steering_angle, -car.max_steer), car.max_steer)
+        r = self._ramp
+        v_cmd = min(max(command.speed, car.min_speed), car.max_speed)
+        d_cmd = min(max(command.steering_angle, -car.max_steer), car.max_steer)
         dt = self.config.physics_dt
         accel, rate = self._max_accel, self._max_steer_rate
         brake = self._brake_rate
@@ -257,32 +269,14 @@ class World:
             brake = min(brake, command.acceleration)
         if command.steering_angle_velocity > 0.0:
             rate = min(rate, command.steering_angle_velocity)
-        self._a_lim, self._b_lim, self._s_lim = accel * dt, brake * dt, rate * dt
-        self._ramping = self._v_ref != self._v_cmd or self._d_ref != self._d_cmd
-
-    def _advance_ramps(self) -> None:
-        dv = self._v_cmd - self._v_ref
-        lim = self._b_lim if dv * self._v_ref < 0.0 else self._a_lim  # slowing: brakes
-        self._v_ref = (self._v_cmd if abs(dv) <= lim
-                       else self._v_ref + math.copysign(lim, dv))
-        dd = self._d_cmd - self._d_ref
-        if dd != 0.0:  # the trigonometry only when the steering moves
-            self._d_ref = (self._d_cmd if abs(dd) <= self._s_lim
-                           else self._d_ref + math.copysign(self._s_lim, dd))
-            self._write_steer()
-        self._ramping = self._v_ref != self._v_cmd or self._d_ref != self._d_cmd
-        self._write_speed()
-
-    def _write_steer(self) -> None:
-        # the steering servo (first-order lag, Ackermann wheel angles) is the kernel's
-        self.vehicle.set_delta(self._d_ref)
-
-    def _write_speed(self) -> None:
-        self.vehicle.set_speed(self._v_ref)
+        r[sl.V_CMD], r[sl.D_CMD] = v_cmd, d_cmd
+        r[sl.A_LIM], r[sl.B_LIM], r[sl.S_LIM] = accel * dt, brake * dt, rate * dt
+        r[sl.RAMPING] = float(r[sl.V_REF] != v_cmd or r[sl.D_REF] != d_cmd)
 
     def _write_ctrl(self) -> None:
-        self._write_steer()
-        self._write_speed()
+        # the steering servo (first-order lag, Ackermann wheel angles) is the kernel's
+        self.vehicle.set_delta(float(self._ramp[sl.D_REF]))
+        self.vehicle.set_speed(float(self._ramp[sl.V_REF]))
 
     def step(self, n: int = 1) -> None:
         """Advance physics by ``n`` steps, checking for collisions at every step.
@@ -290,33 +284,16 @@ class World:
         A collision episode starts with a contact after at least ``collision_release_s``
         without one, and counts once however long it lasts.
         """
-        m, d, sens, step = self.model, self.data, self._sens, mujoco.mj_step
-        qpos, qvel, ctrl, xfrc = self._qpos, self._qvel, self._ctrl, self._xfrc
-        vf, vi = self.vehicle.f, self.vehicle.ix
-        count, free, release = self._collisions, self._free_steps, self._release
-        all_hits, floor_hits = self._hit_adr
-        hit = self._colliding
-        slots, q = self.wall_slots, self._free_q
-        if slots is not None:
-            (cx, cy), r2 = slots.centre, slots.radius2
-        for _ in range(n):
-            if self._ramping:
-                self._advance_ramps()
-            if slots is not None:  # walls near the car into the slots before each step
-                x, y = qpos[q], qpos[q + 1]
-                if (x - cx) ** 2 + (y - cy) ** 2 > r2:
-                    slots.refresh(float(x), float(y))
-                    (cx, cy), r2 = slots.centre, slots.radius2
-            tyre_step(qpos, qvel, ctrl, xfrc, sens, vf, vi)
-            step(m, d)
-            hit = sens[all_hits] > sens[floor_hits]  # chassis contacts beyond the floor's
-            if hit:
-                if free >= release:
-                    count += 1
-                free = 0
-            else:
-                free += 1
-        self._colliding, self._collisions, self._free_steps = hit, count, free
+        # one compiled loop (sim/step_loop.py); it returns early when the car has moved
+        # beyond what the wall slots cover: the walls near it go into the slots, then on
+        left = n
+        while left > 0:
+            done = sl.run_steps(sl.MJ_STEP, *self._addr, left, self._qpos, self._qvel,
+                                self._ctrl, self._xfrc, self._sens, self.vehicle.f,
+                                self.vehicle.ix, self._ramp, self._state, self._window)
+            left -= done
+            if left:
+                self._refresh_slots()
         self._steps += n
 
     def reset(self, pose: Pose2D) -> None:
@@ -330,9 +307,10 @@ class World:
         mujoco.mj_forward(self.model, self.data)
 
     def _refresh_slots(self) -> None:
-        if self.wall_slots is not None:  # mj_resetData parked them; a teleport jumps
+        slots = self.wall_slots
+        if slots is not None:  # mj_resetData parked them; a teleport jumps
             q = self._free_q
-            self.wall_slots.refresh(float(self._qpos[q]), float(self._qpos[q + 1]))
+            slots.refresh(float(self._qpos[q]), float(self._qpos[q + 1]))
 
     def _set_base_pose(self, x: float, y: float, z: float, yaw: float) -> None:
         q = self._free_q
@@ -351,37 +329,40 @@ class World:
     @property
     def collision_count(self) -> int:
         """Number of collision episodes so far (see ``step``: one per contact episode)."""
-        return self._collisions
+        return int(self._state[sl.COUNT])
 
     def in_collision(self) -> bool:
         """True if the car touches anything but the floor (as of the last step)."""
-        return self._colliding
+        return bool(self._state[sl.HIT])
 
     def _yaw(self) -> float:
-        w, x, y, z = self._qpos[self._free_q + 3:self._free_q + 7]
-        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        # Python floats (tolist): the same IEEE arithmetic as on numpy scalars, ~5x cheaper
+        w, x, y, z = self._qpos[self._free_q + 3:self._free_q + 7].tolist()
+        return _yaw_of(w, x, y, z)
 
     def pose(self) -> Pose2D:
         """True pose of ``base_link`` in ``map``."""
-        q = self._free_q
-        return Pose2D(float(self._qpos[q]), float(self._qpos[q + 1]), self._yaw())
+        x, y, _, qw, qx, qy, qz = self._qpos[self._free_q:self._free_q + 7].tolist()
+        return Pose2D(x, y, _yaw_of(qw, qx, qy, qz))
 
     def twist(self) -> Twist2D:
         """True planar twist of ``base_link`` in ``base_link``."""
         v = self._free_v
-        vx_w, vy_w = self._qvel[v], self._qvel[v + 1]
-        yaw = self._yaw()
+        vx_w, vy_w = self._qvel[v:v + 2].tolist()
+        quat = self._qpos[self._free_q + 3:self._free_q + 7]
+        yaw = _yaw_of(*quat.tolist())
         c, s = math.cos(yaw), math.sin(yaw)
-        mujoco.mju_quat2Mat(self._mat, self._qpos[self._free_q + 3:self._free_q + 7])
+        mujoco.mju_quat2Mat(self._mat, quat)
         # free-joint angular velocity is in the body frame; yaw rate is its world z part
         omega = float(self._mat[6:9] @ self._qvel[v + 3:v + 6])
-        return Twist2D(float(c * vx_w + s * vy_w), float(-s * vx_w + c * vy_w), omega)
+        return Twist2D(c * vx_w + s * vy_w, -s * vx_w + c * vy_w, omega)
 
     @property
     def speed(self) -> float:
         """Forward speed of ``base_link`` (m/s, negative when reversing)."""
         v, yaw = self._free_v, self._yaw()
-        return float(math.cos(yaw) * self._qvel[v] + math.sin(yaw) * self._qvel[v + 1])
+        vx, vy = self._qvel[v:v + 2].tolist()
+        return math.cos(yaw) * vx + math.sin(yaw) * vy
 
     @property
     def steering_angle(self) -> float:
@@ -402,7 +383,7 @@ class World:
     @property
     def setpoints(self) -> tuple[float, float]:
         """The ramped (speed, bicycle angle) set points the servos track now."""
-        return self._v_ref, self._d_ref
+        return float(self._ramp[sl.V_REF]), float(self._ramp[sl.D_REF])
 
     def laser_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and rotation (3, 3) of the ``lidar`` site, from the current
@@ -538,6 +519,11 @@ class World:
 
 
 _CULL_MARGIN = 0.5  # m the car may move between wall-slot refreshes (sim/wall_culling.py)
+
+
+def _yaw_of(w: float, x: float, y: float, z: float) -> float:
+    """Heading (rad) of the unit quaternion (w, x, y, z) about the world z axis."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def _nearest(m: mujoco.MjModel, d: mujoco.MjData, c: int, ids: np.ndarray,

@@ -46,8 +46,9 @@ def test_auto_mode_is_exact_on_few_walls_and_hybrid_on_an_imported_curved_map(
     assert Lidar(corridor, LidarConfig(noise_std=0.0)).mode == "exact"
     assert Lidar(ring_world, LidarConfig(noise_std=0.0)).mode == "hybrid"
     walls = len(ring_world.wall_geom_ids)
-    assert choose_mode(ring_world, LidarConfig(hybrid_above_walls=walls)) == "exact"
-    assert choose_mode(ring_world, LidarConfig(hybrid_above_walls=walls - 1)) == "hybrid"
+    few = dict(hybrid_lattice_above_walls=walls)
+    assert choose_mode(ring_world, LidarConfig(hybrid_above_walls=walls, **few)) == "exact"
+    assert choose_mode(ring_world, LidarConfig(hybrid_above_walls=walls - 1, **few)) == "hybrid"
     assert choose_mode(corridor, LidarConfig(mode="hybrid")) == "hybrid"  # forced
     assert choose_mode(ring_world, LidarConfig(mode="exact")) == "exact"  # forced
 
@@ -135,3 +136,52 @@ def test_forced_hybrid_on_a_track_with_an_unrepresentable_wall_says_what_to_do(
     world = World(xml)
     with pytest.raises(UserInputError, match="mode = 'exact'"):
         Lidar(world, LidarConfig(noise_std=0.0, mode="hybrid"))
+
+
+def _pillar_room(directory: Path, pillars: int) -> Path:
+    """A 6 x 4 m room with ``pillars`` one-cell posts, as a map_server map (few boxes, all on
+    the map's lattice, like Levine hall's 33)."""
+    res, w, h = 0.05, 120, 80
+    img = np.full((h, w), 254, dtype=np.uint8)
+    img[:2, :] = img[-2:, :] = img[:, :2] = img[:, -2:] = 0
+    for k in range(pillars):
+        img[10 + 12 * (k % 5), 10 + 10 * (k // 5)] = 0
+    (directory / "room.pgm").write_bytes(b"P5\n%d %d\n255\n" % (w, h) + img.tobytes())
+    (directory / "room.yaml").write_text(
+        f"image: room.pgm\nresolution: {res}\norigin: [0.0, 0.0, 0.0]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    return import_map(directory / "room.yaml", directory / "room.xml").out_xml
+
+
+def test_auto_mode_is_hybrid_on_an_imported_map_of_a_few_dozen_boxes_and_matches_exact(
+    tmp_path: Path
+):
+    world = World(_pillar_room(tmp_path, 25), start=Pose2D(0.35, 1.0, 0.3))
+    walls = len(world.wall_geom_ids)
+    assert 16 < walls <= 64  # below the plain wall-count threshold
+    lidar = Lidar(world, LidarConfig(noise_std=0.0))
+    assert lidar.mode == "hybrid" and wall_field(world).exact
+    exact = Lidar(world, LidarConfig(noise_std=0.0, mode="exact")).cast()
+    hybrid = lidar.cast()
+    assert np.array_equal(exact >= 0.0, hybrid >= 0.0)
+    assert np.max(np.abs(exact - hybrid)) < 1e-4
+    world.spawn_obstacle("crate", "box", Pose2D(2.0, 1.5, 0.2), (0.2, 0.2))
+    exact = Lidar(world, LidarConfig(noise_std=0.0, mode="exact")).cast()
+    assert np.max(np.abs(exact - lidar.cast())) < 1e-4
+    few = LidarConfig(noise_std=0.0, hybrid_lattice_above_walls=walls)
+    assert Lidar(world, few).mode == "exact"
+
+
+def test_auto_mode_stays_exact_on_a_few_dozen_walls_off_any_lattice(tmp_path: Path):
+    walls = "".join(
+        f'<geom name="wall_{k}" type="box" size="0.3 0.05 0.3" pos="{k * 0.7:.3f} 2 0.3" '
+        f'euler="0 0 {0.1 * k:.3f}" group="0" contype="1" conaffinity="1"/>' for k in range(30))
+    xml = tmp_path / "slats.xml"
+    xml.write_text(
+        '<mujoco model="slats"><compiler angle="radian"/><worldbody>'
+        '<geom name="floor" type="plane" size="30 30 0.1" group="1"/>' + walls
+        + "</worldbody></mujoco>")
+    world = World(xml)
+    assert len(world.wall_geom_ids) == 30
+    assert Lidar(world, LidarConfig(noise_std=0.0)).mode == "exact"
+    assert not wall_field(world).exact
