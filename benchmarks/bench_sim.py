@@ -12,12 +12,22 @@ Prints, all measured in this run on this machine (one core, best of a few repeat
    ~3,900 boxes, like Spielberg's ~4,150): microseconds per scan of the exact
    ``mj_multiRay`` cast against the hybrid (wall distance field + obstacles), with one
    obstacle spawned (asserts the two agree), the field's one-off build time, and where a
-   physics step's time goes (``mj_kinematics`` poses every geom, static or not).
+   physics step's time goes (``mj_kinematics`` poses every geom, static or not);
+5. ``step_costs``: microseconds per ``World.step`` physics step on the straightaway, the
+   imported ring and a generated race-like map (``race_map``, ~4,200 boxes) with the walls
+   culled, and the ring with every wall in the physics, interleaved (thread CPU time);
+6. ``lidar_vs_f1tenth_gym``: our lidar (``auto`` mode) against f1tenth_gym's
+   ScanSimulator2D, 812 beams over 270 deg at the same poses along the generated maps'
+   centerlines, in this process. f1tenth_gym is used only if importable: the ``f110_gym``
+   package, or ``$F1TENTH_GYM_LASER_MODELS`` naming a checkout's ``gym/f110_gym/envs``.
+   Real maps (f1tenth_racetracks, imported with ``sbamp-twin import-map``) can be given:
+   ``python benchmarks/bench_sim.py --map MAP.yaml WORLD.xml CENTERLINE.csv`` (repeatable).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import tempfile
 import time
@@ -25,12 +35,13 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from scipy import ndimage
 
 from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.sensors.lidar import GEOMGROUP, Lidar, LidarConfig, wall_field
 from sbamp_twin.sensors.odometry import OdometrySensor
 from sbamp_twin.sim.map_import import import_map
-from sbamp_twin.sim.world import World
+from sbamp_twin.sim.world import World, WorldConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACKS = ROOT / "models" / "tracks"
@@ -167,6 +178,158 @@ def ring_map(directory: Path, r_mid: float = 40.0, half_width: float = 1.0,
     return import_map(directory / "ring.yaml", directory / "ring.xml").out_xml
 
 
+def race_map(directory: Path, scale: float = 1.0, half_width: float = 1.1,
+             wall: float = 0.15, res: float = 0.05) -> tuple[Path, Path, np.ndarray]:
+    """A generated race-like circuit (curved walls both sides, ~3,600 boxes at the default
+    scale, like Spielberg's 3,836) as a map_server map imported into a track world.
+
+    Returns (map yaml, world xml, (N, 2) centerline in metres). The centerline is a closed
+    curve of varying curvature (tight hairpin-like bends and long sweepers)."""
+    a = np.linspace(0.0, 2.0 * math.pi, 4000, endpoint=False)
+    r = scale * 36.0 * (1.0 + 0.28 * np.sin(2.0 * a) + 0.12 * np.cos(3.0 * a + 0.4))
+    centre = np.column_stack((1.25 * r * np.cos(a), 0.8 * r * np.sin(a)))
+    lo = centre.min(axis=0) - (half_width + wall + 1.0)
+    size = centre.max(axis=0) + (half_width + wall + 1.0) - lo
+    nx, ny = (np.ceil(size / res)).astype(int)
+    # distance of every pixel to the centerline, from a dense raster of it
+    dense = np.linspace(0.0, 2.0 * math.pi, 40000, endpoint=False)
+    rd = scale * 36.0 * (1.0 + 0.28 * np.sin(2.0 * dense) + 0.12 * np.cos(3.0 * dense + 0.4))
+    pts = np.column_stack((1.25 * rd * np.cos(dense), 0.8 * rd * np.sin(dense)))
+    line = np.ones((ny, nx), dtype=bool)
+    cols = np.clip(((pts[:, 0] - lo[0]) / res).astype(int), 0, nx - 1)
+    rows = np.clip(((pts[:, 1] - lo[1]) / res).astype(int), 0, ny - 1)
+    line[rows, cols] = False
+    dist = ndimage.distance_transform_edt(line) * res
+    occ = (dist > half_width) & (dist < half_width + wall)
+    img = np.where(occ[::-1], 0, 254).astype(np.uint8)  # image row 0 = max y
+    (directory / "race.pgm").write_bytes(b"P5\n%d %d\n255\n" % (nx, ny) + img.tobytes())
+    (directory / "race.yaml").write_text(
+        f"image: race.pgm\nresolution: {res}\norigin: [{lo[0]}, {lo[1]}, 0.0]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    xml = import_map(directory / "race.yaml", directory / "race.xml").out_xml
+    return directory / "race.yaml", xml, centre
+
+
+def centerline_poses(centre: np.ndarray, count: int = 20) -> list[Pose2D]:
+    """``count`` poses evenly spaced along a closed centerline, facing along it."""
+    out = []
+    for i in np.linspace(0, len(centre), count, endpoint=False).astype(int):
+        a, b = centre[i], centre[(i + 1) % len(centre)]
+        out.append(Pose2D(float(a[0]), float(a[1]), math.atan2(b[1] - a[1], b[0] - a[0])))
+    return out
+
+
+def f1tenth_gym_scanner(num_beams: int, fov: float, range_max: float):
+    """f1tenth_gym's ``ScanSimulator2D`` if it can be imported, else None.
+
+    Tried: the installed ``f110_gym`` package, then the ``laser_models.py`` of a checkout
+    in ``$F1TENTH_GYM_LASER_MODELS`` (the directory ``gym/f110_gym/envs``: its package
+    pins gym 0.19 and numpy <= 1.22, which do not install beside this project)."""
+    try:
+        from f110_gym.envs.laser_models import ScanSimulator2D
+    except Exception:
+        where = os.environ.get("F1TENTH_GYM_LASER_MODELS")
+        if not where or not (Path(where) / "laser_models.py").is_file():
+            return None
+        sys.path.insert(0, where)
+        try:
+            from laser_models import ScanSimulator2D
+        except Exception:
+            return None
+        finally:
+            sys.path.remove(where)
+    return ScanSimulator2D(num_beams, fov, max_range=range_max)
+
+
+def lidar_vs_f1tenth_gym(world_xml: Path, map_yaml: Path, poses: list[Pose2D],
+                         repeats: int = 30, rounds: int = 3) -> dict[str, object]:
+    """Microseconds per 812-beam scan of our lidar (``auto`` mode, no obstacle) and of
+    f1tenth_gym's ScanSimulator2D (None when it cannot be imported) on one map, at the
+    same laser poses, interleaved per pose in this process (thread CPU time: the machine
+    is shared). Also the mode ``auto`` picked, the wall count and the median |ours - gym|
+    over beams both hit (the same map: ~ one cell)."""
+    world = World(world_xml, start=poses[0])
+    lidar = Lidar(world, LidarConfig(noise_std=0.0))
+    cfg = lidar.config
+    gym = f1tenth_gym_scanner(cfg.num_beams, cfg.fov, cfg.range_max)
+    if gym is not None:
+        gym.set_map(str(map_yaml), Path(map_yaml).with_name(
+            _yaml_image(map_yaml)).suffix)
+
+    def time_it(fn) -> float:
+        t = time.thread_time()
+        for _ in range(repeats):
+            fn()
+        return (time.thread_time() - t) / repeats
+
+    ours = theirs = 0.0
+    diffs = []
+    for pose in poses:
+        world.reset(pose)
+        lp = world.laser_pose()
+        laser = np.array([lp.x, lp.y, lp.theta])
+        mine = lidar.cast()
+        best_ours = best_gym = math.inf
+        for _ in range(rounds):
+            best_ours = min(best_ours, time_it(lidar.cast))
+            if gym is not None:
+                best_gym = min(best_gym, time_it(lambda laser=laser: gym.scan(laser, None)))
+        ours += best_ours / len(poses)
+        if gym is not None:
+            theirs += best_gym / len(poses)
+            other = gym.scan(laser, None)
+            both = (mine >= 0.0) & (other < cfg.range_max)
+            diffs.append(np.abs(mine[both] - other[both]))
+    return {
+        "walls": len(world.wall_geom_ids), "mode": lidar.mode, "ours_us": ours * 1e6,
+        "gym_us": theirs * 1e6 if gym is not None else None,
+        "median_diff_m": float(np.median(np.concatenate(diffs))) if diffs else None,
+    }
+
+
+def _yaml_image(map_yaml: Path) -> str:
+    for line in Path(map_yaml).read_text().splitlines():
+        if line.strip().startswith("image:"):
+            return line.split(":", 1)[1].strip()
+    raise ValueError(f"{map_yaml}: no image")
+
+
+def step_costs(rounds: int = 7, steps: int = 2000, r_mid: float = 40.0) -> dict[str, float]:
+    """Microseconds (thread CPU time, best of ``rounds``, interleaved) per ``World.step``
+    physics step: the straightaway, the imported ring (``ring_map``) and the generated
+    race map (``race_map``) with the walls culled (the default on big maps) and the ring
+    with every wall in the physics; plus the wall count of each big map."""
+    straight = TRACKS / "straightaway.xml"
+    with tempfile.TemporaryDirectory() as tmp:
+        ring_xml = ring_map(Path(tmp), r_mid=r_mid)
+        _, race_xml, centre = race_map(Path(tmp))
+        ring = Pose2D(r_mid, 0.0, 0.5 * math.pi)
+        race = centerline_poses(centre, 1)[0]
+        cases = {
+            "straightaway": (World(straight), Pose2D(0.0, 0.0, 0.0), 0.0),
+            "ring, walls culled": (World(ring_xml), ring, r_mid),
+            "race map, walls culled": (World(race_xml), race, None),
+            "ring, every wall in the physics": (
+                World(ring_xml, WorldConfig(cull_walls_above=10**9)), ring, r_mid),
+        }
+    best = dict.fromkeys(cases, math.inf)
+    for _ in range(rounds):
+        for name, (world, start, radius) in cases.items():
+            world.reset(start)
+            steer = math.atan(world.config.car.wheelbase / radius) if radius else 0.0
+            world.apply(DriveCommand(0.0, 2.0, steer))  # 2 m/s along the ring / straight on
+            n = steps if radius is not None else steps // 4  # the race map bends: 1 s
+            t0 = time.thread_time()
+            for _ in range(n // 10):
+                world.step(10)
+            best[name] = min(best[name], (time.thread_time() - t0) / n * 1e6)
+            assert world.collision_count == 0, f"{name}: the benchmark car hit a wall"
+    out = dict(best)
+    out["ring walls"] = float(len(cases["ring, walls culled"][0].wall_geom_ids))
+    out["race map walls"] = float(len(cases["race map, walls culled"][0].wall_geom_ids))
+    return out
+
+
 def bench_imported_map(r_mid: float = 40.0, repeats: int = 20) -> dict[str, float]:
     """Exact vs hybrid lidar and the physics step on an imported curved map."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -205,7 +368,54 @@ def bench_imported_map(r_mid: float = 40.0, repeats: int = 20) -> dict[str, floa
     return out
 
 
+def print_step_costs() -> None:
+    res = step_costs()
+    base = res["straightaway"]
+    print(f"\n| World.step, 2 m/s ({res['ring walls']:.0f}-box ring, "
+          f"{res['race map walls']:.0f}-box race map) | us/step | x straightaway |")
+    print("|-------------------------------------------------------|---------|----------------|")
+    for name, us in res.items():
+        if "walls" not in name or "every" in name or "culled" in name:
+            print(f"| {name:<53} | {us:7.2f} | {us / base:14.2f} |")
+
+
+def print_lidar_vs_gym(maps: list[tuple[str, Path, Path, list[Pose2D]]]) -> None:
+    print("\n| lidar, 812 beams, 270 deg      | boxes | auto mode | ours us | f1tenth_gym us |"
+          " ours / gym | median |ours-gym| m |")
+    print("|--------------------------------|-------|-----------|---------|----------------|"
+          "------------|---------------------|")
+    for name, yaml_path, xml, poses in maps:
+        r = lidar_vs_f1tenth_gym(xml, yaml_path, poses)
+        gym = r["gym_us"]
+        cols = (f"{gym:14.0f} | {r['ours_us'] / gym:10.2f} | {r['median_diff_m']:19.3f}"
+                if gym is not None else f"{'not installed':>14} | {'-':>10} | {'-':>19}")
+        print(f"| {name:<30} | {r['walls']:5d} | {r['mode']:<9} | {r['ours_us']:7.0f} | {cols} |")
+
+
+def generated_maps(tmp: Path) -> list[tuple[str, Path, Path, list[Pose2D]]]:
+    ring_dir, race_dir = tmp / "ring", tmp / "race"
+    ring_dir.mkdir()
+    race_dir.mkdir()
+    ring_xml = ring_map(ring_dir)
+    a = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
+    ring_centre = np.column_stack((40.0 * np.cos(a), 40.0 * np.sin(a)))
+    race_yaml, race_xml, race_centre = race_map(race_dir)
+    return [("generated ring (r = 40 m)", ring_dir / "ring.yaml", ring_xml,
+             centerline_poses(ring_centre)),
+            ("generated race map", race_yaml, race_xml, centerline_poses(race_centre))]
+
+
 def main() -> int:
+    extra = []
+    args = sys.argv[1:]
+    while args[:1] == ["--map"] and len(args) >= 4:  # --map MAP.yaml WORLD.xml CENTER.csv
+        yaml_path, xml, csv = (Path(a) for a in args[1:4])
+        centre = np.loadtxt(csv, delimiter=",", comments="#")[:, :2]
+        extra.append((yaml_path.stem, yaml_path, xml, centerline_poses(centre)))
+        args = args[4:]
+    if args:
+        print("usage: bench_sim.py [--map MAP.yaml WORLD.xml CENTERLINE.csv]...")
+        return 2
     corridor, straight = track("corridor_5x2"), track("straightaway")
     indoor = TRACKS / "indoor_loop.xml"
     print(f"mujoco {mujoco.__version__}, python {sys.version.split()[0]}")
@@ -253,6 +463,10 @@ def main() -> int:
     print(f"physics on this map (us): mj_step {res['mj_step'] * 1e6:.1f}, of which "
           f"mj_kinematics {res['mj_kinematics'] * 1e6:.1f} (poses every geom) and "
           f"mj_collision {res['mj_collision'] * 1e6:.1f}")
+
+    print_step_costs()
+    with tempfile.TemporaryDirectory() as tmp:
+        print_lidar_vs_gym(generated_maps(Path(tmp)) + extra)
 
     rtf, x, scans, collisions = bench_drive(straight)
     print(f"\n20 s drive on {straight.stem} at 1.5 m/s, lidar 15 Hz + odometry 100 Hz + "
