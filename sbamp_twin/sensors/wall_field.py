@@ -82,6 +82,13 @@ def _march(occ, dist, ox, oy, dx, dy, c, s, inv_res, range_max, out):  # pragma:
     # Only ``dist`` is read: an occupied cell is one at distance 0 (one array to fetch per
     # step, not two); ``occ`` stays in the signature for the callers.
     ny, nx = dist.shape
+    # The first step from the origin is the same for every beam that starts there: taken
+    # once (t = 0 + free exactly as the loop would, so the ranges are the same).
+    first = 0.0
+    if 0.0 <= ox < nx and 0.0 <= oy < ny:
+        d0 = dist[min(int(oy), ny - 1), min(int(ox), nx - 1)]
+        if d0 - _SQRT2 >= 1.0:
+            first = d0 - _SQRT2
     for k in range(dx.shape[0]):
         # The beam in grid units: horizontal unit direction (ux, uy); `scale` turns cells
         # along the horizontal projection into metres along the 3-D beam.
@@ -112,6 +119,8 @@ def _march(occ, dist, ox, oy, dx, dy, c, s, inv_res, range_max, out):  # pragma:
         if t0 >= t1:
             continue
         t = t0
+        if t == 0.0 and first > 0.0 and t < t1:
+            t = t + first
         step_i = 1 if ux > 0.0 else -1
         step_j = 1 if uy > 0.0 else -1
         edge_i = 1 if ux > 0.0 else 0  # the cell side the beam leaves through
