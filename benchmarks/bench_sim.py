@@ -14,7 +14,7 @@ Prints, all measured in this run on this machine (one core, best of a few repeat
    obstacle spawned (asserts the two agree), the field's one-off build time, and where a
    physics step's time goes (``mj_kinematics`` poses every geom, static or not);
 5. ``step_costs``: microseconds per ``World.step`` physics step on the straightaway, the
-   imported ring and a generated race-like map (``race_map``, ~4,200 boxes) with the walls
+   imported ring and the generated race-like map (``race_map.py``, ~4,000 boxes) with the walls
    culled, and the ring with every wall in the physics, interleaved (thread CPU time);
 6. ``lidar_vs_f1tenth_gym``: our lidar (``auto`` mode) against f1tenth_gym's
    ScanSimulator2D, 812 beams over 270 deg at the same poses along the generated maps'
@@ -35,7 +35,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from scipy import ndimage
+from race_map import centerline as race_centerline
+from race_map import race_map
 
 from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.sensors.lidar import GEOMGROUP, Lidar, LidarConfig, wall_field
@@ -178,38 +179,6 @@ def ring_map(directory: Path, r_mid: float = 40.0, half_width: float = 1.0,
     return import_map(directory / "ring.yaml", directory / "ring.xml").out_xml
 
 
-def race_map(directory: Path, scale: float = 1.0, half_width: float = 1.1,
-             wall: float = 0.15, res: float = 0.05) -> tuple[Path, Path, np.ndarray]:
-    """A generated race-like circuit (curved walls both sides, ~3,600 boxes at the default
-    scale, like Spielberg's 3,836) as a map_server map imported into a track world.
-
-    Returns (map yaml, world xml, (N, 2) centerline in metres). The centerline is a closed
-    curve of varying curvature (tight hairpin-like bends and long sweepers)."""
-    a = np.linspace(0.0, 2.0 * math.pi, 4000, endpoint=False)
-    r = scale * 36.0 * (1.0 + 0.28 * np.sin(2.0 * a) + 0.12 * np.cos(3.0 * a + 0.4))
-    centre = np.column_stack((1.25 * r * np.cos(a), 0.8 * r * np.sin(a)))
-    lo = centre.min(axis=0) - (half_width + wall + 1.0)
-    size = centre.max(axis=0) + (half_width + wall + 1.0) - lo
-    nx, ny = (np.ceil(size / res)).astype(int)
-    # distance of every pixel to the centerline, from a dense raster of it
-    dense = np.linspace(0.0, 2.0 * math.pi, 40000, endpoint=False)
-    rd = scale * 36.0 * (1.0 + 0.28 * np.sin(2.0 * dense) + 0.12 * np.cos(3.0 * dense + 0.4))
-    pts = np.column_stack((1.25 * rd * np.cos(dense), 0.8 * rd * np.sin(dense)))
-    line = np.ones((ny, nx), dtype=bool)
-    cols = np.clip(((pts[:, 0] - lo[0]) / res).astype(int), 0, nx - 1)
-    rows = np.clip(((pts[:, 1] - lo[1]) / res).astype(int), 0, ny - 1)
-    line[rows, cols] = False
-    dist = ndimage.distance_transform_edt(line) * res
-    occ = (dist > half_width) & (dist < half_width + wall)
-    img = np.where(occ[::-1], 0, 254).astype(np.uint8)  # image row 0 = max y
-    (directory / "race.pgm").write_bytes(b"P5\n%d %d\n255\n" % (nx, ny) + img.tobytes())
-    (directory / "race.yaml").write_text(
-        f"image: race.pgm\nresolution: {res}\norigin: [{lo[0]}, {lo[1]}, 0.0]\n"
-        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
-    xml = import_map(directory / "race.yaml", directory / "race.xml").out_xml
-    return directory / "race.yaml", xml, centre
-
-
 def centerline_poses(centre: np.ndarray, count: int = 20) -> list[Pose2D]:
     """``count`` poses evenly spaced along a closed centerline, facing along it."""
     out = []
@@ -302,9 +271,9 @@ def step_costs(rounds: int = 7, steps: int = 2000, r_mid: float = 40.0) -> dict[
     straight = TRACKS / "straightaway.xml"
     with tempfile.TemporaryDirectory() as tmp:
         ring_xml = ring_map(Path(tmp), r_mid=r_mid)
-        _, race_xml, centre = race_map(Path(tmp))
+        race_xml = race_map(Path(tmp) / "race")
         ring = Pose2D(r_mid, 0.0, 0.5 * math.pi)
-        race = centerline_poses(centre, 1)[0]
+        race = centerline_poses(race_centerline(), 1)[0]
         cases = {
             "straightaway": (World(straight), Pose2D(0.0, 0.0, 0.0), 0.0),
             "ring, walls culled": (World(ring_xml), ring, r_mid),
@@ -318,7 +287,7 @@ def step_costs(rounds: int = 7, steps: int = 2000, r_mid: float = 40.0) -> dict[
             world.reset(start)
             steer = math.atan(world.config.car.wheelbase / radius) if radius else 0.0
             world.apply(DriveCommand(0.0, 2.0, steer))  # 2 m/s along the ring / straight on
-            n = steps if radius is not None else steps // 4  # the race map bends: 1 s
+            n = steps if radius is not None else steps // 4  # the race map bends: 0.5 s, 1 m
             t0 = time.thread_time()
             for _ in range(n // 10):
                 world.step(10)
@@ -395,14 +364,14 @@ def print_lidar_vs_gym(maps: list[tuple[str, Path, Path, list[Pose2D]]]) -> None
 def generated_maps(tmp: Path) -> list[tuple[str, Path, Path, list[Pose2D]]]:
     ring_dir, race_dir = tmp / "ring", tmp / "race"
     ring_dir.mkdir()
-    race_dir.mkdir()
     ring_xml = ring_map(ring_dir)
     a = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
     ring_centre = np.column_stack((40.0 * np.cos(a), 40.0 * np.sin(a)))
-    race_yaml, race_xml, race_centre = race_map(race_dir)
+    race_xml = race_map(race_dir)
     return [("generated ring (r = 40 m)", ring_dir / "ring.yaml", ring_xml,
              centerline_poses(ring_centre)),
-            ("generated race map", race_yaml, race_xml, centerline_poses(race_centre))]
+            ("generated race map", race_dir / "race.yaml", race_xml,
+             centerline_poses(race_centerline()))]
 
 
 def main() -> int:
