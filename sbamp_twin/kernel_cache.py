@@ -77,6 +77,9 @@ ENTRY_POINTS: dict[str, str] = {
     "sbamp_twin.sensors.wall_field:_march":
         "uint8[2], float32[2], float64, float64, float64[1], float64[1], float64, float64, "
         "float64, float64, float64[1]",
+    "sbamp_twin.sim.step_loop:run_steps":
+        "int64, int64, int64, int64, float64[1], float64[1], float64[1], float64[2], "
+        "float64[1], float64[1], int64[1], float64[1], int64[1], float64[1]",
     "sbamp_twin.sim.tyre_forces:tyre_step":
         "float64[1], float64[1], float64[1], float64[2], float64[1], float64[1], int64[1]",
 }

@@ -31,6 +31,7 @@ from llvmlite import ir
 from numba import types
 from numba.core.extending import intrinsic
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.sim import tyre_forces as tf
 from sbamp_twin.sim.tyre_forces import tyre_step
 
