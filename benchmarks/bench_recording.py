@@ -1,317 +1,323 @@
-"""What the recorders cost on a synthetic 20 s run stream and inside a real run.
+"""What recording costs inside real runs: wall time against recorders off, MB per sim second,
+and what each stream costs.
 
-Stream: truth and odometry at 100 Hz, 812-beam scans at 15 Hz, commands (with a 25-arrow
-DS field) at 60 Hz, 600x200 grids and plans with 500-edge trees at 4 Hz. Messages are
-built before timing, so the loop measures the recorders. Each recorder's cost is printed
-as wall time, as a multiple of the same loop with a NullRecorder, and as a fraction of a
-20 s run at 20x real time (1 s of wall time: the budget is 10% of that).
+Issue 14's budget: recording at <= 10% of a run's wall time and <= 0.15 MB per simulated
+second (recording.rrd + run.mcap) by default. Per track (the straightaway demo, the indoor
+loop, and an imported ring hallway of ~3,900 wall boxes, ``bench_sim.ring_map``) SBAMP runs
+with recorders off, Rerun only, MCAP only and both, interleaved in one process (the machine
+is shared: each ratio is against recorders off measured in the same rounds, best of
+``--repeats``). "Slower" is the whole run's wall time (the runtime's own work for
+recording, such as building grid messages and sampling the DS field, included).
 
-    python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--real SCENARIO]
-                                         [--real-duration 20]
+The stream table replays the recorder calls of one recorded run (captured once, so the
+stack does not run again) into fresh recorders that receive only one stream at a time
+(begin, set_time and close always), and prints the time inside the recorders and the bytes
+each stream adds to the files. ``recording_cost(scenario_path, duration)`` is the
+measurement of one track as a dict, for ``bench_stack``.
 
-The real-run table is the measurement that matters: scenarios/straightaway.yaml for 20 s
-of sim, recorders off and on in the same process (best of ``--repeats`` each), with the
-time spent inside the recorders (opening them included), the slowdown against recorders
-off, and the MB of each file per simulated second; "current" is the default (viewer rates),
-"full rate" records every sample (``record: {full_rate: true}``). ``--baseline REV``
-(default: main before issue 17's viewer work) loads that revision's recorders from git and
-measures them alongside, so the speed-up is measured on the same machine at the same time.
-The on-off wall difference also holds the runtime's own work for recording (building grid
-messages) and is noisy on a shared machine; the time inside is the recorders' own cost.
+    python benchmarks/bench_recording.py [--duration 20] [--repeats 2] [--tracks ...]
+                                         [--streams straightaway] [--full-rate]
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
-import subprocess
+import math
+import os
+import pickle
 import sys
 import tempfile
 import time
-import types
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from sbamp_twin.messages import (
-    ControllerState,
-    DriveCommand,
-    Obstacle,
-    OccupancyGrid,
-    Odometry,
-    PlanResult,
-    Pose2D,
-    Scan,
-    Twist2D,
-    Waypoint,
-)
-from sbamp_twin.messages import Path as PlanPath
-from sbamp_twin.params import F1TENTH
-from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_sim import ring_map
+
+import sbamp_twin.runtime.sim_runner as sim_runner
+from sbamp_twin.metrics import WALL_CLOCK_KEYS
+from sbamp_twin.recording.base import MultiRecorder, Recorder
+from sbamp_twin.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+BUDGET_WALL = 0.10  # issue 14: recording <= 10% of a run's wall time
+BUDGET_MB_PER_S = 0.15  # ... and <= 0.15 MB per simulated second
+RING_R = 40.0  # ring hallway centre radius (m): ~3,900 wall boxes
 
 
-def scene() -> StaticScene:
-    walls = [
-        Obstacle("left", "box", Pose2D(15.0, 1.5, 0.0), (15.0, 0.05)),
-        Obstacle("right", "box", Pose2D(15.0, -1.5, 0.0), (15.0, 0.05)),
-    ]
-    line = np.column_stack((np.linspace(0.0, 30.0, 301), np.zeros(301)))
-    return StaticScene("bench", walls, line, False, F1TENTH, (-1.0, -5.0, 31.0, 5.0))
+def ring_scenario(directory: Path, r_mid: float = RING_R) -> Path:
+    """A scenario of SBAMP driving the imported ring hallway (a big imported map)."""
+    xml = ring_map(directory, r_mid=r_mid)
+    a = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
+    line = np.column_stack((r_mid * np.cos(a), r_mid * np.sin(a), np.ones(720), np.ones(720)))
+    np.savetxt(xml.with_suffix(".csv"), line, delimiter=",", fmt="%.4f",
+               header="x_m,y_m,w_tr_right_m,w_tr_left_m")
+    path = directory / "ring_scenario.yaml"
+    path.write_text(
+        "name: ring\ntrack: " + str(xml) + "\narm: sbamp\nduration_s: 40.0\nseed: 0\n"
+        f"nominal_speed: 1.0\nstart: {{x: {r_mid}, y: 0.0, theta: {0.5 * math.pi}}}\n"
+        "record: {rerun: true, mcap: true}\n"
+    )
+    return path
 
 
-def build_stream(duration: float, rng: np.random.Generator) -> list[tuple[float, int, list]]:
-    """Per 1 ms tick that has anything to log: (t, step, [(method, args), ...])."""
-    grid = np.full((200, 600), -1, dtype=np.int8)
-    events: list[tuple[float, int, list]] = []
-    for step in range(round(duration * 1000)):
-        t = step / 1000.0
-        calls: list = []
-        pose = Pose2D(1.5 * t, 0.2 * np.sin(t), 0.1 * np.cos(t))
-        if step % 10 == 0:
-            calls.append(("log_truth", (pose, 1.5, 0.05)))
-            calls.append(("log_odometry", (Odometry(t, pose, Twist2D(1.5, 0.0, 0.05)),)))
-        if step % 67 == 0:
-            r = rng.uniform(0.3, 12.0, 812).astype(np.float32)
-            r[rng.random(812) < 0.2] = np.inf
-            scan = Scan(t, -2.35619, 4.71239 / 811, 0.05, 25.0, r, scan_time=1 / 15)
-            calls.append(("log_scan", (scan, pose.compose(Pose2D(F1TENTH.lidar_x, 0, 0)))))
-        if step % 17 == 0:
-            state = ControllerState(
-                t,
-                "sbamp",
-                True,
-                attractor=np.array([pose.x + 1.0, 0.0]),
-                segment=np.array([[pose.x, 0.0], [pose.x + 2.0, 0.0]]),
-                lyapunov=1.0 / (1.0 + t),
-                field_points=rng.random((25, 2)) + pose.xy,
-                field_vectors=rng.standard_normal((25, 2)),
-            )
-            calls.append(("log_command", (DriveCommand(t, 1.5, 0.05), state)))
-        if step % 250 == 0:
-            cols = slice(int(t * 20) % 600, int(t * 20) % 600 + 30)
-            grid[:, cols] = 0
-            grid[rng.integers(0, 200, 40), rng.integers(0, 600, 40)] = 100
-            calls.append(("log_grid", (OccupancyGrid(t, 0.05, Pose2D(-1, -5, 0), grid.copy()),)))
-            pts = np.column_stack((np.linspace(pose.x, pose.x + 3, 12), np.zeros(12)))
-            plan = PlanResult(
-                t,
-                "solved",
-                PlanPath(t, pts),
-                pts[-1],
-                200,
-                500,
-                0.02,
-                3.0,
-                rng.random((500, 2, 2)) * 5 + pose.xy,
-            )
-            calls.append(("log_plan", (plan,)))
-            calls.append(("log_waypoint", (Waypoint(t, pose.x + 3, 0.0, step // 250),)))
-            calls.append(("log_scalars", ({"planner/solution_rate": 0.9, "clearance": 0.4},)))
-        if calls:
-            events.append((t, step, calls))
-    return events
+TRACKS: dict[str, Callable[[Path], Path]] = {
+    "straightaway": lambda d: ROOT / "scenarios" / "straightaway.yaml",
+    "indoor_loop": lambda d: ROOT / "scenarios" / "exp3_loop_disturbances.yaml",
+    "ring": ring_scenario,
+}
 
 
-def replay(rec: Recorder, stream: list[tuple[float, int, list]]) -> float:
-    gc.collect()  # start every repeat with the same garbage-collector state
-    t0 = time.perf_counter()
-    rec.begin(scene())
-    for t, step, calls in stream:
-        rec.set_time(t, step)
-        for name, args in calls:
-            getattr(rec, name)(*args)
-    rec.close()
-    return time.perf_counter() - t0
+def _scenario(path: Path, duration: float, *, rerun: bool, mcap: bool,
+              full_rate: bool = False) -> Scenario:
+    sc = load_scenario(path)
+    record = {**sc.record.model_dump(), "rerun": rerun, "mcap": mcap, "full_rate": full_rate}
+    return sc.with_overrides(duration_s=duration, stop_at_end=False, record=record)
 
 
-def best_of(make: Callable[[Path], Recorder], stream: list, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as d:
-            times.append(replay(make(Path(d)), stream))
-    return min(times)
+def _strip(obj: Any) -> Any:
+    """Metrics without the wall-clock keys (they differ on every run)."""
+    if isinstance(obj, dict):
+        return {k: _strip(v) for k, v in obj.items() if k not in WALL_CLOCK_KEYS}
+    if isinstance(obj, list):
+        return [_strip(v) for v in obj]
+    return obj
 
 
-class TimedRecorder:
-    """Wraps a recorder and adds up the wall time spent inside its methods."""
-
-    def __init__(self, inner: Recorder) -> None:
-        self.inner = inner
-        self.seconds = 0.0
-
-    def __getattr__(self, name: str) -> Callable[..., None]:
-        method = getattr(self.inner, name)
-
-        def timed(*args: object) -> None:
-            t0 = time.perf_counter()
-            try:
-                method(*args)
-            finally:
-                self.seconds += time.perf_counter() - t0
-
-        return timed
+CONFIGS = {"off": (False, False), "rerun": (True, False), "mcap": (False, True),
+           "both": (True, True)}
 
 
-RecorderSet = Callable[[Path], Recorder]
+def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats: int = 2,
+                   full_rate: bool = False) -> dict[str, float]:
+    """One scenario run ``duration`` s with recorders off / Rerun / MCAP / both, interleaved,
+    best of ``repeats`` each. Returns wall seconds (``off_s``, ``rerun_s``, ``mcap_s``,
+    ``both_s``), fractions slower than off (``rerun_slower`` ...) and MB per simulated second
+    (``rrd_mb_per_s``, ``mcap_mb_per_s``, ``mb_per_s``); ``metrics_equal`` is 1.0 when the
+    recorded runs' metrics (wall-clock keys aside) equal the unrecorded run's."""
+    best = dict.fromkeys(CONFIGS, math.inf)
+    sizes = {"rrd": 0.0, "mcap": 0.0}
+    metrics: dict[str, dict[str, Any]] = {}
+    opening = [0.0]
+    original = sim_runner.open_recorders
 
+    def open_timed(*args: Any, **kwargs: Any) -> Recorder:
+        t0 = time.perf_counter()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            opening[0] += time.perf_counter() - t0
 
-def recorder_sets(rev: str) -> dict[str, dict[str, RecorderSet]]:
-    """{"current": ..., "baseline": ...}: each maps rerun/mcap/both to a factory of
-    recorders writing into a directory. The baseline's recorder modules are read from git
-    revision ``rev`` and loaded next to the current ones (same process, same inputs)."""
-    from sbamp_twin.recording.base import MultiRecorder
-    from sbamp_twin.recording.mcap import McapRecorder
-    from sbamp_twin.recording.rerun import RerunRecorder
-
-    def sets(rerun_cls: type, mcap_cls: type, **kw: object) -> dict[str, RecorderSet]:
-        return {
-            "rerun": lambda d: rerun_cls(d / "recording.rrd", **kw),
-            "mcap": lambda d: mcap_cls(d / "run.mcap", **kw),
-            "both": lambda d: MultiRecorder(
-                [rerun_cls(d / "recording.rrd", **kw), mcap_cls(d / "run.mcap", **kw)]
-            ),
-        }
-
-    out = {
-        "current": sets(RerunRecorder, McapRecorder),
-        "full rate": sets(RerunRecorder, McapRecorder, full_rate=True),
-    }
-    if rev:
-        classes = []
-        for name, cls in (("rerun", "RerunRecorder"), ("mcap", "McapRecorder")):
-            src = subprocess.run(
-                ["git", "-C", str(ROOT), "show", f"{rev}:sbamp_twin/recording/{name}.py"],
-                check=True,
-                capture_output=True,
-                text=True,
-            ).stdout
-            module = types.ModuleType(f"_baseline_{name}")
-            sys.modules[module.__name__] = module  # dataclasses look their module up
-            exec(compile(src, f"{rev}:{name}.py", "exec"), module.__dict__)
-            classes.append(getattr(module, cls))
-        out["baseline"] = sets(*classes)
+    sim_runner.open_recorders = open_timed  # type: ignore[assignment]
+    try:
+        for _ in range(repeats):
+            for label, (rerun, mcap) in CONFIGS.items():
+                sc = _scenario(Path(scenario_path), duration, rerun=rerun, mcap=mcap,
+                               full_rate=full_rate)
+                with tempfile.TemporaryDirectory() as d:
+                    gc.collect()
+                    opening[0] = 0.0
+                    res = sim_runner.run_scenario(sc, Path(d), record=None)
+                    # the tick loop (recorders' close included) and opening the recorders;
+                    # loading the track and the world is the same with or without them
+                    wall = res.metrics["wall_time_s"] + opening[0]
+                    best[label] = min(best[label], wall)
+                    if label == "both":
+                        sizes = {k: (Path(d) / f).stat().st_size / 1e6
+                                 for k, f in (("rrd", "recording.rrd"), ("mcap", "run.mcap"))}
+                metrics[label] = _strip(res.metrics)
+    finally:
+        sim_runner.open_recorders = original
+    sim_s = float(metrics["off"].get("duration_s", duration))
+    out = {f"{k}_s": v for k, v in best.items()}
+    for k in ("rerun", "mcap", "both"):
+        out[f"{k}_slower"] = best[k] / best["off"] - 1.0
+    out["sim_s"] = sim_s
+    out["rrd_mb_per_s"] = sizes["rrd"] / sim_s
+    out["mcap_mb_per_s"] = sizes["mcap"] / sim_s
+    out["mb_per_s"] = (sizes["rrd"] + sizes["mcap"]) / sim_s
+    out["metrics_equal"] = float(all(m == metrics["off"] for m in metrics.values()))
     return out
 
 
-def real_run(scenario_path: str, duration: float, repeats: int, both: dict[str, RecorderSet]):
-    """The same scenario run with recorders off and on (each recorder set), alternately,
-    in this process. Returns {label: (best wall s, time inside the recorders in that run,
-    MB of recording.rrd, MB of run.mcap)}.
-    """
-    import sbamp_twin.recording.factory as factory
-    from sbamp_twin.runtime.sim_runner import run_scenario
-    from sbamp_twin.scenario import load_scenario
+# ---------------------------------------------------------------------- streams
 
-    sc = load_scenario(scenario_path).with_overrides(duration_s=duration, stop_at_end=False)
-    original = factory.open_recorders
-    results: dict[str, list[tuple[float, ...]]] = {"off": [], **{k: [] for k in both}}
+
+class Capture:
+    """A recorder that keeps every call (arguments pickled: later calls cannot alter them)."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, bytes]] = []
+        self.t = 0.0
+
+    def set_time(self, t: float, step: int) -> None:
+        self.t = t
+        self.calls.append(("set_time", pickle.dumps((t, step), protocol=5)))
+
+    def log_grid_from(self, make: Callable[[float], Any]) -> None:
+        # every grid offered, built now (a replay hands each back through a lambda)
+        self.calls.append(("log_grid_from", pickle.dumps((make(self.t),), protocol=5)))
+
+    def __getattr__(self, name: str) -> Callable[..., None]:
+        if name.startswith("__"):
+            raise AttributeError(name)
+
+        def keep(*args: object) -> None:
+            self.calls.append((name, pickle.dumps(args, protocol=5)))
+
+        return keep
+
+
+def capture_calls(scenario_path: Path, duration: float) -> list[tuple[str, tuple]]:
+    sc = _scenario(scenario_path, duration, rerun=True, mcap=True)
+    cap = Capture()
+    original = sim_runner.open_recorders
+    sim_runner.open_recorders = lambda *a, **k: cap  # type: ignore[assignment]
     try:
-        for _ in range(repeats):
-            for label in results:
-                timed: list[TimedRecorder] = []
-                if label != "off":
-                    make = both[label]
-
-                    def open_timed(out_dir: Path, *, _make=make, _timed=timed, **_: object):
-                        t_open = time.perf_counter()
-                        rec = TimedRecorder(_make(Path(out_dir)))
-                        rec.seconds = time.perf_counter() - t_open  # opening files counts
-                        _timed.append(rec)
-                        return rec
-
-                    factory.open_recorders = open_timed  # type: ignore[assignment]
-                with tempfile.TemporaryDirectory() as d:
-                    gc.collect()
-                    t0 = time.perf_counter()
-                    run_scenario(sc, Path(d), record=label != "off")
-                    wall = time.perf_counter() - t0
-                    mb = [
-                        (Path(d) / f).stat().st_size / 1e6 if (Path(d) / f).exists() else 0.0
-                        for f in ("recording.rrd", "run.mcap")
-                    ]
-                factory.open_recorders = original
-                results[label].append((wall, timed[0].seconds if timed else 0.0, *mb))
+        with tempfile.TemporaryDirectory() as d:
+            sim_runner.run_scenario(sc, Path(d), record=None)
     finally:
-        factory.open_recorders = original
-    return {k: min(v) for k, v in results.items()}
+        sim_runner.open_recorders = original
+    return [(name, pickle.loads(args)) for name, args in cap.calls]
+
+
+def _no_tree(plan: Any) -> Any:
+    import dataclasses
+    return dataclasses.replace(plan, tree_edges=np.zeros((0, 2, 2)))
+
+
+def _no_field(args: tuple) -> tuple:
+    import dataclasses
+    cmd, state = args
+    return cmd, dataclasses.replace(state, field_points=np.zeros((0, 2)),
+                                    field_vectors=np.zeros((0, 2)))
+
+
+# stream -> (methods passed through, argument filter or None)
+STREAMS: dict[str, tuple[tuple[str, ...], Callable[[tuple], tuple] | None]] = {
+    "scans": (("log_scan",), None),
+    "grids": (("log_grid_from",), None),
+    "plans (path, goal, stats)": (("log_plan",), lambda a: (_no_tree(a[0]),)),
+    "RRT* trees": (("log_plan",), None),  # minus the row above
+    "commands": (("log_command",), _no_field),
+    "DS fields": (("log_command",), None),  # minus the row above
+    "odometry / tf": (("log_odometry",), None),
+    "truth, trail": (("log_truth",), None),
+    "scalars": (("log_scalars",), None),
+    "waypoints, events": (("log_waypoint", "log_event", "log_obstacles"), None),
+}
+DIFFERENCE = {"RRT* trees": "plans (path, goal, stats)", "DS fields": "commands"}
+ALWAYS = ("begin", "set_time", "close")
+
+
+def replay(calls: list[tuple[str, tuple]], make: Callable[[Path], Recorder],
+           methods: tuple[str, ...] | None, change: Callable[[tuple], tuple] | None
+           ) -> tuple[float, float, float]:
+    """(seconds inside the recorder, MB rrd, MB mcap) for ``calls`` filtered to ``methods``
+    (None: all)."""
+    keep = [(n, change(a) if change and n in (methods or ()) else a) for n, a in calls
+            if methods is None or n in ALWAYS or n in methods]
+    keep = [(n, (lambda _stamp, g=a[0]: g,) if n == "log_grid_from" else a) for n, a in keep]
+    with tempfile.TemporaryDirectory() as d:
+        gc.collect()
+        t0 = time.perf_counter()
+        rec = make(Path(d))
+        for name, args in keep:
+            getattr(rec, name)(*args)
+        rec.close()
+        dt = time.perf_counter() - t0
+        mb = [(Path(d) / f).stat().st_size / 1e6 if (Path(d) / f).exists() else 0.0
+              for f in ("recording.rrd", "run.mcap")]
+    return dt, mb[0], mb[1]
+
+
+def recorder_factories(full_rate: bool = False) -> dict[str, Callable[[Path], Recorder]]:
+    from sbamp_twin.recording.mcap import McapRecorder
+    from sbamp_twin.recording.rerun import RerunRecorder
+    return {
+        "rerun": lambda d: RerunRecorder(d / "recording.rrd", full_rate=full_rate),
+        "mcap": lambda d: McapRecorder(d / "run.mcap", full_rate=full_rate),
+        "both": lambda d: MultiRecorder([RerunRecorder(d / "recording.rrd", full_rate=full_rate),
+                                         McapRecorder(d / "run.mcap", full_rate=full_rate)]),
+    }
+
+
+def stream_costs(scenario_path: Path, duration: float, repeats: int = 2,
+                 full_rate: bool = False) -> dict[str, dict[str, float]]:
+    """{stream: {rerun_s, mcap_s, rrd_mb, mcap_mb}} from replays of one run's calls; the
+    "empty" row (begin and close only) is subtracted from every stream, "all" is the run."""
+    calls = capture_calls(scenario_path, duration)
+    makers = recorder_factories(full_rate)
+    rows: dict[str, dict[str, float]] = {}
+    plan = {"empty": ((), None), **STREAMS, "all": (None, None)}
+    for name, (methods, change) in plan.items():
+        row: dict[str, float] = {}
+        for which in ("rerun", "mcap"):
+            best = (math.inf, 0.0, 0.0)
+            for _ in range(repeats):
+                r = replay(calls, makers[which], methods, change)
+                best = min(best, r)
+            row[f"{which}_s"] = best[0]
+            row["rrd_mb" if which == "rerun" else "mcap_mb"] = best[1 if which == "rerun" else 2]
+        rows[name] = row
+    empty = rows.pop("empty")
+    for name in list(rows):
+        rows[name] = {k: v - empty[k] for k, v in rows[name].items()}
+    for name, base in DIFFERENCE.items():
+        rows[name] = {k: v - rows[base][k] for k, v in rows[name].items()}
+    return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=20.0)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument(
-        "--real",
-        default=str(ROOT / "scenarios" / "straightaway.yaml"),
-        help="scenario of the real-run measurement ('' to skip)",
-    )
-    ap.add_argument("--real-duration", type=float, default=20.0)
-    ap.add_argument(
-        "--baseline",
-        default="054a72e",
-        help="git revision whose recorders are measured alongside ('' for none)",
-    )
+    ap.add_argument("--duration", type=float, default=20.0, help="sim seconds per run")
+    ap.add_argument("--repeats", type=int, default=2, help="runs per configuration (best)")
+    ap.add_argument("--tracks", nargs="*", default=list(TRACKS), choices=list(TRACKS))
+    ap.add_argument("--streams", nargs="*", default=["straightaway"], choices=list(TRACKS),
+                    help="tracks whose per-stream costs are printed")
+    ap.add_argument("--full-rate", action="store_true", help="record every sample")
     args = ap.parse_args()
-
-    # Import the libraries (~0.3 s for rerun) before timing: once per process, not per run.
-    t0 = time.perf_counter()
-    from sbamp_twin.ros.convert import ros2_typestore
-
-    sets = recorder_sets(args.baseline)
-    ros2_typestore()
-    print(f"one-off per process: imports and typestore {time.perf_counter() - t0:.2f} s")
-    stream = build_stream(args.duration, np.random.default_rng(0))
-    n_calls = sum(len(c) for _, _, c in stream)
-    print(f"synthetic stream: {args.duration:.0f} s sim, {n_calls} recorder calls")
-    base = best_of(lambda d: NullRecorder(), stream, args.repeats)
-    budget = args.duration / 20.0  # wall time of this run at 20x real time
-    print(
-        f"{'recorder':<20}{'wall s':>9}{'x null':>9}{'cost s':>9}{'of 20x run':>12}{'speed-up':>10}"
-    )
-    print(f"{'null':<20}{base:9.3f}{1.0:9.1f}{0.0:9.3f}{0.0:12.1%}")
-    costs: dict[tuple[str, str], float] = {}
-    for which in ("rerun", "mcap", "both"):
-        for version in sorted(sets, key=lambda v: v != "baseline"):
-            wall = best_of(sets[version][which], stream, args.repeats)
-            cost = costs[version, which] = wall - base
-            gain = ""
-            if version == "current" and ("baseline", which) in costs:
-                gain = f"{costs['baseline', which] / cost:9.1f}x"
-            print(
-                f"{which + ' ' + version:<20}{wall:9.3f}{wall / base:9.1f}{cost:9.3f}"
-                f"{cost / budget:12.1%}{gain:>10}"
-            )
-    if not args.real:
-        return
-    res = real_run(
-        args.real, args.real_duration, args.repeats, {k: v["both"] for k, v in sets.items()}
-    )
-    off = res["off"][0]
-    print(
-        f"\nreal run {Path(args.real).name}, {args.real_duration:.0f} s sim, both recorders, "
-        f"best of {args.repeats}: wall with recorders off {off:.2f} s"
-    )
-    print(
-        f"{'recorders':<12}{'wall s':>8}{'on-off s':>10}{'slower':>8}{'inside s':>10}"
-        f"{'inside/off':>12}{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}"
-    )
-    for version in sets:
-        wall, inside, rrd_mb, mcap_mb = res[version]
-        per_s = 1.0 / args.real_duration
-        print(
-            f"{version:<12}{wall:8.2f}{wall - off:10.3f}{(wall - off) / off:8.1%}{inside:10.3f}"
-            f"{inside / off:12.1%}{rrd_mb * per_s:10.3f}{mcap_mb * per_s:11.3f}"
-            f"{(rrd_mb + mcap_mb) * per_s:10.3f}"
-        )
-    print("budget (issue 14): recording <= 10% of a run's wall time, <= 0.15 MB per sim s")
-    if "baseline" in res:
-        print(
-            f"time inside the recorders: {res['baseline'][1] / res['current'][1]:.1f}x less "
-            "than the baseline's"
-        )
+    print(f"load average {os.getloadavg()[0]:.1f} (2 cores, shared); "
+          f"{'full rate' if args.full_rate else 'default rates'}")
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = {name: TRACKS[name](Path(tmp)) for name in set(args.tracks) | set(args.streams)}
+        # warm-up: imports, numba caches, the rerun SDK, the ROS typestore
+        sim_runner.run_scenario(_scenario(paths[args.tracks[0]], 1.0, rerun=True, mcap=True),
+                     Path(tmp) / "warm", record=None)
+        print(f"\n{args.duration:.0f} s of sim per run, best of {args.repeats}, interleaved; "
+              f"budget: <= {BUDGET_WALL:.0%} slower, <= {BUDGET_MB_PER_S} MB per sim s")
+        print(f"{'track':<14}{'off s':>7}{'rerun':>8}{'mcap':>8}{'both':>8}"
+              f"{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}{'metrics':>9}")
+        for name in args.tracks:
+            r = recording_cost(paths[name], args.duration, repeats=args.repeats,
+                               full_rate=args.full_rate)
+            print(f"{name:<14}{r['off_s']:7.2f}{r['rerun_slower']:8.1%}{r['mcap_slower']:8.1%}"
+                  f"{r['both_slower']:8.1%}{r['rrd_mb_per_s']:10.3f}{r['mcap_mb_per_s']:11.3f}"
+                  f"{r['mb_per_s']:10.3f}{'same' if r['metrics_equal'] else 'DIFFER':>9}")
+        for name in args.streams:
+            rows = stream_costs(paths[name], args.duration, repeats=args.repeats,
+                                full_rate=args.full_rate)
+            total = rows["all"]
+            print(f"\nper stream, {name} ({args.duration:.0f} s; replayed calls, time inside "
+                  "the recorder, bytes added to the file; per sim second)")
+            print(f"{'stream':<28}{'rerun ms':>9}{'mcap ms':>9}{'rrd kB':>9}{'mcap kB':>9}")
+            for stream, row in rows.items():
+                if stream == "all":
+                    continue
+                print(f"{stream:<28}{row['rerun_s'] * 1e3 / args.duration:9.2f}"
+                      f"{row['mcap_s'] * 1e3 / args.duration:9.2f}"
+                      f"{row['rrd_mb'] * 1e3 / args.duration:9.1f}"
+                      f"{row['mcap_mb'] * 1e3 / args.duration:9.1f}")
+            print(f"{'all together':<28}{total['rerun_s'] * 1e3 / args.duration:9.2f}"
+                  f"{total['mcap_s'] * 1e3 / args.duration:9.2f}"
+                  f"{total['rrd_mb'] * 1e3 / args.duration:9.1f}"
+                  f"{total['mcap_mb'] * 1e3 / args.duration:9.1f}")
 
 
 if __name__ == "__main__":

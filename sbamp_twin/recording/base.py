@@ -9,6 +9,7 @@ recorder has one (``StagedRecorder``), so a broken run never replaces an earlier
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -45,6 +46,26 @@ class StaticScene:
     metadata: dict[str, str] = field(default_factory=dict)
 
 
+# Builds the map's grid message with the given stamp, from the mapper's state when called.
+# ``log_grid_from(make)`` is how the runtime offers the grid of a planning cycle: building
+# it costs ~50 ms on a 1,650 x 1,650-cell map, so a recorder calls ``make`` only for the
+# grids it keeps (at most one per ``grid_period_s``), and once more at close for the final
+# map if a newer grid was offered since the last one it kept.
+GridSource = Callable[[float], OccupancyGrid]
+
+# Grid cells a recorder takes in per simulated second, at most (unless ``full_rate``): a
+# grid costs ~35 ns per cell to build and record, whatever is known of it, so a map of
+# more than this many cells is recorded less often than once per second (a 1,650 x 1,650
+# map of a 3,900-box track every 18 s, the final map at close) and recording stays within
+# ~5 ms per simulated second; the straightaway's 150 x 900 cells still go at 1 Hz.
+GRID_CELLS_PER_S = 150_000
+
+
+def grid_period(base_s: float, cells: int) -> float:
+    """Least sim time between two recorded grids of ``cells`` cells."""
+    return max(base_s, cells / GRID_CELLS_PER_S)
+
+
 @runtime_checkable
 class Recorder(Protocol):
     def begin(self, scene: StaticScene) -> None: ...
@@ -53,6 +74,7 @@ class Recorder(Protocol):
     def log_odometry(self, odom: Odometry) -> None: ...
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None: ...
     def log_grid(self, grid: OccupancyGrid) -> None: ...
+    def log_grid_from(self, make: GridSource) -> None: ...
     def log_waypoint(self, waypoint: Waypoint) -> None: ...
     def log_plan(self, result: PlanResult) -> None: ...
     def log_command(self, command: DriveCommand, state: ControllerState) -> None: ...
@@ -71,6 +93,7 @@ class NullRecorder:
     def log_odometry(self, odom: Odometry) -> None: ...
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None: ...
     def log_grid(self, grid: OccupancyGrid) -> None: ...
+    def log_grid_from(self, make: GridSource) -> None: ...
     def log_waypoint(self, waypoint: Waypoint) -> None: ...
     def log_plan(self, result: PlanResult) -> None: ...
     def log_command(self, command: DriveCommand, state: ControllerState) -> None: ...
@@ -99,6 +122,19 @@ class MultiRecorder:
 
         setattr(self, name, fan_out)
         return fan_out
+
+    def log_grid_from(self, make: GridSource) -> None:
+        """One build of the grid for all recorders that want it at the same stamp."""
+        built: dict[float, OccupancyGrid] = {}
+
+        def once(stamp: float) -> OccupancyGrid:
+            grid = built.get(stamp)
+            if grid is None:
+                grid = built[stamp] = make(stamp)
+            return grid
+
+        for r in self.recorders:
+            r.log_grid_from(once)
 
     def close(self) -> None:
         errors: list[BaseException] = []

@@ -42,7 +42,7 @@ from sbamp_twin.messages import (
 )
 from sbamp_twin.messages import Path as PlanPath
 from sbamp_twin.params import F1TENTH
-from sbamp_twin.recording.base import MCAP_NAME, StaticScene
+from sbamp_twin.recording.base import MCAP_NAME, GridSource, StaticScene, grid_period
 from sbamp_twin.recording.mcap_writer import McapBatchWriter
 from sbamp_twin.recording.run_name import recording_name
 from sbamp_twin.ros import convert as cv
@@ -216,9 +216,12 @@ class McapRecorder:
         self._lidar_z = F1TENTH.lidar_z
         self._n_scans = 0
         self._n_grids = 0
+        self.full_rate = bool(full_rate)
         self.grid_period_s = 0.0 if full_rate else float(grid_period_s)
+        self._grid_cells = 0  # of the last grid built: big maps are recorded less often
         self._last_grid_t = -math.inf
         self._held_grid: tuple[float, bytes] | None = None  # (log time, CDR) not yet written
+        self._held_source: GridSource | None = None  # newest grid offered, not yet built
         self.closed = False
 
     # ------------------------------------------------------------------ plumbing
@@ -312,6 +315,11 @@ class McapRecorder:
                 payloads.extend(self._encoder(key).encode(fields))
                 channels.append(np.full(len(a), self._channels[key[0]], dtype=np.int64))
                 times.append(a[:, 0])
+                if key[0] == "/odom":  # map -> base_link: the pose columns of /odom
+                    tf_key = ("/tf", *key[1:])
+                    payloads.extend(self._encoder(tf_key).encode(fields[:, :6]))
+                    channels.append(np.full(len(a), self._channels["/tf"], dtype=np.int64))
+                    times.append(a[:, 0])
             ch = np.concatenate(channels)
             t_ns = np.maximum(np.rint(np.concatenate(times) * 1e9), 0).astype(np.uint64)
             t_ns += np.uint64(self._epoch_ns)
@@ -358,12 +366,11 @@ class McapRecorder:
         p, tw, h = odom.pose, odom.twist, 0.5 * odom.pose.theta
         qz, qw = math.sin(h), math.cos(h)
         t = self._t
+        # one row for both: flush writes its /tf message from the /odom row's first columns
+        self._n_buffered += 1
         self._put_row(
             ("/odom", odom.frame_id, odom.child_frame_id),
             (t, odom.stamp, p.x, p.y, qz, qw, tw.vx, tw.vy, tw.omega),
-        )
-        self._put_row(
-            ("/tf", odom.frame_id, odom.child_frame_id), (t, odom.stamp, p.x, p.y, qz, qw)
         )
 
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
@@ -383,18 +390,39 @@ class McapRecorder:
         self._n_grids += 1
         if self.closed or (self._n_grids - 1) % self.every_n:
             return
+        data = self._grid_cdr(grid)
+        if self._t - self._last_grid_t < self._grid_period() - 1e-9:
+            self._held_grid = (self._t, data)
+            return
+        self._last_grid_t, self._held_grid = self._t, None
+        self._put_bytes("/occupancy_grid", data)
+
+    def log_grid_from(self, make: GridSource) -> None:
+        """The grid of this instant, built by ``make`` only when one is due (the last one
+        offered is built at close, as the final map)."""
+        self._n_grids += 1
+        if self.closed or (self._n_grids - 1) % self.every_n:
+            return
+        if self._t - self._last_grid_t < self._grid_period() - 1e-9:
+            self._held_source, self._held_grid = make, None
+            return
+        self._last_grid_t, self._held_grid, self._held_source = self._t, None, None
+        self._put_bytes("/occupancy_grid", self._grid_cdr(make(self._t)))
+
+    def _grid_period(self) -> float:
+        if self.full_rate:
+            return self.grid_period_s
+        return grid_period(self.grid_period_s, self._grid_cells)
+
+    def _grid_cdr(self, grid: OccupancyGrid) -> bytes:
         h, w = grid.data.shape
+        self._grid_cells = h * w
         enc = self._encoder(("/occupancy_grid", grid.frame_id, "", str(h), str(w)))
         sec, nanosec = self._stamp(grid.stamp)
         _, _, qz, qw = cv.yaw_to_quaternion(grid.origin.theta)
         o = grid.origin
         values = (sec, nanosec, sec, nanosec, grid.resolution, o.x, o.y, qz, qw)
-        data = enc.encode_with_tail(values, grid.data)
-        if self._t - self._last_grid_t < self.grid_period_s - 1e-9:
-            self._held_grid = (self._t, data)
-            return
-        self._last_grid_t, self._held_grid = self._t, None
-        self._put_bytes("/occupancy_grid", data)
+        return enc.encode_with_tail(values, grid.data)
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
         row = (self._t, waypoint.stamp, waypoint.x, waypoint.y)
@@ -450,6 +478,10 @@ class McapRecorder:
                     t, data = self._held_grid
                     self._pending.append((self._channels["/occupancy_grid"], t, data))
                     self._held_grid = None
+                if self._held_source is not None and self._file is not None:
+                    data = self._grid_cdr(self._held_source(self._t))  # the map at the end
+                    self._pending.append((self._channels["/occupancy_grid"], self._t, data))
+                    self._held_source = None
                 self.flush()
                 if self._file is not None:
                     try:

@@ -43,7 +43,7 @@ from sbamp_twin.messages import (
     Scan,
     Waypoint,
 )
-from sbamp_twin.recording.base import RRD_NAME, StaticScene
+from sbamp_twin.recording.base import RRD_NAME, GridSource, StaticScene, grid_period
 from sbamp_twin.recording.rerun_convert import (
     obstacle_archetypes,
     scaled_field,
@@ -150,14 +150,16 @@ class RerunRecorder:
         self._n_events = 0
         self._bytes = 0
         self._rows = 0
-        self._car_xy = np.zeros(2)
+        self._car_xy = (0.0, 0.0)
         self._last_pose: tuple[float, float, float] | None = None
         self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * 0.58
         self._n_scans = self._n_grids = self._n_fields = 0
         self._last_grid: OccupancyGrid | None = None
         self._last_grid_t = -math.inf
         self._held_grid: tuple[float, int, OccupancyGrid] | None = None
+        self._held_source: GridSource | None = None  # newest grid offered, not yet built
         self.grid_period_s = float(grid_period_s)
+        self._grid_cells = 0  # of the last grid built: big maps are recorded less often
         self.closed = False
 
     # ------------------------------------------------------------------ plumbing
@@ -267,12 +269,13 @@ class RerunRecorder:
         self._step = int(step)
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
-        self._car_xy = pose.xy
-        self._last_pose = (pose.x, pose.y, pose.theta)
-        self.trail.add(self._t, pose.x, pose.y, speed)
+        x, y, theta = pose.x, pose.y, pose.theta
+        self._car_xy = (x, y)
+        self._last_pose = (x, y, theta)
+        self.trail.add(self._t, x, y, speed)
         if not self._due("truth"):
             return
-        self._truth.append((self._t, self._step, pose.x, pose.y, pose.theta, speed, steering))
+        self._truth.append((self._t, self._step, x, y, theta, speed, steering))
         self._count()
 
     def log_odometry(self, odom: Odometry) -> None:
@@ -308,19 +311,45 @@ class RerunRecorder:
         self._n_grids += 1
         if (self._n_grids - 1) % self.every_n:
             return
+        if self._unchanged(grid):
+            self._held_grid = None  # the viewer keeps showing the last one, still current
+            return
+        self._grid_cells = grid.data.size
+        if self._t - self._last_grid_t < self._grid_period():
+            self._held_grid = (self._t, self._step, grid)  # sent at close if still the latest
+            return
+        self._add_grid(self._t, self._step, grid)
+
+    def log_grid_from(self, make: GridSource) -> None:
+        """The grid of this instant, built by ``make`` only when one is due (the last one
+        offered is built at close, as the final map)."""
+        self._n_grids += 1
+        if (self._n_grids - 1) % self.every_n:
+            return
+        if self._t - self._last_grid_t < self._grid_period():
+            self._held_source, self._held_grid = make, None
+            return
+        self._held_source = None
+        grid = make(self._t)
+        self._grid_cells = grid.data.size
+        if self._unchanged(grid):
+            self._last_grid_t = self._t  # still current: the next check is a period later
+            return
+        self._add_grid(self._t, self._step, grid)
+
+    def _grid_period(self) -> float:
+        if self.full_rate:
+            return self.grid_period_s
+        return grid_period(self.grid_period_s, self._grid_cells)
+
+    def _unchanged(self, grid: OccupancyGrid) -> bool:
         last = self._last_grid
-        if (
+        return (
             last is not None
             and last.data.shape == grid.data.shape
             and last.origin == grid.origin
             and np.array_equal(last.data, grid.data)
-        ):
-            self._held_grid = None  # the viewer keeps showing the last one, still current
-            return
-        if self._t - self._last_grid_t < self.grid_period_s:
-            self._held_grid = (self._t, self._step, grid)  # sent at close if still the latest
-            return
-        self._add_grid(self._t, self._step, grid)
+        )
 
     def _add_grid(self, t: float, step: int, grid: OccupancyGrid) -> None:
         self._last_grid, self._last_grid_t, self._held_grid = grid, t, None
@@ -434,6 +463,11 @@ class RerunRecorder:
             try:
                 if self._held_grid is not None:  # the final map, not one up to a period old
                     self._add_grid(*self._held_grid)
+                if self._held_source is not None:  # the map as it is at the end
+                    grid = self._held_source(self._t)
+                    self._held_source = None
+                    if not self._unchanged(grid):
+                        self._add_grid(self._t, self._step, grid)
                 self._rows += self.trail.queue(self._t, self._step)
                 self.flush()
                 final = self.final_blueprint()

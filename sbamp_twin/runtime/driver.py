@@ -84,8 +84,8 @@ class StackDriver:
         if request is None:
             return None
         self.recorder.log_waypoint(request.waypoint)
-        if self._log_grid:  # building the message costs ~1 ms; skip it when nobody records
-            self.recorder.log_grid(self.stack.grid_message(t))
+        if self._log_grid:  # the recorders build the message only for grids they keep
+            self.recorder.log_grid_from(self.stack.grid_message)
         result = self.stack.run_planner(request)
         if self.latency.mode == "model":
             latency = self.latency.fixed_s + result.iterations * self.latency.per_iteration_s
