@@ -15,7 +15,7 @@ stack does not run again) into fresh recorders that receive only one stream at a
 each stream adds to the files. ``recording_cost(scenario_path, duration)`` is the
 measurement of one track as a dict, for ``bench_stack``.
 
-    python benchmarks/bench_recording.py [--duration 20] [--repeats 2] [--tracks ...]
+    python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--tracks ...]
                                          [--streams straightaway] [--full-rate]
 """
 
@@ -94,50 +94,72 @@ CONFIGS = {"off": (False, False), "rerun": (True, False), "mcap": (False, True),
            "both": (True, True)}
 
 
-def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats: int = 2,
+class LoopClock:
+    """Adds up wall and CPU seconds (all threads of this process) spent opening recorders
+    and in ``SimRun.run`` (the tick loop, the recorders' close included): loading the
+    track and the world, the same with or without recorders, stays out. CPU time is the
+    steadier measure on a shared machine (other processes' load hardly changes it)."""
+
+    def __init__(self) -> None:
+        self.wall = self.cpu = 0.0
+        self._patched: list[tuple[Any, str, Any]] = []
+
+    def _timed(self, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            w0, c0 = time.perf_counter(), time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.wall += time.perf_counter() - w0
+                self.cpu += time.process_time() - c0
+        return timed
+
+    def __enter__(self) -> LoopClock:
+        for owner, name in ((sim_runner, "open_recorders"), (sim_runner.SimRun, "run")):
+            original = getattr(owner, name)
+            self._patched.append((owner, name, original))
+            setattr(owner, name, self._timed(original))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for owner, name, original in self._patched:
+            setattr(owner, name, original)
+
+
+def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats: int = 3,
                    full_rate: bool = False) -> dict[str, float]:
     """One scenario run ``duration`` s with recorders off / Rerun / MCAP / both, interleaved,
-    best of ``repeats`` each. Returns wall seconds (``off_s``, ``rerun_s``, ``mcap_s``,
-    ``both_s``), fractions slower than off (``rerun_slower`` ...) and MB per simulated second
-    (``rrd_mb_per_s``, ``mcap_mb_per_s``, ``mb_per_s``); ``metrics_equal`` is 1.0 when the
-    recorded runs' metrics (wall-clock keys aside) equal the unrecorded run's."""
-    best = dict.fromkeys(CONFIGS, math.inf)
+    best of ``repeats`` each (see ``LoopClock`` for what is timed).
+
+    Returns per configuration (off, rerun, mcap, both) wall and CPU seconds (``off_wall_s``,
+    ``off_cpu_s``, ...), how much more each recorded run took than off (``both_wall``,
+    ``both_cpu``, ...: 0.1 = 10% more), MB per simulated second (``rrd_mb_per_s``,
+    ``mcap_mb_per_s``, ``mb_per_s``) and ``metrics_equal`` (1.0 when every recorded run's
+    metrics, wall-clock keys aside, equal the unrecorded run's)."""
+    best = {k: [math.inf, math.inf] for k in CONFIGS}
     sizes = {"rrd": 0.0, "mcap": 0.0}
     metrics: dict[str, dict[str, Any]] = {}
-    opening = [0.0]
-    original = sim_runner.open_recorders
-
-    def open_timed(*args: Any, **kwargs: Any) -> Recorder:
-        t0 = time.perf_counter()
-        try:
-            return original(*args, **kwargs)
-        finally:
-            opening[0] += time.perf_counter() - t0
-
-    sim_runner.open_recorders = open_timed  # type: ignore[assignment]
-    try:
-        for _ in range(repeats):
-            for label, (rerun, mcap) in CONFIGS.items():
-                sc = _scenario(Path(scenario_path), duration, rerun=rerun, mcap=mcap,
-                               full_rate=full_rate)
-                with tempfile.TemporaryDirectory() as d:
-                    gc.collect()
-                    opening[0] = 0.0
+    for _ in range(repeats):
+        for label, (rerun, mcap) in CONFIGS.items():
+            sc = _scenario(Path(scenario_path), duration, rerun=rerun, mcap=mcap,
+                           full_rate=full_rate)
+            with tempfile.TemporaryDirectory() as d:
+                gc.collect()
+                with LoopClock() as clock:
                     res = sim_runner.run_scenario(sc, Path(d), record=None)
-                    # the tick loop (recorders' close included) and opening the recorders;
-                    # loading the track and the world is the same with or without them
-                    wall = res.metrics["wall_time_s"] + opening[0]
-                    best[label] = min(best[label], wall)
-                    if label == "both":
-                        sizes = {k: (Path(d) / f).stat().st_size / 1e6
-                                 for k, f in (("rrd", "recording.rrd"), ("mcap", "run.mcap"))}
-                metrics[label] = _strip(res.metrics)
-    finally:
-        sim_runner.open_recorders = original
+                best[label][0] = min(best[label][0], clock.wall)
+                best[label][1] = min(best[label][1], clock.cpu)
+                if label == "both":
+                    sizes = {k: (Path(d) / f).stat().st_size / 1e6
+                             for k, f in (("rrd", "recording.rrd"), ("mcap", "run.mcap"))}
+            metrics[label] = _strip(res.metrics)
     sim_s = float(metrics["off"].get("duration_s", duration))
-    out = {f"{k}_s": v for k, v in best.items()}
-    for k in ("rerun", "mcap", "both"):
-        out[f"{k}_slower"] = best[k] / best["off"] - 1.0
+    out: dict[str, float] = {}
+    for k, (wall, cpu) in best.items():
+        out[f"{k}_wall_s"], out[f"{k}_cpu_s"] = wall, cpu
+        if k != "off":
+            out[f"{k}_wall"] = wall / best["off"][0] - 1.0
+            out[f"{k}_cpu"] = cpu / best["off"][1] - 1.0
     out["sim_s"] = sim_s
     out["rrd_mb_per_s"] = sizes["rrd"] / sim_s
     out["mcap_mb_per_s"] = sizes["mcap"] / sim_s
@@ -219,19 +241,19 @@ ALWAYS = ("begin", "set_time", "close")
 def replay(calls: list[tuple[str, tuple]], make: Callable[[Path], Recorder],
            methods: tuple[str, ...] | None, change: Callable[[tuple], tuple] | None
            ) -> tuple[float, float, float]:
-    """(seconds inside the recorder, MB rrd, MB mcap) for ``calls`` filtered to ``methods``
-    (None: all)."""
+    """(CPU seconds inside the recorder, MB rrd, MB mcap) for ``calls`` filtered to
+    ``methods`` (None: all)."""
     keep = [(n, change(a) if change and n in (methods or ()) else a) for n, a in calls
             if methods is None or n in ALWAYS or n in methods]
     keep = [(n, (lambda _stamp, g=a[0]: g,) if n == "log_grid_from" else a) for n, a in keep]
     with tempfile.TemporaryDirectory() as d:
         gc.collect()
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # all threads: the rerun SDK encodes in its own
         rec = make(Path(d))
         for name, args in keep:
             getattr(rec, name)(*args)
         rec.close()
-        dt = time.perf_counter() - t0
+        dt = time.process_time() - t0
         mb = [(Path(d) / f).stat().st_size / 1e6 if (Path(d) / f).exists() else 0.0
               for f in ("recording.rrd", "run.mcap")]
     return dt, mb[0], mb[1]
@@ -277,7 +299,7 @@ def stream_costs(scenario_path: Path, duration: float, repeats: int = 2,
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="sim seconds per run")
-    ap.add_argument("--repeats", type=int, default=2, help="runs per configuration (best)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per configuration (best)")
     ap.add_argument("--tracks", nargs="*", default=list(TRACKS), choices=list(TRACKS))
     ap.add_argument("--streams", nargs="*", default=["straightaway"], choices=list(TRACKS),
                     help="tracks whose per-stream costs are printed")
@@ -291,20 +313,24 @@ def main() -> None:
         sim_runner.run_scenario(_scenario(paths[args.tracks[0]], 1.0, rerun=True, mcap=True),
                      Path(tmp) / "warm", record=None)
         print(f"\n{args.duration:.0f} s of sim per run, best of {args.repeats}, interleaved; "
-              f"budget: <= {BUDGET_WALL:.0%} slower, <= {BUDGET_MB_PER_S} MB per sim s")
-        print(f"{'track':<14}{'off s':>7}{'rerun':>8}{'mcap':>8}{'both':>8}"
+              f"budget: <= {BUDGET_WALL:.0%} more time, <= {BUDGET_MB_PER_S} MB per sim s")
+        print("more wall time / more CPU time than recorders off (the tick loop and opening "
+              "the recorders)")
+        print(f"{'track':<14}{'off s':>7}{'rerun':>14}{'mcap':>14}{'both':>14}"
               f"{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}{'metrics':>9}")
         for name in args.tracks:
             r = recording_cost(paths[name], args.duration, repeats=args.repeats,
                                full_rate=args.full_rate)
-            print(f"{name:<14}{r['off_s']:7.2f}{r['rerun_slower']:8.1%}{r['mcap_slower']:8.1%}"
-                  f"{r['both_slower']:8.1%}{r['rrd_mb_per_s']:10.3f}{r['mcap_mb_per_s']:11.3f}"
-                  f"{r['mb_per_s']:10.3f}{'same' if r['metrics_equal'] else 'DIFFER':>9}")
+            cells = "".join(f"{r[k + '_wall']:7.1%}{r[k + '_cpu']:7.1%}"
+                            for k in ("rerun", "mcap", "both"))
+            print(f"{name:<14}{r['off_wall_s']:7.2f}{cells}{r['rrd_mb_per_s']:10.3f}"
+                  f"{r['mcap_mb_per_s']:11.3f}{r['mb_per_s']:10.3f}"
+                  f"{'same' if r['metrics_equal'] else 'DIFFER':>9}")
         for name in args.streams:
             rows = stream_costs(paths[name], args.duration, repeats=args.repeats,
                                 full_rate=args.full_rate)
             total = rows["all"]
-            print(f"\nper stream, {name} ({args.duration:.0f} s; replayed calls, time inside "
+            print(f"\nper stream, {name} ({args.duration:.0f} s; replayed calls, CPU time inside "
                   "the recorder, bytes added to the file; per sim second)")
             print(f"{'stream':<28}{'rerun ms':>9}{'mcap ms':>9}{'rrd kB':>9}{'mcap kB':>9}")
             for stream, row in rows.items():
