@@ -168,6 +168,60 @@ def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats
     return out
 
 
+def recording_cpu_split(scenario_path: str | Path, duration: float = 20.0) -> dict[str, float]:
+    """CPU seconds of one run with both recorders, split into what only recording costs:
+    inside the recorders (``recorders``), building the grid messages they keep
+    (``grid_messages``, the mapper's ``message``) and sampling the DS field for them
+    (``ds_field``, the controller's ``sample_field``); ``loop`` is the whole tick loop."""
+    from sbamp_twin.controllers.sbamp import SbampController
+
+    spent = {"recorders": 0.0, "grid_messages": 0.0, "ds_field": 0.0}
+
+    def timed(key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            c0 = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += time.process_time() - c0
+        return wrapper
+
+    class TimedRecorder:
+        """Time inside the recorder, less the grid builds it asks for (counted apart)."""
+
+        def __init__(self, inner: Recorder) -> None:
+            self.inner = inner
+
+        def __getattr__(self, name: str) -> Any:
+            method = getattr(self.inner, name)
+
+            def call(*args: Any) -> None:
+                if name == "log_grid_from":
+                    args = (timed("grid_messages", args[0]),)
+                c0, built = time.process_time(), spent["grid_messages"]
+                try:
+                    method(*args)
+                finally:
+                    spent["recorders"] += (time.process_time() - c0
+                                           - (spent["grid_messages"] - built))
+            return call
+
+    original_field = SbampController.sample_field
+    original_open = sim_runner.open_recorders
+    SbampController.sample_field = timed("ds_field", original_field)  # type: ignore
+    sim_runner.open_recorders = lambda *a, **k: TimedRecorder(  # type: ignore
+        timed("recorders", original_open)(*a, **k))
+    try:
+        sc = _scenario(Path(scenario_path), duration, rerun=True, mcap=True)
+        with tempfile.TemporaryDirectory() as d, LoopClock() as clock:
+            gc.collect()
+            sim_runner.run_scenario(sc, Path(d), record=None)
+    finally:
+        SbampController.sample_field = original_field  # type: ignore
+        sim_runner.open_recorders = original_open
+    return {**spent, "loop": clock.cpu}
+
+
 # ---------------------------------------------------------------------- streams
 
 
@@ -310,8 +364,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         paths = {name: TRACKS[name](Path(tmp)) for name in set(args.tracks) | set(args.streams)}
         # warm-up: imports, numba caches, the rerun SDK, the ROS typestore
-        sim_runner.run_scenario(_scenario(paths[args.tracks[0]], 1.0, rerun=True, mcap=True),
-                     Path(tmp) / "warm", record=None)
+        warm = _scenario(paths[(args.tracks or args.streams)[0]], 1.0, rerun=True, mcap=True)
+        sim_runner.run_scenario(warm, Path(tmp) / "warm", record=None)
         print(f"\n{args.duration:.0f} s of sim per run, best of {args.repeats}, interleaved; "
               f"budget: <= {BUDGET_WALL:.0%} more time, <= {BUDGET_MB_PER_S} MB per sim s")
         print("more wall time / more CPU time than recorders off (the tick loop and opening "
@@ -327,6 +381,12 @@ def main() -> None:
                   f"{r['mcap_mb_per_s']:11.3f}{r['mb_per_s']:10.3f}"
                   f"{'same' if r['metrics_equal'] else 'DIFFER':>9}")
         for name in args.streams:
+            split = recording_cpu_split(paths[name], args.duration)
+            loop = split.pop("loop")
+            print(f"\nCPU of recording, {name} (one run with both recorders; tick loop "
+                  f"{loop:.2f} s CPU): "
+                  + ", ".join(f"{k.replace('_', ' ')} {v:.3f} s ({v / loop:.1%})"
+                              for k, v in split.items()))
             rows = stream_costs(paths[name], args.duration, repeats=args.repeats,
                                 full_rate=args.full_rate)
             total = rows["all"]

@@ -46,6 +46,7 @@ from sbamp_twin.messages import (
 from sbamp_twin.recording.base import RRD_NAME, GridSource, StaticScene, grid_period
 from sbamp_twin.recording.rerun_convert import (
     obstacle_archetypes,
+    quantized,
     scaled_field,
     xyz,
 )
@@ -366,7 +367,7 @@ class RerunRecorder:
     def log_plan(self, result: PlanResult) -> None:
         strips = None  # the tree at the viewer rate; path and goal of every plan
         if self._due("tree"):
-            edges = np.asarray(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2)
+            edges = quantized(np.array(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2))
             z = np.full((len(edges), 2, 1), Z_TREE, np.float32)
             strips = np.concatenate((edges, z), 2)
             self._bytes += strips.nbytes
@@ -388,9 +389,9 @@ class RerunRecorder:
         self._count()
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
-        seg = _NAN4 if state.segment is None else tuple(np.ravel(state.segment).tolist())
-        att = _NAN2 if state.attractor is None else tuple(np.ravel(state.attractor).tolist())
         if self._due("cmd"):
+            seg = _NAN4 if state.segment is None else tuple(np.ravel(state.segment).tolist())
+            att = _NAN2 if state.attractor is None else tuple(np.ravel(state.attractor).tolist())
             self._cmd.append(
                 (self._t, self._step, command.speed, command.steering_angle, state.lyapunov,
                  *seg, *att)

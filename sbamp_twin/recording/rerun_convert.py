@@ -21,6 +21,20 @@ import rerun as rr
 
 from sbamp_twin.messages import Obstacle, OccupancyGrid
 
+# Scan hits and tree nodes are drawn rounded to this grid (2^-10 m, ~1 mm: the rounding is
+# at most 0.5 mm, far below the 6 mm tree lines and the scan points). Their float32 values
+# then end in zero bits that the file's compression removes: scans take ~38% fewer bytes,
+# trees ~13%. A power of two, so the rounding is exact in float32.
+POSITION_QUANTUM_M = 2.0**-10
+
+
+def quantized(a: np.ndarray) -> np.ndarray:
+    """float32 ``a`` rounded to ``POSITION_QUANTUM_M``, in place; returns ``a``."""
+    a *= np.float32(1.0 / POSITION_QUANTUM_M)
+    np.rint(a, out=a)
+    a *= np.float32(POSITION_QUANTUM_M)
+    return a
+
 
 def xyz(xy: np.ndarray, z: float) -> np.ndarray:
     """(N, 2) planar points as (N, 3) float32 at height ``z``."""
@@ -97,10 +111,12 @@ def scaled_field(vectors: np.ndarray, longest: float) -> np.ndarray:
 
 
 __all__ = [
+    "POSITION_QUANTUM_M",
     "equal_strips",
     "grid_image_rows",
     "grid_map",
     "obstacle_archetypes",
+    "quantized",
     "quat_z",
     "scaled_field",
     "xyz",

@@ -12,7 +12,12 @@ import numpy as np
 import rerun as rr
 
 from sbamp_twin.messages import OccupancyGrid
-from sbamp_twin.recording.rerun_convert import equal_strips, grid_image_rows, quat_z
+from sbamp_twin.recording.rerun_convert import (
+    equal_strips,
+    grid_image_rows,
+    quantized,
+    quat_z,
+)
 from sbamp_twin.recording.rerun_style import Z_DS, Z_GRID, Z_POINTS
 
 
@@ -36,7 +41,8 @@ def send_commands(rec: rr.RecordingStream, a: np.ndarray) -> None:
 
 def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
     """All scans of a batch at once: the hits in ``map`` (what
-    ``laser_pose.transform_points(scan.points())`` gives, in float32), as beam unit
+    ``laser_pose.transform_points(scan.points())`` gives, in float32, rounded to
+    ``POSITION_QUANTUM_M``), as beam unit
     vectors rotated by each laser pose; no trigonometry per beam when the scans share
     their beam angles."""
     lengths = {len(r) for r in ranges}
@@ -60,6 +66,7 @@ def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarra
     pos[:, 0] = (rows[:, 2:3].astype(np.float32) + r * ux)[hit]
     uy = (sb * ct + cb * st).astype(np.float32)
     pos[:, 1] = (rows[:, 3:4].astype(np.float32) + r * uy)[hit]
+    quantized(pos[:, :2])
     pos[:, 2] = Z_POINTS
     cols = rr.Points3D.columns(positions=pos).partition(hit.sum(axis=1).tolist())
     send_rows(rec, "map/scan", rows, cols)

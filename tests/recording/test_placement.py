@@ -31,6 +31,7 @@ from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import StaticScene
 from sbamp_twin.recording.mcap import McapRecorder
 from sbamp_twin.recording.rerun import RerunRecorder
+from sbamp_twin.recording.rerun_convert import POSITION_QUANTUM_M
 
 RES = 0.1
 ORIGIN = Pose2D(-1.0, -2.0, 0.0)
@@ -194,8 +195,12 @@ def test_rerun_draws_scan_hits_on_the_wall_they_hit(tmp_path: Path) -> None:
     rec.close()
     _, rows = _rrd_rows(tmp_path / "recording.rrd", "/map/scan")
     drawn = np.asarray(_latest(rows, 1.0)["Points3D:positions"], dtype=np.float64)
-    np.testing.assert_allclose(drawn[:, 1], 0.95, atol=1e-5)  # on the wall's inner face
-    np.testing.assert_allclose(drawn[:, :2], hits, atol=1e-5)
+    # on the wall's inner face, to the ~1 mm grid the hits are drawn on
+    atol = 0.5 * POSITION_QUANTUM_M + 1e-6
+    np.testing.assert_allclose(drawn[:, 1], 0.95, atol=atol)
+    np.testing.assert_allclose(drawn[:, :2], hits, atol=atol)
+    np.testing.assert_array_equal(np.rint(drawn[:, :2] / POSITION_QUANTUM_M),
+                                  drawn[:, :2] / POSITION_QUANTUM_M)
 
 
 def test_rerun_draws_the_car_and_its_lidar_at_the_car_pose(tmp_path: Path) -> None:

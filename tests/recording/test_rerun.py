@@ -10,6 +10,7 @@ import pytest
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.recording.rerun import RerunRecorder
+from sbamp_twin.recording.rerun_convert import POSITION_QUANTUM_M
 from sbamp_twin.recording.viewer import open_viewer
 
 
@@ -177,7 +178,7 @@ def test_scan_hits_are_the_valid_beams_in_the_map_frame(tmp_path: Path, scene) -
             got += [np.array(p).reshape(-1, 3) for p in batch.column(col).to_pylist()]
     assert len(got) == len(want)
     for g, w in zip(got, want, strict=True):
-        np.testing.assert_allclose(g[:, :2], w, atol=1e-4)
+        np.testing.assert_allclose(g[:, :2], w, atol=0.5 * POSITION_QUANTUM_M + 1e-5)
 
 
 def test_small_batches_record_the_same_rows_as_one_batch(tmp_path: Path, frames, scene) -> None:
