@@ -278,7 +278,7 @@ def _no_field(args: tuple) -> tuple:
 # stream -> (methods passed through, argument filter or None)
 STREAMS: dict[str, tuple[tuple[str, ...], Callable[[tuple], tuple] | None]] = {
     "scans": (("log_scan",), None),
-    "grids": (("log_grid_from",), None),
+    "grids": (("log_grid_from", "log_grid"), None),
     "plans (path, goal, stats)": (("log_plan",), lambda a: (_no_tree(a[0]),)),
     "RRT* trees": (("log_plan",), None),  # minus the row above
     "commands": (("log_command",), _no_field),

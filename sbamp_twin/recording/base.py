@@ -48,17 +48,18 @@ class StaticScene:
 
 # Builds the map's grid message with the given stamp, from the mapper's state when called.
 # ``log_grid_from(make)`` is how the runtime offers the grid of a planning cycle: building
-# it costs ~50 ms on a 1,650 x 1,650-cell map, so a recorder calls ``make`` only for the
-# grids it keeps (at most one per ``grid_period_s``), and once more at close for the final
-# map if a newer grid was offered since the last one it kept.
+# it costs ~2-3 ms per 100k cells (~50 ms for a whole 82 m square map), so a recorder calls
+# ``make`` only for the grids it keeps (at most one per ``grid_period_s``), and once more
+# at close for the final map if a newer grid was offered since the last one it kept.
 GridSource = Callable[[float], OccupancyGrid]
 
 # Grid cells a recorder takes in per simulated second, at most (unless ``full_rate``): a
-# grid costs ~35 ns per cell to build and record, whatever is known of it, so a map of
-# more than this many cells is recorded less often than once per second (a 1,650 x 1,650
-# map of a 3,900-box track every 18 s, the final map at close) and recording stays within
-# ~5 ms per simulated second; the straightaway's 150 x 900 cells still go at 1 Hz.
-GRID_CELLS_PER_S = 150_000
+# grid costs ~20-35 ns per cell to build and record, whatever is known of it, so a map of
+# more cells is recorded less often than once per second (the race circuit's ~480k cells
+# every 2.5 s, the final map at close) and grids stay within ~5 ms per simulated second;
+# the other built-in tracks and the 20 m rolling window of a big map (160k cells) go at
+# 1 Hz.
+GRID_CELLS_PER_S = 200_000
 
 
 def grid_period(base_s: float, cells: int) -> float:

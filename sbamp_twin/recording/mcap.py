@@ -175,7 +175,9 @@ class McapRecorder:
         recorded (a replay needs every scan and odometry) except occupancy grids: unless
         ``full_rate``, a changed grid waits until ``grid_period_s`` of sim time has passed
         since the last one (the latest waiting grid is written then, or at close), as
-        map servers publish maps; the planner's 4 Hz grids were 2/3 of the file."""
+        map servers publish maps; the planner's 4 Hz grids were 2/3 of the file. Maps of
+        more than ``base.GRID_CELLS_PER_S`` cells wait longer (``base.grid_period``), and
+        grids offered with ``log_grid_from`` are built only when written."""
         path = Path(path)
         if path.is_dir():
             path = path / MCAP_NAME

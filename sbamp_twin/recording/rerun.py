@@ -6,17 +6,19 @@ the ``map`` frame, x right / y up; the layout is ``rerun_layout``, the look ``re
 Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) are buffered
 as columns and sent with ``send_columns`` in batches (one Arrow conversion per batch, not
 per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
-grids and DS fields; an unchanged grid is not logged again, and grids are sent at most
-once per ``grid_period_s`` of sim time (the last one at close). Columns are built by
-``rerun_send``, the trail by ``rerun_trail``.
+grids and DS fields; grids are offered by the runtime as ``log_grid_from`` and built only
+when one is due (at most once per ``grid_period_s`` of sim time, less often for maps of
+more than ``base.GRID_CELLS_PER_S`` cells, the map at the end at close); an unchanged grid
+is not logged again. Columns are built by ``rerun_send``, the trail by ``rerun_trail``.
 
 Rates: by default the file holds what a person can see at replay speed, not every sample
 (``VIEW_PERIODS``: scans at 4 Hz, trees at 1 Hz, the 100 Hz truth / odometry and 60 Hz
 command series at <= 50 Hz, DS fields at 10 Hz), and every stream keeps its first sample
 after an event (a disturbance or a collision is shown with the very next scan and tree);
-``full_rate=True`` records every sample. Scans and trees are ~90% of the bytes and cannot
-be made smaller without losing points (float32 positions of noisy hits do not compress;
-an RRT* tree is rewired almost entirely between cycles, so deltas do not help).
+``full_rate=True`` records every sample. Scans and trees are most of the bytes: their
+points are rounded to ``rerun_convert.POSITION_QUANTUM_M`` (~1 mm) so the file's
+compression can shrink them (raw float32 hits of a noisy lidar do not compress); deltas
+would not help trees (an RRT* tree is rewired almost entirely between cycles).
 """
 
 from __future__ import annotations

@@ -102,18 +102,18 @@ def test_both_recorders_share_one_build_per_instant(tmp_path: Path, scene) -> No
 def test_big_maps_are_recorded_less_often_but_the_last_one_at_close(
     tmp_path: Path, scene
 ) -> None:
-    side = 600  # 360,000 cells: one grid per 2.4 s
+    side = 600  # 360,000 cells: one grid per 1.8 s
     period = grid_period(1.0, side * side)
     assert period == pytest.approx(side * side / GRID_CELLS_PER_S)
-    assert grid_period(1.0, 150 * 900) == 1.0  # the straightaway's map stays at 1 Hz
+    assert grid_period(1.0, 400 * 400) == 1.0  # a 20 m rolling window stays at 1 Hz
     source = Source((side, side))
     rec = MultiRecorder([RerunRecorder(tmp_path), McapRecorder(tmp_path)])
     rec.begin(scene)
     _offer(rec, source, 24)  # 6 s of cycles
     rec.close()
-    kept = [0.0, 2.5, 5.0]  # the first cycle at least ``period`` after the last kept
+    kept = [0.0, 2.0, 4.0]  # the first cycle at least ``period`` after the last kept
     assert source.stamps == [*kept, 6.0]
-    assert _rrd_grid_steps(tmp_path / "recording.rrd") == [0, 10, 20, 24]
+    assert _rrd_grid_steps(tmp_path / "recording.rrd") == [0, 8, 16, 24]
     assert len(_mcap_grids(tmp_path / "run.mcap")) == 4
 
 
