@@ -5,17 +5,21 @@ Issue 14's budget: recording at <= 10% of a run's wall time and <= 0.15 MB per s
 second (recording.rrd + run.mcap) by default. Per track (the straightaway demo, the indoor
 loop, and an imported ring hallway of ~3,900 wall boxes, ``bench_sim.ring_map``) SBAMP runs
 with recorders off, Rerun only, MCAP only and both, interleaved in one process (the machine
-is shared: each ratio is against recorders off measured in the same rounds, best of
-``--repeats``). "Slower" is the whole run's wall time (the runtime's own work for
-recording, such as building grid messages and sampling the DS field, included).
+is shared: each ratio is the median over ``--repeats`` rounds of a run against the same
+round's run with recorders off). Timed: the tick loop (the recorders' close included) and
+opening the recorders, in wall time and in CPU time of all the process's threads (the
+Rerun SDK encodes in its own; CPU time is the steadier number on a loaded machine); the
+runtime's own work for recording (building the grid messages the recorders keep, sampling
+the DS field) is included; loading the map, the same either way, is not. The CPU split
+times those pieces inside one recorded run.
 
 The stream table replays the recorder calls of one recorded run (captured once, so the
 stack does not run again) into fresh recorders that receive only one stream at a time
-(begin, set_time and close always), and prints the time inside the recorders and the bytes
+(begin, set_time and close always), and prints the CPU time inside the recorders and the bytes
 each stream adds to the files. ``recording_cost(scenario_path, duration)`` is the
 measurement of one track as a dict, for ``bench_stack``.
 
-    python benchmarks/bench_recording.py [--duration 20] [--repeats 3] [--tracks ...]
+    python benchmarks/bench_recording.py [--duration 20] [--repeats 5] [--tracks ...]
                                          [--streams straightaway] [--full-rate]
 """
 
@@ -126,40 +130,43 @@ class LoopClock:
             setattr(owner, name, original)
 
 
-def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats: int = 3,
+def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats: int = 5,
                    full_rate: bool = False) -> dict[str, float]:
-    """One scenario run ``duration`` s with recorders off / Rerun / MCAP / both, interleaved,
-    best of ``repeats`` each (see ``LoopClock`` for what is timed).
+    """One scenario run ``duration`` s with recorders off / Rerun / MCAP / both, in
+    ``repeats`` rounds of one run each (see ``LoopClock`` for what is timed), the order
+    reversed every other round so that a drifting load hits all alike.
 
-    Returns per configuration (off, rerun, mcap, both) wall and CPU seconds (``off_wall_s``,
-    ``off_cpu_s``, ...), how much more each recorded run took than off (``both_wall``,
-    ``both_cpu``, ...: 0.1 = 10% more), MB per simulated second (``rrd_mb_per_s``,
+    Returns per configuration (off, rerun, mcap, both) the best wall and CPU seconds
+    (``off_wall_s``, ``off_cpu_s``, ...), how much more each recorded run took than off
+    (``both_wall``, ``both_cpu``, ...: 0.1 = 10% more; the median over rounds of the ratio
+    to the same round's run with recorders off), MB per simulated second (``rrd_mb_per_s``,
     ``mcap_mb_per_s``, ``mb_per_s``) and ``metrics_equal`` (1.0 when every recorded run's
     metrics, wall-clock keys aside, equal the unrecorded run's)."""
-    best = {k: [math.inf, math.inf] for k in CONFIGS}
+    times: dict[str, list[tuple[float, float]]] = {k: [] for k in CONFIGS}
     sizes = {"rrd": 0.0, "mcap": 0.0}
     metrics: dict[str, dict[str, Any]] = {}
-    for _ in range(repeats):
-        for label, (rerun, mcap) in CONFIGS.items():
+    for i in range(repeats):
+        for label in list(CONFIGS)[:: 1 if i % 2 == 0 else -1]:
+            rerun, mcap = CONFIGS[label]
             sc = _scenario(Path(scenario_path), duration, rerun=rerun, mcap=mcap,
                            full_rate=full_rate)
             with tempfile.TemporaryDirectory() as d:
                 gc.collect()
                 with LoopClock() as clock:
                     res = sim_runner.run_scenario(sc, Path(d), record=None)
-                best[label][0] = min(best[label][0], clock.wall)
-                best[label][1] = min(best[label][1], clock.cpu)
+                times[label].append((clock.wall, clock.cpu))
                 if label == "both":
                     sizes = {k: (Path(d) / f).stat().st_size / 1e6
                              for k, f in (("rrd", "recording.rrd"), ("mcap", "run.mcap"))}
             metrics[label] = _strip(res.metrics)
     sim_s = float(metrics["off"].get("duration_s", duration))
     out: dict[str, float] = {}
-    for k, (wall, cpu) in best.items():
-        out[f"{k}_wall_s"], out[f"{k}_cpu_s"] = wall, cpu
+    off = np.asarray(times["off"])
+    for k, rows in times.items():
+        a = np.asarray(rows)
+        out[f"{k}_wall_s"], out[f"{k}_cpu_s"] = a.min(axis=0).tolist()
         if k != "off":
-            out[f"{k}_wall"] = wall / best["off"][0] - 1.0
-            out[f"{k}_cpu"] = cpu / best["off"][1] - 1.0
+            out[f"{k}_wall"], out[f"{k}_cpu"] = (np.median(a / off, axis=0) - 1.0).tolist()
     out["sim_s"] = sim_s
     out["rrd_mb_per_s"] = sizes["rrd"] / sim_s
     out["mcap_mb_per_s"] = sizes["mcap"] / sim_s
@@ -353,7 +360,8 @@ def stream_costs(scenario_path: Path, duration: float, repeats: int = 2,
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="sim seconds per run")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per configuration (best)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="rounds (ratios: median over rounds; times: best)")
     ap.add_argument("--tracks", nargs="*", default=list(TRACKS), choices=list(TRACKS))
     ap.add_argument("--streams", nargs="*", default=["straightaway"], choices=list(TRACKS),
                     help="tracks whose per-stream costs are printed")
@@ -366,10 +374,10 @@ def main() -> None:
         # warm-up: imports, numba caches, the rerun SDK, the ROS typestore
         warm = _scenario(paths[(args.tracks or args.streams)[0]], 1.0, rerun=True, mcap=True)
         sim_runner.run_scenario(warm, Path(tmp) / "warm", record=None)
-        print(f"\n{args.duration:.0f} s of sim per run, best of {args.repeats}, interleaved; "
+        print(f"\n{args.duration:.0f} s of sim per run, {args.repeats} interleaved rounds; "
               f"budget: <= {BUDGET_WALL:.0%} more time, <= {BUDGET_MB_PER_S} MB per sim s")
-        print("more wall time / more CPU time than recorders off (the tick loop and opening "
-              "the recorders)")
+        print("more wall time / more CPU time than recorders off in the same round (median; "
+              "the tick loop and opening the recorders)")
         print(f"{'track':<14}{'off s':>7}{'rerun':>14}{'mcap':>14}{'both':>14}"
               f"{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}{'metrics':>9}")
         for name in args.tracks:

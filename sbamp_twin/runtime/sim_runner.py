@@ -484,7 +484,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None, *, record: bool | Non
     if out_dir is not None:
         out_dir = check_out_dir(out_dir)
         rerun, mcap = recording_choice(scenario, record)
-    sim = SimRun(scenario, None, progress, record_fields=rerun or mcap, stage=stage)
+    # only recording.rrd draws the DS field: an MCAP-only run does not sample it
+    sim = SimRun(scenario, None, progress, record_fields=rerun, stage=stage)
     if out_dir is not None:
         make_out_dir(out_dir)
         if rerun or mcap:
