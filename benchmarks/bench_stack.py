@@ -1,21 +1,23 @@
-"""The whole closed loop: physics, lidar, grid, planner, controller, metrics.
+"""Issue 14's numbers in one run, each as a ratio against a baseline measured in the same run.
 
-Prints the real-time factor (sim seconds per wall second, one core) of both arms with the
-recorders off and on, next to the bare physics-only world measured in the same run, and a
-profile of where the time of an SBAMP run goes.
+1. The physics step on big maps (a generated 3,928-box ring and a 3,991-box race map,
+   walls culled) against the built-in straightaway (``bench_sim.print_step_costs``).
+2. The lidar per scan against f1tenth_gym's ScanSimulator2D on the same maps and poses
+   (``bench_sim.print_lidar_vs_gym``; f1tenth_gym only if importable).
+3. A first ``sbamp-twin run`` after installing a wheel of this tree (kernels compiled at
+   build time, sbamp_twin/kernel_cache.py) and a source checkout's compiling first run,
+   against a warm one (``--no-start`` skips it).
+4. The SBAMP closed loop on every built-in track and on a generated race map
+   (``race_map.py``), recorders off, one core, against the bare physics replaying the
+   run's own commands (the stack's share is the rest).
+5. Both arms on ``--scenario`` with the recorders off and on against the physics-only world,
+   and the recordings' cost (``bench_recording.recording_cost`` when present).
+6. A cProfile of an SBAMP run.
 
 Each configuration is timed ``--repeat`` times and the best run is printed (the machines are
 shared: the best run is the one least disturbed by others). The one-off start-up of a
 process (imports, loading the compiled numba kernels from their cache) is timed apart, on a
-short warm-up run per arm, so the table shows the steady state of the loop.
-
-It also prints the physics step on a generated 3,928-box imported map (a curved ring
-hallway, ``bench_sim.ring_map``) against the built-in straightaway, with the walls culled
-(the default above ``WorldConfig.cull_walls_above`` walls) and with every wall in the
-physics, interleaved in one process; and a first ``sbamp-twin run`` after installing a
-wheel of this tree (kernels compiled at build time, sbamp_twin/kernel_cache.py), and a
-source checkout's first run (an empty numba cache: every kernel compiles), against a warm
-one (``--no-start`` skips it).
+short warm-up run per arm, so the tables show the steady state of the loop.
 
     python benchmarks/bench_stack.py [--duration 20] [--repeat 3] [--scenario ...yaml]
 """
@@ -36,13 +38,14 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from bench_sim import ring_map
+from bench_recording import BUDGET_MB_PER_S, BUDGET_WALL, recording_cost
+from bench_recording import TRACKS as RECORDING_TRACKS
+from bench_sim import generated_maps, print_lidar_vs_gym, print_step_costs
 from race_map import race_map
 
-from sbamp_twin.messages import DriveCommand, Pose2D
+from sbamp_twin.messages import DriveCommand
 from sbamp_twin.runtime.sim_runner import SimRun, run_scenario
 from sbamp_twin.scenario import _validate, load_scenario
-from sbamp_twin.sim.config import WorldConfig
 from sbamp_twin.sim.tracks import load_track
 from sbamp_twin.sim.world import World
 
@@ -127,36 +130,6 @@ def stack_rtf(scenario_path: Path, arm: str, duration: float, record: bool,
             wall = time.perf_counter() - t0
         best = max(best, res.metrics["duration_s"] / wall)
     return best
-
-
-def big_map_steps(repeat: int, steps: int = 2000, r_mid: float = 40.0
-                  ) -> dict[str, float]:
-    """Best-of-``repeat`` microseconds per physics step: straightaway, the imported ring with
-    culled walls and with every wall, interleaved (the machine's load hits all alike)."""
-    with tempfile.TemporaryDirectory() as tmp:
-        xml = ring_map(Path(tmp), r_mid=r_mid)
-        ring = Pose2D(r_mid, 0.0, 0.5 * math.pi)
-        straight = load_track("straightaway")
-        worlds = {
-            "straightaway": (World(straight.xml_path), straight.default_start),
-            "ring, walls culled": (World(xml), ring),
-            "ring, every wall in the physics": (World(xml, WorldConfig(cull_walls_above=10**9)),
-                                                ring),
-        }
-    best = dict.fromkeys(worlds, math.inf)
-    for _ in range(repeat):
-        for name, (world, start) in worlds.items():
-            world.reset(start)
-            # follow the ring's curve; straight on the straightaway
-            steer = math.atan(world.config.car.wheelbase / r_mid) if "ring" in name else 0.0
-            world.apply(DriveCommand(0.0, 2.0, steer))
-            t0 = time.perf_counter()
-            for _ in range(steps // 10):
-                world.step(10)
-            best[name] = min(best[name], (time.perf_counter() - t0) / steps * 1e6)
-            assert world.collision_count == 0, f"{name}: the benchmark car hit a wall"
-    walls = len(worlds["ring, walls culled"][0].wall_geom_ids)
-    return {"walls": float(walls), **best}
 
 
 def _wheel(tmp: Path) -> Path:
@@ -250,12 +223,13 @@ def main() -> None:
                     help="time a first run after install (empty numba cache) vs a warm one")
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.1f} (2 cores, shared)")
-    steps = big_map_steps(max(args.repeat, 5))
-    base_us = steps.pop("straightaway")
-    print(f"\nphysics step on an imported ring of {steps.pop('walls'):.0f} wall boxes vs the "
-          f"straightaway ({base_us:.1f} us), best of {max(args.repeat, 5)}, interleaved:")
-    for name, us in steps.items():
-        print(f"  {name:<40}{us:>8.1f} us{us / base_us:>8.2f}x  (goal <= 1.3x)")
+    print("\nthe physics step on big maps (walls culled: only the walls near the car are in "
+          "the physics), thread CPU time, best of 7, interleaved (goal <= 1.3x):")
+    print_step_costs()
+    print("\nthe lidar against f1tenth_gym's ScanSimulator2D at the same poses (goal: ours / "
+          "gym <= 1; f1tenth_gym from F1TENTH_GYM_LASER_MODELS=<checkout>/gym/f110_gym/envs):")
+    with tempfile.TemporaryDirectory() as tmp:
+        print_lidar_vs_gym(generated_maps(Path(tmp)))
     if args.start:
         start = first_run(args.scenario)
         warm = start.pop("warm")
@@ -290,10 +264,19 @@ def main() -> None:
     print(f"{'configuration':<42}{'RTF (x real time)':>18}{'vs physics only':>17}")
     print(f"{'physics only (world.step, 1 kHz)':<42}{base:>18.1f}{1.0:>17.2f}")
     for arm in ("sbamp", "rrt_pure_pursuit"):
-        for record in (False, True):
-            rtf = stack_rtf(args.scenario, arm, args.duration, record, args.repeat)
-            label = f"{arm}, recorders {'on' if record else 'off'}"
-            print(f"{label:<42}{rtf:>18.1f}{rtf / base:>17.2f}")
+        rtf = stack_rtf(args.scenario, arm, args.duration, False, args.repeat)
+        print(f"{arm + ', recorders off':<42}{rtf:>18.1f}{rtf / base:>17.2f}")
+    print(f"\nrecording (both recorders, default rates), {args.duration:.0f} s per run: more "
+          f"wall time than recorders off in the same round (median of {max(args.repeat, 3)}), "
+          f"MB per simulated second (goals <= {BUDGET_WALL:.0%}, <= {BUDGET_MB_PER_S} MB/s):")
+    print(f"{'scenario':<14}{'off s':>7}{'both':>8}{'rrd MB/s':>10}{'mcap MB/s':>11}"
+          f"{'sum MB/s':>10}{'metrics':>9}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, make in RECORDING_TRACKS.items():
+            r = recording_cost(make(Path(tmp)), args.duration, repeats=max(args.repeat, 3))
+            print(f"{name:<14}{r['off_wall_s']:7.2f}{r['both_wall']:8.1%}"
+                  f"{r['rrd_mb_per_s']:10.3f}{r['mcap_mb_per_s']:11.3f}{r['mb_per_s']:10.3f}"
+                  f"{'same' if r['metrics_equal'] else 'DIFFER':>9}")
     if args.profile:
         print("\nwhere the time of an SBAMP run goes (cProfile, cumulative):")
         profile(args.scenario, args.duration, args.profile)

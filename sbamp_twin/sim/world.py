@@ -169,6 +169,7 @@ class World:
         self.obstacle_pool = ObstaclePool(m, self.data, self.config.max_obstacle_half_extent,
                                           self.config.obstacle_height)
         self._wall_model: WallModel | None = None
+        self._wall_xy_rb: tuple[np.ndarray, np.ndarray] | None = None  # see clearance()
         self.wall_slots: WallSlots | None = None
         if culled:
             self._wall_model = WallModel(str(self.track_xml), m.geom_size[self.chassis_geom])
@@ -452,7 +453,10 @@ class World:
         if self._wall_model is not None:  # walls in their model, obstacles in this one
             walls = self._wall_model
             walls.place_proxy(d.geom_xpos[c], d.geom_xmat[c])
-            best = _nearest(walls.model, walls.data, walls.proxy, ids, best)
+            if self._wall_xy_rb is None:  # the walls never move there: gather them once
+                self._wall_xy_rb = (walls.data.geom_xpos[ids, :2].copy(),
+                                    walls.model.geom_rbound[ids].copy())
+            best = _nearest(walls.model, walls.data, walls.proxy, ids, best, self._wall_xy_rb)
             return _nearest(m, d, c, extra, best)
         if extra.size:
             ids = np.concatenate((ids, extra))
@@ -527,14 +531,16 @@ def _yaw_of(w: float, x: float, y: float, z: float) -> float:
 
 
 def _nearest(m: mujoco.MjModel, d: mujoco.MjData, c: int, ids: np.ndarray,
-             best: float) -> float:
-    """min(best, distance from geom ``c`` to the nearest of ``ids``), nearest-first."""
+             best: float, xy_rb: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+    """min(best, distance from geom ``c`` to the nearest of ``ids``), nearest-first.
+    ``xy_rb``: the geoms' planar positions and bounding radii, when they are static."""
     if ids.size == 0:
         return float(best)
     centre = d.geom_xpos[c]
-    lower = (np.linalg.norm(d.geom_xpos[ids, :2] - centre[:2], axis=1)
-             - m.geom_rbound[ids] - m.geom_rbound[c])
-    for i in np.argsort(lower):
+    xy, rb = xy_rb if xy_rb is not None else (d.geom_xpos[ids, :2], m.geom_rbound[ids])
+    lower = np.linalg.norm(xy - centre[:2], axis=1) - rb - m.geom_rbound[c]
+    near = np.flatnonzero(lower < best)  # the others cannot be nearer (sorting all of a
+    for i in near[np.argsort(lower[near])]:  # big map's walls cost more than the distances)
         if lower[i] >= best:
             break
         best = min(best, mujoco.mj_geomDistance(m, d, c, int(ids[i]), best, None))
