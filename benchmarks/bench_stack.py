@@ -243,7 +243,7 @@ def main() -> None:
           f"{args.duration:.0f} s, recorders off, one core, best of {args.repeat} (physics "
           "only = the same world replaying the run's own commands):")
     print(f"{'track':<16}{'walls':>7}{'physics only':>14}{'whole stack':>13}{'stack share':>13}"
-          f"{'goal':>8}")
+          f"{'>= 30x':>8}")
     with tempfile.TemporaryDirectory() as tmp:
         tracks: list[str | Path] = [*BUILT_IN_TRACKS, race_map(Path(tmp) / "race",
                                                                  r0=args.race_r0)]
@@ -253,7 +253,7 @@ def main() -> None:
             share = 1.0 - row["physics_s"] / row["stack_s"]
             name = Path(str(tr)).stem
             print(f"{name:<16}{row['walls']:>7.0f}{rtf_p:>13.1f}x{rtf_s:>12.1f}x{share:>12.0%}"
-                  f"{'  >= 30x' if rtf_s < 30 else '  met':>8}")
+                  f"{'missed' if rtf_s < 30 else 'met':>8}")
     track = load_scenario(args.scenario).track
     startup = warm_up(args.scenario)
     base = physics_only(track, args.duration, args.repeat)
