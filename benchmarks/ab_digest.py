@@ -27,21 +27,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
-from sbamp_twin.metrics import WALL_CLOCK_KEYS
+from sbamp_twin.metrics import without_wall_clock
 from sbamp_twin.runtime.sim_runner import SimRun
 from sbamp_twin.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 ARMS = ("sbamp", "rrt_pure_pursuit")
-
-
-def _strip(obj: object) -> object:
-    """The metrics without wall-clock keys (they differ on every run)."""
-    if isinstance(obj, dict):
-        return {k: _strip(v) for k, v in obj.items() if k not in WALL_CLOCK_KEYS}
-    if isinstance(obj, list):
-        return [_strip(v) for v in obj]
-    return obj
 
 
 def digest(path: Path, arm: str, seed: int, max_duration: float) -> str:
@@ -51,7 +42,7 @@ def digest(path: Path, arm: str, seed: int, max_duration: float) -> str:
     metrics = run.run()
     h = hashlib.sha256()
     # repr of floats is exact (shortest round-trip), so equal text means equal bits
-    h.update(json.dumps(_strip(metrics), sort_keys=True, default=repr).encode())
+    h.update(json.dumps(without_wall_clock(metrics), sort_keys=True, default=repr).encode())
     h.update(np.asarray(run.trajectory, dtype=np.float64).tobytes())
     return h.hexdigest()[:16]
 

@@ -45,7 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sim import ring_map
 
 import sbamp_twin.runtime.sim_runner as sim_runner
-from sbamp_twin.metrics import WALL_CLOCK_KEYS
+from sbamp_twin.metrics import without_wall_clock
 from sbamp_twin.recording.base import MultiRecorder, Recorder
 from sbamp_twin.scenario import Scenario, load_scenario
 
@@ -83,15 +83,6 @@ def _scenario(path: Path, duration: float, *, rerun: bool, mcap: bool,
     sc = load_scenario(path)
     record = {**sc.record.model_dump(), "rerun": rerun, "mcap": mcap, "full_rate": full_rate}
     return sc.with_overrides(duration_s=duration, stop_at_end=False, record=record)
-
-
-def _strip(obj: Any) -> Any:
-    """Metrics without the wall-clock keys (they differ on every run)."""
-    if isinstance(obj, dict):
-        return {k: _strip(v) for k, v in obj.items() if k not in WALL_CLOCK_KEYS}
-    if isinstance(obj, list):
-        return [_strip(v) for v in obj]
-    return obj
 
 
 CONFIGS = {"off": (False, False), "rerun": (True, False), "mcap": (False, True),
@@ -158,7 +149,7 @@ def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats
                 if label == "both":
                     sizes = {k: (Path(d) / f).stat().st_size / 1e6
                              for k, f in (("rrd", "recording.rrd"), ("mcap", "run.mcap"))}
-            metrics[label] = _strip(res.metrics)
+            metrics[label] = without_wall_clock(res.metrics)
     sim_s = float(metrics["off"].get("duration_s", duration))
     out: dict[str, float] = {}
     off = np.asarray(times["off"])

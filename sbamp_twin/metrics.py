@@ -22,6 +22,12 @@ WALL_CLOCK_KEYS = ("wall_time_s", "real_time_factor", "planner_compute_p50_s",
                    "planner_compute_p95_s")
 
 
+def without_wall_clock(metrics: dict[str, Any]) -> dict[str, Any]:
+    """A run's metrics without the keys that depend on the machine (``WALL_CLOCK_KEYS``,
+    all top-level): what two runs of one seed must agree on."""
+    return {k: v for k, v in metrics.items() if k not in WALL_CLOCK_KEYS}
+
+
 def point_to_polyline_distance(p: FloatArray, line: FloatArray) -> float:
     """Distance from a point to a polyline of (N, 2) vertices."""
     if len(line) == 1:

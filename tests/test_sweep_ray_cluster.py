@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from sbamp_twin.metrics import WALL_CLOCK_KEYS
+from sbamp_twin.metrics import without_wall_clock
 
 pytest.importorskip("ray")
 pytestmark = pytest.mark.slow
@@ -82,10 +82,6 @@ def _sweep(scenario: Path, out: Path, *extra: str, env: dict[str, str]) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
-def _result(metrics: dict) -> dict:
-    return {k: v for k, v in metrics.items() if k not in WALL_CLOCK_KEYS}
-
-
 def test_a_sweep_on_a_ray_cluster_equals_the_local_one(ray_cluster: str,
                                                        tmp_path: Path) -> None:
     scenario = tmp_path / "ray_cluster.yaml"
@@ -102,15 +98,16 @@ def test_a_sweep_on_a_ray_cluster_equals_the_local_one(ray_cluster: str,
     collected = 0
     for tr in remote["trials"]:
         mine = by_key[(tr["arm"], tr["seed"])]
-        assert _result(tr["metrics"]) == _result(mine["metrics"])  # deterministic per seed
+        # deterministic per seed, whichever executor ran it
+        assert without_wall_clock(tr["metrics"]) == without_wall_clock(mine["metrics"])
         out = Path(tr["out_dir"])
         assert out.is_relative_to(tmp_path / "ray")  # collected under the driver's OUT
         names = sorted(p.name for p in out.iterdir())
         assert names == ["metrics.json", "scene.json", "trajectory.csv"]
         assert (out / "trajectory.csv").read_bytes() == (
             Path(mine["out_dir"]) / "trajectory.csv").read_bytes()
-        assert _result(json.loads((out / "metrics.json").read_text())) == _result(
-            tr["metrics"])
+        on_disk = json.loads((out / "metrics.json").read_text())
+        assert without_wall_clock(on_disk) == without_wall_clock(tr["metrics"])
         collected += sum(p.stat().st_size for p in out.iterdir())
     assert remote["ray"]["collected_mib"] == pytest.approx(collected / 2**20, abs=1e-3)
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sbamp_twin.envs.gym_env import SbampTwinEnv
-from sbamp_twin.metrics import WALL_CLOCK_KEYS
+from sbamp_twin.metrics import without_wall_clock
 from sbamp_twin.report import write_report
 from sbamp_twin.runtime.sim_runner import SimRun
 from sbamp_twin.scenario import load_scenario
@@ -21,10 +21,6 @@ from tests.envs.policies import gap_follower
 
 ROOT = Path(__file__).resolve().parents[2]
 POLICY = "tests.envs.policies:gap_follower"
-
-
-def _sim_metrics(metrics: dict) -> dict:
-    return {k: v for k, v in metrics.items() if k not in WALL_CLOCK_KEYS}
 
 
 @pytest.mark.slow
@@ -49,7 +45,7 @@ def test_gym_env_gives_the_same_trajectory_as_run_with_the_policy_arm() -> None:
     assert env_metrics.pop("policy", None) is None  # the env has no named policy
     run_metrics = dict(run_metrics)
     assert run_metrics.pop("policy") == POLICY
-    assert _sim_metrics(env_metrics) == _sim_metrics(run_metrics)
+    assert without_wall_clock(env_metrics) == without_wall_clock(run_metrics)
     assert run_metrics["disturbances"][0]["kind"] == "translation"
 
 

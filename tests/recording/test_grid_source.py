@@ -118,14 +118,14 @@ def test_big_maps_are_recorded_less_often_but_the_last_one_at_close(
 
 
 def _recorded_run(out: Path | None, duration: float = 3.0) -> dict:
-    from sbamp_twin.metrics import WALL_CLOCK_KEYS
+    from sbamp_twin.metrics import without_wall_clock
     from sbamp_twin.runtime.sim_runner import run_scenario
     from sbamp_twin.scenario import load_scenario
 
     sc = load_scenario(ROOT / "scenarios" / "straightaway.yaml").with_overrides(
         duration_s=duration, stop_at_end=False)
     res = run_scenario(sc, out, record=out is not None)
-    return {k: v for k, v in res.metrics.items() if k not in WALL_CLOCK_KEYS}
+    return without_wall_clock(res.metrics)
 
 
 def _rrd_content(path: Path) -> list[str]:

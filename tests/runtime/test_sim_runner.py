@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from sbamp_twin.metrics import WALL_CLOCK_KEYS
+from sbamp_twin.metrics import without_wall_clock
 from sbamp_twin.recording.base import NullRecorder
 from sbamp_twin.runtime.sim_runner import SimRun
 from sbamp_twin.scenario import load_scenario
@@ -19,7 +19,7 @@ def _metrics(recorder):
         duration_s=2.0, stop_at_end=False)
     run = SimRun(sc, recorder)
     out = run.run()
-    return run, {k: v for k, v in out.items() if k not in WALL_CLOCK_KEYS}
+    return run, without_wall_clock(out)
 
 
 @pytest.mark.slow
