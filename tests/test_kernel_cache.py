@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +15,7 @@ import pytest
 from numba.core import caching
 
 from sbamp_twin import kernel_cache
+from tests.source_copy import source_copy
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,20 +60,9 @@ def _compiled(log: str) -> list[str]:
     return sorted(set(re.findall(r"index saved to .*/([\w.]+)-\d+\.py\d+\.nbi", log)))
 
 
-def _source_copy(src: Path) -> Path:
-    """What an install reads of this checkout, without any compiled cache."""
-    src.mkdir()
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
-    for name in ("sbamp_twin", "models", "scenarios", "build_support"):
-        shutil.copytree(ROOT / name, src / name, ignore=ignore)
-    for name in ("pyproject.toml", "README.md", "setup.py", "MANIFEST.in"):
-        shutil.copy2(ROOT / name, src / name)
-    return src
-
-
 @pytest.mark.slow
 def test_a_first_run_after_installing_the_wheel_compiles_no_kernel(tmp_path: Path) -> None:
-    src = _source_copy(tmp_path / "src")
+    src = source_copy(tmp_path / "src")
     dist = tmp_path / "dist"
     build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
@@ -118,7 +107,7 @@ def test_a_first_run_after_installing_the_wheel_compiles_no_kernel(tmp_path: Pat
 def test_a_first_run_after_an_editable_install_compiles_no_kernel(tmp_path: Path) -> None:
     """The README's install line (`pip install -e .`) compiles the kernels into the source
     tree at install, so its first run loads them."""
-    src = _source_copy(tmp_path / "src")
+    src = source_copy(tmp_path / "src")
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
                     str(venv)], check=True, timeout=60)

@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from setuptools import find_packages
 
+from tests.source_copy import source_copy
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -61,14 +63,7 @@ def _clean_env(**extra: str) -> dict[str, str]:
 
 @pytest.mark.slow
 def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(tmp_path: Path) -> None:
-    # Build from a copy: an in-tree build leaves build/ and *.egg-info in the checkout.
-    src = tmp_path / "src"
-    src.mkdir()
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
-    for name in ("sbamp_twin", "models", "scenarios", "build_support"):
-        shutil.copytree(ROOT / name, src / name, ignore=ignore)
-    for name in ("pyproject.toml", "README.md", "setup.py", "MANIFEST.in"):
-        shutil.copy2(ROOT / name, src / name)
+    src = source_copy(tmp_path / "src")
     dist = tmp_path / "dist"
     # Offline: the environment's setuptools builds it (and compiles the numba kernels into it).
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
