@@ -161,11 +161,12 @@ def check_conditions_on_track(scenario: Scenario, planned: list[Trial]) -> None:
 
 
 def _run_trial(scenario_data: dict[str, Any], source: str, trial: Trial,
-               record: bool) -> dict[str, Any]:
-    """Worker entry point (top level so it pickles). ``record`` True records both files;
+               record: bool, out_dir: Path | None = None) -> dict[str, Any]:
+    """Worker entry point (top level so it pickles): the trial's metrics, its files in
+    ``out_dir`` (default: the trial's own directory). ``record`` True records both files;
     False none (a sweep ignores the scenario's record: section)."""
     sc = trial_scenario(_validate(scenario_data, source), trial)
-    return run_scenario(sc, Path(trial.out_dir), record=record).metrics
+    return run_scenario(sc, out_dir or Path(trial.out_dir), record=record).metrics
 
 
 def _load_done(trial: Trial) -> dict[str, Any] | None:
@@ -298,8 +299,7 @@ def _run_trial_collected(scenario_data: dict[str, Any], source: str, trial: Tria
     its files, so the nodes of a cluster need not share a filesystem with the driver."""
     with tempfile.TemporaryDirectory(prefix="sbamp-trial-") as tmp:
         out = Path(tmp) / "trial"
-        metrics = run_scenario(trial_scenario(_validate(scenario_data, source), trial), out,
-                               record=record).metrics
+        metrics = _run_trial(scenario_data, source, trial, record, out)
         files = {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()}
     # ru_maxrss is KiB on Linux; a Ray worker process is reused, so this is its peak so far
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
