@@ -50,22 +50,27 @@ def test_bridge_and_run_hardware_drive_the_straightaway_like_an_in_process_run(
         assert stop(stack) == 0, _log(tmp_path / "stack.log")
     m = metrics(car_out)
     b = m["bridge"]
-    assert m["collisions"] == 0 and ref["collisions"] == 0
+    # Every assertion below names the numbers of both runs: the test runs in real time,
+    # and a failure seen once in a full suite should say what moved.
+    seen = {k: (m.get(k), ref.get(k)) for k in
+            ("duration_s", "distance_m", "progress_m", "collisions", "min_clearance_m")}
+    seen["bridge"] = b
+    assert m["collisions"] == 0 and ref["collisions"] == 0, seen
     # The car reaches the end (a run stops 0.25 m before it), as in-process.
-    assert m["progress_m"] >= 39.0 and ref["progress_m"] >= 39.0, (m, ref)
+    assert m["progress_m"] >= 39.0 and ref["progress_m"] >= 39.0, seen
     # Commands at the control rate: >= 55 Hz on a loaded 2-core machine (a 60 Hz timer on
     # /clock at 100 Hz: the mean rate holds, single periods jitter by one clock step).
-    assert b["drive_rate_hz"] >= 55.0, b
+    assert b["drive_rate_hz"] >= 55.0, seen
     # A stack process stalled for 0.2 s (a loaded machine, a long compiled RRT* call holding
     # the GIL) gets a zero-speed command from the bridge, as ackermann_mux does on the car:
     # a few may happen; the run above still reaches the end without a collision.
-    assert len(b["drive_timeouts_s"]) <= 3, b
+    assert len(b["drive_timeouts_s"]) <= 3, seen
     # Against the in-process run: same scenario, seeds and stack; over DDS the stack starts
     # a few hundred ms into discovery, the teleport lands at its time (in-process: at the
     # next planning cycle) and plans arrive with real latency: ~1 s of difference at most.
-    assert m["duration_s"] == pytest.approx(ref["duration_s"], abs=2.0)
-    assert m["distance_m"] == pytest.approx(ref["distance_m"], rel=0.1)
-    assert m["min_clearance_m"] > 0.05
+    assert m["duration_s"] == pytest.approx(ref["duration_s"], abs=2.0), seen
+    assert m["distance_m"] == pytest.approx(ref["distance_m"], rel=0.1), seen
+    assert m["min_clearance_m"] > 0.05, seen
     assert (stack_out / "run.mcap").stat().st_size > 0  # the stack's own inputs/outputs
     events = (tmp_path / "bridge.log").read_text()
     assert "disturbance Teleport at t=8.000 s" in events
