@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from sbamp_twin.errors import TrackError
 from sbamp_twin.messages import FloatArray
-from sbamp_twin.planning.polyline_kernels import project_on
+from sbamp_twin.planning.polyline_kernels import project_near, project_on
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,8 @@ class Centerline:
     _a: FloatArray = field(init=False, repr=False, compare=False)  # (M, 2) segment starts
     _seg: FloatArray = field(init=False, repr=False, compare=False)  # (M, 2) segment vectors
     _all: NDArray[np.intp] = field(init=False, repr=False, compare=False)  # 0..M-1
+    _wl: FloatArray = field(init=False, repr=False, compare=False)  # w_left, contiguous float64
+    _wr: FloatArray = field(init=False, repr=False, compare=False)  # w_right, contiguous float64
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -51,6 +53,9 @@ class Centerline:
         object.__setattr__(self, "_a", np.ascontiguousarray(pts if self.closed else pts[:-1]))
         object.__setattr__(self, "_seg", np.ascontiguousarray(seg))
         object.__setattr__(self, "_all", np.arange(len(self._a)))
+        # contiguous float64 copies for the compiled kernel (one signature, compiled at install)
+        object.__setattr__(self, "_wl", np.ascontiguousarray(self.w_left, dtype=np.float64))
+        object.__setattr__(self, "_wr", np.ascontiguousarray(self.w_right, dtype=np.float64))
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -125,22 +130,17 @@ class Centerline:
         window and the point within the track's width there (else the car was teleported,
         say), the whole line is searched.
         """
-        # The compiled kernel does the numpy arithmetic of the original expressions
-        # (bit-identical).
+        # The compiled kernels do the numpy arithmetic of the original expressions
+        # (bit-identical); with a hint, window and fallback are one call.
         p = np.asarray(xy, dtype=np.float64).reshape(2)
         px, py = float(p[0]), float(p[1])
-        a_all, seg_all, arc = self._a, self._seg, self._s
-        n = len(a_all)
+        n = len(self._a)
         if hint is not None and 2 * window + 1 < n:
-            idx = np.arange(hint - window, hint + window + 1)
-            idx = idx % n if self.closed else idx[(idx >= 0) & (idx < n)]
-            if idx.size == 0:
+            if not self.closed and not -window <= hint < n + window:
                 raise ValueError(f"projection hint {hint} is off the centerline ({n} segments)")
-            s, lateral, i = project_on(px, py, a_all, seg_all, arc, idx)
-            inside = i not in (idx[0], idx[-1]) or (not self.closed and i in (0, n - 1))
-            if inside and abs(lateral) <= max(self.w_left[i], self.w_right[i]):
-                return s, lateral, i
-        return project_on(px, py, a_all, seg_all, arc, self._all)
+            return project_near(px, py, self._a, self._seg, self._s, self._wl, self._wr,
+                                int(hint), window, self.closed)
+        return project_on(px, py, self._a, self._seg, self._s, self._all)
 
     def point_at(self, s: float) -> FloatArray:
         """The point at arc length ``s`` (wrapped on loops, clamped on open lines)."""

@@ -50,6 +50,9 @@ ENTRY_POINTS: dict[str, str] = {
         "float64, float64, float64, float64[1]",
     "sbamp_twin.planning.border_index:border_cells": "const bool[2]",
     "sbamp_twin.planning.polyline_kernels:distance_to_polyline": "float64, float64, float64[2]",
+    "sbamp_twin.planning.polyline_kernels:project_near":
+        "float64, float64, float64[2], float64[2], float64[1], float64[1], float64[1], int64, "
+        "int64, bool",
     "sbamp_twin.planning.polyline_kernels:project_on":
         "float64, float64, float64[2], float64[2], float64[1], int64[1]",
     "sbamp_twin.planning.raycast:fuse_scan":
@@ -74,6 +77,8 @@ ENTRY_POINTS: dict[str, str] = {
     "sbamp_twin.planning.rrt_star:_rewire_to_root":
         "float64[2], int64[1], float64[1], int64[1], int64[1], int64, int64, float64, "
         "const uint8[2], float64, float64, float64, int64[1]",
+    "sbamp_twin.sensors.lidar:_ranges":
+        "float64[1], float64[1], bool, float64, float64, float32[1]",
     "sbamp_twin.sensors.wall_field:_march":
         "uint8[2], float32[2], float64, float64, float64[1], float64[1], float64, float64, "
         "float64, float64, float64[1]",

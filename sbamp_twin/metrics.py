@@ -103,7 +103,8 @@ class RunMetrics:
         xy = pose.xy
         s, lateral, self._seg = self.centerline.project(xy, hint=self._seg)
         if self._last_xy is not None:
-            self.distance_m += float(np.linalg.norm(xy - self._last_xy))
+            d = xy - self._last_xy  # np.linalg.norm's own arithmetic, without its wrapper
+            self.distance_m += math.sqrt(d.dot(d))
             self.progress_m += self.centerline.progress(self._last_s or 0.0, s)
         self._last_xy, self._last_s = xy, s
         for rec in self.disturbances:

@@ -49,6 +49,52 @@ def project_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarr
 
 
 @nb.njit(cache=True, nogil=True)
+def project_near(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarray,
+                 w_left: np.ndarray, w_right: np.ndarray, hint: int, window: int,
+                 closed: bool) -> tuple[float, float, int]:
+    """``Centerline.project`` with a search hint, as one call.
+
+    First the ``window`` segments either side of ``hint`` (wrapped on a closed line, cut
+    at the ends of an open one), in the order ``project_on`` would visit them; that foot
+    is kept if it lies inside the window (or on an open line's end segment) and within
+    the track's width there. Otherwise every segment is searched. Same arithmetic as
+    ``project_on`` over the same index arrays, so the results are bit-identical.
+    """
+    n = seg.shape[0]
+    if closed:
+        lo, count = hint - window, 2 * window + 1
+    else:
+        lo = max(hint - window, 0)
+        count = min(hint + window + 1, n) - lo
+    best = math.inf
+    kb = 0
+    tb = 0.0
+    l2b = 0.0
+    for k in range(count):
+        j = (lo + k) % n if closed else lo + k
+        sx = seg[j, 0]
+        sy = seg[j, 1]
+        l2 = max(sx * sx + sy * sy, 1e-12)
+        t = ((px - a[j, 0]) * sx + (py - a[j, 1]) * sy) / l2
+        t = min(max(t, 0.0), 1.0)
+        ex = px - (a[j, 0] + t * sx)
+        ey = py - (a[j, 1] + t * sy)
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best, kb, tb, l2b = d2, k, t, l2
+    i = (lo + kb) % n if closed else lo + kb
+    first = lo % n if closed else lo
+    last = (lo + count - 1) % n if closed else lo + count - 1
+    inside = (i != first and i != last) or (not closed and (i == 0 or i == n - 1))
+    cross = seg[i, 0] * (py - a[i, 1]) - seg[i, 1] * (px - a[i, 0])
+    sign = 1.0 if cross > 0.0 else (-1.0 if cross < 0.0 else 0.0)
+    lateral = sign * math.sqrt(best)
+    if inside and abs(lateral) <= max(w_left[i], w_right[i]):
+        return s[i] + tb * math.sqrt(l2b), lateral, i
+    return project_on(px, py, a, seg, s, np.arange(n))
+
+
+@nb.njit(cache=True, nogil=True)
 def distance_to_polyline(px: float, py: float, line: np.ndarray) -> float:
     """Distance from (px, py) to a polyline of (N >= 2, 2) vertices."""
     best = math.inf

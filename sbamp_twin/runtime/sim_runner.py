@@ -305,18 +305,21 @@ class SimRun:
 
     # -- pieces ---------------------------------------------------------------------------
     def _sense_odometry(self, t: float) -> None:
-        odom = self.faults.odometry(self.odometry.measure(t), t)
+        # The true state is read once per tick: nothing below moves the car.
+        world = self.world
+        pose, twist = world.pose(), world.twist()
+        speed = twist.vx  # = world.speed: the same expression on the same state
+        odom = self.faults.odometry(self.odometry.measure(t, pose, twist), t)
         if odom is not None:
             self.stack.on_odometry(odom)
             self.recorder.log_odometry(odom)
-        pose = self.world.pose()
         self.metrics.on_pose(t, pose)
-        self.faults.observe(t, pose.xy, self.world.speed)
-        self.trajectory.append((t, pose.x, pose.y, pose.theta, self.world.speed))
+        self.faults.observe(t, pose.xy, speed)
+        self.trajectory.append((t, pose.x, pose.y, pose.theta, speed))
         if self.laps is not None:
             self.laps.on_sample(t, self.metrics.progress_m, self.metrics.distance_m,
-                                self.world.speed, self.world.twist().omega)
-        self.recorder.log_truth(pose, self.world.speed, self.world.steering_angle)
+                                speed, twist.omega)
+        self.recorder.log_truth(pose, speed, world.steering_angle)
 
     def _apply_disturbances(self, queue: list[Scheduled], t: float, planning_now: bool) -> bool:
         """Apply what is due; returns True if the car was teleported (odometry must update)."""

@@ -30,12 +30,15 @@ exact cast, bit for bit. With no obstacle spawned the obstacle cast is skipped.
 
 from __future__ import annotations
 
+import math
 import weakref
 
 import mujoco
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import Scan
 from sbamp_twin.sensors.config import LidarConfig
@@ -49,6 +52,30 @@ GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
 # One wall field per (world, resolution): built once, shared by every lidar on the world.
 _FIELDS: weakref.WeakKeyDictionary[World, dict[float | None, WallField]] = (
     weakref.WeakKeyDictionary())
+
+
+@nb.njit(cache=True, nogil=True)
+def _ranges(dist: np.ndarray, noise: np.ndarray, noisy: bool, range_min: float,
+            range_max: float, out: np.ndarray) -> None:
+    """REP 117 ranges (float32) from hit distances (``-1``: no hit) plus range noise.
+
+    A beam that hit is its distance (plus its noise draw), +inf beyond ``range_max`` and
+    -inf below ``range_min``; a beam that hit nothing is +inf. The same IEEE operations as
+    the numpy masks it replaced (an add, two compares, a cast), one pass instead of seven.
+    """
+    for i in range(dist.shape[0]):
+        d = dist[i]
+        if not d >= 0.0:
+            out[i] = math.inf
+            continue
+        if noisy:
+            d = d + noise[i]
+        if d > range_max:
+            out[i] = math.inf
+        elif d < range_min:
+            out[i] = -math.inf
+        else:
+            out[i] = np.float32(d)
 
 
 def wall_field(world: World, resolution: float | None = None) -> WallField:
@@ -150,23 +177,22 @@ class Lidar:
         """One sweep at sim time ``stamp`` (REP 117 out-of-range values)."""
         cfg = self.config
         dist = self.cast()
-        hit = dist >= 0.0
-        if cfg.noise_std > 0.0:
+        noisy = cfg.noise_std > 0.0
+        if noisy:
             assert self.rng is not None
             # Draw for every beam so the random stream does not depend on the scene.
             noise = self.rng.normal(0.0, cfg.noise_std, cfg.num_beams)
-            dist = np.where(hit, dist + noise, dist)
-        ranges = np.full(cfg.num_beams, np.inf)
-        ranges[hit] = dist[hit]
-        ranges[hit & (dist > cfg.range_max)] = np.inf
-        ranges[hit & (dist < cfg.range_min)] = -np.inf
+        else:
+            noise = dist  # not read
+        ranges = np.empty(cfg.num_beams, dtype=np.float32)
+        _ranges(dist, noise, noisy, cfg.range_min, cfg.range_max, ranges)
         return Scan(
             stamp=stamp,
             angle_min=cfg.angle_min,
             angle_increment=cfg.angle_increment,
             range_min=cfg.range_min,
             range_max=cfg.range_max,
-            ranges=ranges.astype(np.float32),
+            ranges=ranges,
             time_increment=0.0,
             scan_time=cfg.period,
             frame_id=cfg.frame_id,

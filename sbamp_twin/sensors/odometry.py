@@ -41,9 +41,15 @@ class OdometrySensor:
         """The current drift offset (x, y, yaw) added to the true pose."""
         return Pose2D(float(self._drift[0]), float(self._drift[1]), float(self._drift[2]))
 
-    def measure(self, stamp: float) -> Odometry:
+    def measure(self, stamp: float, pose: Pose2D | None = None,
+                twist: Twist2D | None = None) -> Odometry:
+        """Odometry at ``stamp``; ``pose`` and ``twist`` are the world's true ones now, if
+        the caller has already read them (the tick loop does: one read per tick)."""
         cfg = self.config
-        pose, twist = self.world.pose(), self.world.twist()
+        if pose is None:
+            pose = self.world.pose()
+        if twist is None:
+            twist = self.world.twist()
         if not cfg.noisy:
             return Odometry(stamp, pose, twist, cfg.frame_id, cfg.child_frame_id)
         assert self.rng is not None
