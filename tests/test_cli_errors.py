@@ -162,7 +162,7 @@ def test_import_map_refuses_a_wall_height_that_is_not_a_height(tmp_path, value):
 def test_import_of_a_map_with_many_boxes_warns_about_the_cost(tmp_path, monkeypatch):
     from sbamp_twin.sim import map_import
 
-    monkeypatch.setattr(map_import, "MANY_BOXES", 10)
+    monkeypatch.setattr(map_import, "SLOW_SETUP_S", 0.0)
     img = np.full((60, 60), 254, dtype=np.uint8)
     img[::4, ::4] = 0  # 225 isolated occupied cells: 225 boxes
     (tmp_path / "m.pgm").write_bytes(b"P5\n60 60\n255\n" + img.tobytes())
@@ -171,7 +171,8 @@ def test_import_of_a_map_with_many_boxes_warns_about_the_cost(tmp_path, monkeypa
     code, text = run_cli("import-map", str(tmp_path / "m.yaml"), "--out",
                          str(tmp_path / "w.xml"))
     assert code == 0, text
-    assert "warning:" in text and "225 wall boxes" in text and "--min-cells" in text
+    assert "warning:" in text and "225 wall boxes over 3 m x 3 m" in text, text
+    assert "to set up" in text and "--min-cells" in text
 
 
 def test_a_usage_error_is_one_line_too(tmp_path):

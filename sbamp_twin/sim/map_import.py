@@ -47,9 +47,22 @@ MAX_MAP_PIXELS = 25_000_000
 RESOLUTION_RANGE = (1e-4, 10.0)  # m per pixel: a 0.1 mm scanner to a 10 m city block
 MAX_MAP_EXTENT_M = 10_000.0  # a map wider than 10 km is a units mistake
 WALL_HEIGHT_RANGE = (0.01, 10.0)  # m
-# Above this many boxes a run's setup (MuJoCo compiles the world twice) and every physics
-# step and scan get slow: measured 102,327 boxes -> ~110 s per compile on 2 cores.
-MANY_BOXES = 2_000
+# What setting up a run on a big map costs, measured on a 2-core machine (the physics and
+# the lidar's scans do not grow with the map: walls are culled, the lidar ray-marches a
+# field). MuJoCo compiles the full world once, in a time that grows with the square of the
+# geom count (4,000 boxes 0.05 s, 16,000 0.7 s, 50,000 9 s); the lidar's wall field and the
+# track checks grow with the map's area (a 75 m square map ~1 s, a 210 m one ~6 s).
+COMPILE_S_PER_GEOM2 = 3.6e-9
+SETUP_S_PER_M2 = 1.5e-4
+SLOW_SETUP_S = 5.0  # warn about a map whose runs take longer than this to set up
+
+
+def setup_estimate_s(n_geoms: int, area_m2: float) -> float:
+    """About how long a run's setup takes on a world of ``n_geoms`` wall geoms spanning
+    ``area_m2`` (its bounding box), before the first physics step."""
+    return COMPILE_S_PER_GEOM2 * n_geoms**2 + SETUP_S_PER_M2 * area_m2
+
+
 Rect = tuple[int, int, int, int]  # (row0, col0, row1, col1), half-open, grid rows (row 0 = min y)
 
 
@@ -451,12 +464,14 @@ def write_world(m: MapServerMap, out_xml: str | Path, *, wall_height: float = 0.
         progress("dropping specks", 0.0)
     kept = drop_specks(occupied, min_cells)
     rects = merge_rectangles(kept, progress=progress)
-    if len(rects) > MANY_BOXES:
+    area = m.width * m.height * m.resolution**2
+    if (setup := setup_estimate_s(len(rects), area)) > SLOW_SETUP_S:
         log.warning(
-            "%s: %s wall boxes; every run on this map compiles them twice (~1 ms per box "
-            "each, measured) and each physics step and scan costs more: a larger "
-            "--min-cells or a cropped map makes it faster", m.yaml_path.name,
-            f"{len(rects):,}")
+            "%s: %s wall boxes over %.0f m x %.0f m: every run on this map takes about %.0f s "
+            "to set up (the lidar's wall field and the track checks grow with the map's "
+            "area, MuJoCo's compile with the square of the box count); a cropped map or a "
+            "larger --min-cells sets up faster", m.yaml_path.name, f"{len(rects):,}",
+            m.width * m.resolution, m.height * m.resolution, setup)
     if progress is not None:
         progress("writing the world", 1.0)
     res, o = m.resolution, m.origin

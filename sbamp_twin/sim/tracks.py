@@ -118,8 +118,13 @@ def _load_xml(xml_path: Path, centerline: str | Path | None, map_yaml: Path | No
             "w_tr_left_m) or pass centerline=PATH"
         )
     line = Centerline.from_csv(csv)
-    warn_if_large(xml_path)
+    try:
+        warn_if_slow(xml_path, xml_path.read_bytes().count(b"<geom"))  # cheap: no parsing
+    except OSError:
+        pass  # MuJoCo's load reports it
     walls = walls_from_xml(xml_path)
+    bounds = walls_bounds(walls, fallback=line)
+    warn_if_slow(xml_path, len(walls), bounds)
     heading = float(line.headings()[0])
     start = Pose2D(float(line.points[0, 0]), float(line.points[0, 1]), heading)
     return Track(
@@ -127,7 +132,7 @@ def _load_xml(xml_path: Path, centerline: str | Path | None, map_yaml: Path | No
         xml_path=xml_path.resolve(),
         centerline=line,
         walls=walls,
-        bounds=walls_bounds(walls, fallback=line),
+        bounds=bounds,
         default_start=start,
         map_yaml=map_yaml,
     )
@@ -164,22 +169,34 @@ def _load_map_yaml(yaml_path: Path, centerline: str | Path | None) -> Track:
     return _load_xml(out, centerline, map_yaml=yaml_path.resolve(), name=yaml_path.stem)
 
 
-# Geoms above which a world is slow to compile (measured: 102,327 boxes, ~110 s per
-# MuJoCo compile on 2 cores; a run compiles the track twice) and to step and scan.
-MANY_GEOMS = 2_000
+_warned_slow: set[tuple[Path, float]] = set()  # (world, its mtime): said once per process
 
 
-def warn_if_large(xml_path: Path) -> None:
-    """Say, before the slow part, that a world of many geoms will take a while."""
+def warn_if_slow(xml_path: Path, n_geoms: int,
+                 bounds: tuple[float, float, float, float] | None = None) -> None:
+    """Say once per process (a sweep or a benchmark builds many worlds) that a run on this
+    world takes long to set up (``map_import.setup_estimate_s``). Without ``bounds`` (before
+    the walls are read) only MuJoCo's compile is estimated: it is the slow part of loading
+    a world of tens of thousands of geoms, said before it starts."""
+    w = h = 0.0
+    if bounds is not None:
+        w, h = bounds[2] - bounds[0], bounds[3] - bounds[1]
+    setup = map_import.setup_estimate_s(n_geoms, w * h)
+    if setup <= map_import.SLOW_SETUP_S:
+        return
     try:
-        n = xml_path.read_bytes().count(b"<geom")  # cheap: no parsing
+        key = (xml_path.resolve(), xml_path.stat().st_mtime)
     except OSError:
-        return  # MuJoCo's load reports it
-    if n > MANY_GEOMS:
-        log.warning("%s has %s geoms: loading it takes about %s s (MuJoCo compiles it "
-                    "twice), and every physics step and scan costs more; a larger "
-                    "import-map --min-cells or a cropped map makes it faster",
-                    xml_path.name, f"{n:,}", f"{max(1, round(2 * n * 1.1e-3))}")
+        return
+    if key in _warned_slow:
+        return
+    _warned_slow.add(key)
+    where = f" over {w:.0f} m x {h:.0f} m" if bounds is not None else ""
+    log.warning("%s: %s wall geoms%s: a run on it takes about %.0f s to set up (MuJoCo's "
+                "compile grows with the square of the geom count, the lidar's wall field "
+                "and the track checks with the map's area); a cropped map or a larger "
+                "import-map --min-cells sets up faster", xml_path.name, f"{n_geoms:,}",
+                where, setup)
 
 
 # -- walls ------------------------------------------------------------------------------

@@ -349,3 +349,24 @@ def test_missing_models_dir_names_the_env_var(tmp_path, monkeypatch):
     monkeypatch.setenv("SBAMP_TWIN_MODELS", str(tmp_path))
     with pytest.raises(TrackError, match="SBAMP_TWIN_MODELS"):
         load_track("corridor_5x2")
+
+
+def test_a_world_slow_to_set_up_is_said_once_per_process_with_its_size(
+        tmp_path, monkeypatch, caplog):
+    from sbamp_twin.sim import map_import, tracks
+
+    for ext in ("xml", "csv"):
+        shutil.copy(tracks.tracks_dir() / f"straightaway.{ext}", tmp_path / f"big.{ext}")
+    monkeypatch.setattr(tracks, "_warned_slow", set())
+    monkeypatch.setattr(map_import, "SLOW_SETUP_S", -1.0)  # every world counts as slow
+    with caplog.at_level("WARNING", logger="sbamp_twin.sim.tracks"):
+        for _ in range(3):  # a sweep or a benchmark builds many worlds from one file
+            tracks.load_track(str(tmp_path / "big.xml"))
+    said = [r.getMessage() for r in caplog.records if "to set up" in r.getMessage()]
+    assert len(said) == 1, said
+    assert said[0].startswith("big.xml: ") and "wall geoms" in said[0]
+    monkeypatch.setattr(map_import, "SLOW_SETUP_S", 5.0)
+    # The estimate itself: a 4,000-box map of 75 m x 75 m (benchmarks/race_map.py) sets
+    # up in about a second, so it says nothing; 50,000 boxes take longer to compile alone.
+    assert map_import.setup_estimate_s(4_000, 75.0 * 75.0) < 2.0
+    assert map_import.setup_estimate_s(50_000, 0.0) > 5.0
