@@ -116,10 +116,17 @@ class MultiRecorder:
         if name != "begin" and name != "set_time" and not name.startswith("log_"):
             raise AttributeError(name)
         methods = [getattr(r, name) for r in self.recorders]
+        if len(methods) == 2:  # the usual pair (Rerun and MCAP): no loop per event
+            first, second = methods
 
-        def fan_out(*args: Any) -> None:
-            for method in methods:
-                method(*args)
+            def fan_out(*args: Any) -> None:
+                first(*args)
+                second(*args)
+        else:
+
+            def fan_out(*args: Any) -> None:
+                for method in methods:
+                    method(*args)
 
         setattr(self, name, fan_out)
         return fan_out

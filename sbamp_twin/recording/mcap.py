@@ -1,9 +1,10 @@
 """``run.mcap``: a run as ROS 2 topics (ros2msg schemas, CDR), for Foxglove and ROS 2 tools.
 
 Message layouts come from ``ros.convert`` (the same code the ROS 2 node uses): each
-topic's CDR bytes are a template built from a converted prototype (``ros.cdr``), so
-a message costs a few array writes, and the high-rate streams (/odom, /tf, /drive,
-/next_waypoint) are buffered as rows of numbers and encoded per batch. Batches go to
+topic's CDR bytes are a template built from a converted prototype (``ros.cdr``, built
+once per process and layout), so a message costs a few array writes, and the high-rate
+streams (/odom, /tf, /drive, /next_waypoint, /scan) are buffered as rows of numbers (and
+ranges) and encoded per batch, as arrays of payload rows. Batches go to
 ``McapBatchWriter`` (one plain MCAP file, LZ4 chunks, full summary and indexes). A test
 checks every recorded message against rosbags' serializer of ``convert``'s message.
 Log time = publish time = the sim time of ``set_time``; header stamps are the messages'
@@ -145,12 +146,25 @@ _POSE_FIELDS = [
     ("pose.orientation.w", "<f8"),
 ]
 _NS = 1_000_000_000
+_DRIVE_KEY = ("/drive", "base_link", "")
 
 
 def _stamp_columns(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Vectorised ``convert.time_to_stamp`` (same rounding: half to even on t * 1e9)."""
     ns = np.rint(np.asarray(stamps, dtype=np.float64) * 1e9).astype(np.int64)
     return ns // _NS, ns % _NS
+
+
+def _log_times(seconds: object, epoch_ns: np.uint64) -> np.ndarray:
+    """MCAP log times (ns, epoch added) of sim times in seconds (negative ones clamp to 0)."""
+    t = np.asarray(seconds, dtype=np.float64)
+    return np.maximum(np.rint(t * 1e9), 0).astype(np.uint64) + epoch_ns
+
+
+# Fixed-layout encoders by (topic, frame ids, sizes): the same for every recorder (the
+# templates come from the same message definitions), so a process builds each once.
+_ENCODERS: dict[tuple[str, ...], FixedLayoutCdr] = {}
+_ENCODERS_MAX = 1024  # paths of many lengths: a bound on what the cache holds
 
 
 class McapRecorder:
@@ -210,7 +224,8 @@ class McapRecorder:
         # streams per (topic, frame ids): (log time s, stamp s, field values...).
         self._pending: list[tuple[int, float, bytes]] = []
         self._rows: dict[tuple[str, str, str], list[tuple[float, ...]]] = {}
-        self._encoders: dict[tuple[str, ...], FixedLayoutCdr] = {}
+        # scans per (frame id, beam count): (row of log time, stamp, fields..., ranges)
+        self._scans: dict[tuple[str, int], list[tuple[tuple[float, ...], np.ndarray]]] = {}
         self._n_buffered = 0
         self._pending_bytes = 0
         self._t = 0.0
@@ -259,9 +274,11 @@ class McapRecorder:
         self._count()
 
     def _encoder(self, key: tuple[str, ...]) -> FixedLayoutCdr:
-        enc = self._encoders.get(key)
+        enc = _ENCODERS.get(key)
         if enc is None:
-            enc = self._encoders[key] = self._build_encoder(key)
+            if len(_ENCODERS) >= _ENCODERS_MAX:
+                _ENCODERS.clear()
+            enc = _ENCODERS[key] = self._build_encoder(key)
         return enc
 
     def _build_encoder(self, key: tuple[str, ...]) -> FixedLayoutCdr:
@@ -300,33 +317,38 @@ class McapRecorder:
         return FixedLayoutCdr(store, TOPICS[topic], proto, fields)
 
     def flush(self) -> None:
-        """Encode the buffered messages and hand them to the writer as one batch."""
-        if not (self._pending or self._rows) or self._file is None:
+        """Encode the buffered messages and hand them to the writer as one batch (the
+        fixed-layout streams as blocks of payload rows, no bytes object per message)."""
+        if not (self._pending or self._rows or self._scans) or self._file is None:
             return
         with interrupt_deferred():
             pending, self._pending = self._pending, []
             rows, self._rows = self._rows, {}
+            scans, self._scans = self._scans, {}
             self._n_buffered = self._pending_bytes = 0
-            channels = [np.array([c for c, _, _ in pending], dtype=np.int64)]
-            times = [np.array([t for _, t, _ in pending], dtype=np.float64)]
-            payloads: list[bytes] = [p for _, _, p in pending]
+            epoch = np.uint64(self._epoch_ns)
+            channels = np.array([c for c, _, _ in pending], dtype=np.int64)
+            times = _log_times([t for _, t, _ in pending], epoch)
+            blocks: list[tuple[int, np.ndarray, np.ndarray]] = []
             for key, values in rows.items():
                 a = np.asarray(values, dtype=np.float64)
                 sec, nanosec = _stamp_columns(a[:, 1])
                 fields = np.column_stack((sec + self.epoch_s, nanosec, a[:, 2:]))
-                payloads.extend(self._encoder(key).encode(fields))
-                channels.append(np.full(len(a), self._channels[key[0]], dtype=np.int64))
-                times.append(a[:, 0])
+                t_ns = _log_times(a[:, 0], epoch)
+                payload = self._encoder(key).encode_rows(fields)
+                blocks.append((self._channels[key[0]], t_ns, payload))
                 if key[0] == "/odom":  # map -> base_link: the pose columns of /odom
-                    tf_key = ("/tf", *key[1:])
-                    payloads.extend(self._encoder(tf_key).encode(fields[:, :6]))
-                    channels.append(np.full(len(a), self._channels["/tf"], dtype=np.int64))
-                    times.append(a[:, 0])
-            ch = np.concatenate(channels)
-            t_ns = np.maximum(np.rint(np.concatenate(times) * 1e9), 0).astype(np.uint64)
-            t_ns += np.uint64(self._epoch_ns)
-            order = np.argsort(t_ns, kind="stable")
-            self._writer.write_batch(ch[order], t_ns[order], [payloads[i] for i in order])
+                    tf = self._encoder(("/tf", *key[1:])).encode_rows(fields[:, :6])
+                    blocks.append((self._channels["/tf"], t_ns, tf))
+            for (frame, n), batch in scans.items():
+                a = np.asarray([row for row, _ in batch], dtype=np.float64)
+                sec, nanosec = _stamp_columns(a[:, 1])
+                fields = np.column_stack((sec + self.epoch_s, nanosec, a[:, 2:]))
+                enc = self._encoder(("/scan", frame, "", str(n)))
+                ranges = np.stack([r for _, r in batch])
+                blocks.append((self._channels["/scan"], _log_times(a[:, 0], epoch),
+                               enc.encode_rows(fields, [ranges])))
+            self._writer.write_blocks(channels, times, [p for _, _, p in pending], blocks)
 
     # ------------------------------------------------------------------ Recorder
 
@@ -365,28 +387,37 @@ class McapRecorder:
     def log_odometry(self, odom: Odometry) -> None:
         # What odometry_to_ros and tf_message_to_ros([map -> base_link]) would give, as
         # rows for FixedLayoutCdr; the quaternion by the same math as yaw_to_quaternion.
-        p, tw, h = odom.pose, odom.twist, 0.5 * odom.pose.theta
-        qz, qw = math.sin(h), math.cos(h)
-        t = self._t
-        # one row for both: flush writes its /tf message from the /odom row's first columns
-        self._n_buffered += 1
-        self._put_row(
-            ("/odom", odom.frame_id, odom.child_frame_id),
-            (t, odom.stamp, p.x, p.y, qz, qw, tw.vx, tw.vy, tw.omega),
-        )
+        # One row for both: flush writes its /tf message from the /odom row's first
+        # columns. Inlined (100 Hz): a tuple appended, a counter bumped.
+        if self.closed:
+            return
+        p, tw = odom.pose, odom.twist
+        h = 0.5 * p.theta
+        key = ("/odom", odom.frame_id, odom.child_frame_id)
+        rows = self._rows.get(key)
+        if rows is None:
+            rows = self._rows[key] = []
+        rows.append((self._t, odom.stamp, p.x, p.y, math.sin(h), math.cos(h), tw.vx, tw.vy,
+                     tw.omega))
+        self._n_buffered += 2
+        if self._n_buffered >= self.FLUSH_MESSAGES:
+            self.flush()
 
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
+        # Buffered as a row and a copy of the ranges; flush encodes each batch of scans of
+        # one layout at once (``encode_rows``), not one message per call.
         self._n_scans += 1
         if self.closed or (self._n_scans - 1) % self.every_n:
             return
-        r = np.asarray(scan.ranges, dtype=np.float32).reshape(-1)
-        enc = self._encoder(("/scan", scan.frame_id, "", str(r.size)))
-        sec, nanosec = self._stamp(scan.stamp)
-        values = (
-            sec, nanosec, scan.angle_min, scan.angle_max, scan.angle_increment,
-            scan.time_increment, scan.scan_time, scan.range_min, scan.range_max,
-        )  # fmt: skip
-        self._put_bytes("/scan", enc.encode_one(values, [r]))
+        r = np.array(scan.ranges, dtype=np.float32).reshape(-1)  # a copy
+        key = (scan.frame_id, r.size)
+        scans = self._scans.get(key)
+        if scans is None:
+            scans = self._scans[key] = []
+        scans.append(((self._t, scan.stamp, scan.angle_min, scan.angle_max,
+                       scan.angle_increment, scan.time_increment, scan.scan_time,
+                       scan.range_min, scan.range_max), r))
+        self._count(r.nbytes)
 
     def log_grid(self, grid: OccupancyGrid) -> None:
         self._n_grids += 1
@@ -448,16 +479,17 @@ class McapRecorder:
         )
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
+        if self.closed:
+            return
         c = command
-        row = (
-            self._t,
-            c.stamp,
-            c.steering_angle,
-            c.steering_angle_velocity,
-            c.speed,
-            c.acceleration,
-        )
-        self._put_row(("/drive", "base_link", ""), row)
+        rows = self._rows.get(_DRIVE_KEY)
+        if rows is None:
+            rows = self._rows[_DRIVE_KEY] = []
+        rows.append((self._t, c.stamp, c.steering_angle, c.steering_angle_velocity, c.speed,
+                     c.acceleration))
+        self._n_buffered += 1
+        if self._n_buffered >= self.FLUSH_MESSAGES:
+            self.flush()
 
     def log_obstacles(self, obstacles: list[Obstacle]) -> None:
         """Run-time obstacles have no topic of the paper's nodes; the .rrd shows them."""

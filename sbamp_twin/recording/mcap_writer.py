@@ -7,7 +7,9 @@ part of the MCAP recorder. Here a batch of N messages becomes one packed numpy a
 per-channel Message Index records of a chunk are built from arrays of times and offsets.
 The few other records (header, schemas, channels, metadata, chunk, chunk index,
 statistics, summary offsets, footer) are serialized by the ``mcap`` library's own record
-classes, so their layout is the library's, not a copy of the spec.
+classes, so their layout is the library's, not a copy of the spec. A finished chunk is
+checksummed, compressed and written by one writer thread (zlib, zstd and file writes
+release the GIL), in order with the metadata; ``finish`` waits for it.
 
 File layout (the spec's indexed layout, so seeking and streaming readers both work):
 magic, Header, Schemas and Channels (in the data section, before any chunk), Metadata,
@@ -22,7 +24,8 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import IO
 
 import lz4.frame
@@ -95,6 +98,9 @@ class McapBatchWriter:
         self._chunk_parts: list[bytes] = []
         self._chunk_len = 0
         self._chunk_index: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        # the writer thread (started by the first finished chunk) and its pending work
+        self._executor: ThreadPoolExecutor | None = None
+        self._futures: list[Future[None]] = []
         self._write(MAGIC)
         self._write_record(Header(profile=profile, library=library))
 
@@ -139,10 +145,13 @@ class McapBatchWriter:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._finish_chunk()  # metadata lives outside chunks
-        offset = self._pos
-        length = self._write_record(Metadata(name=name, metadata=dict(data)))
-        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
         self._n_metadata += 1
+        self._in_writer(self._write_metadata, name, dict(data))
+
+    def _write_metadata(self, name: str, data: dict[str, str]) -> None:
+        offset = self._pos
+        length = self._write_record(Metadata(name=name, metadata=data))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
 
     # ------------------------------------------------------------------ messages
 
@@ -154,57 +163,132 @@ class McapBatchWriter:
         ``channels`` and ``log_times`` (ns) are length-N arrays; the batch should be sorted
         by log time and start no earlier than the previous batch ended.
         """
-        n = len(payloads)
+        self.write_blocks(channels, log_times, payloads, [], sort=False)
+
+    def write_blocks(
+        self,
+        channels: np.ndarray,
+        log_times: np.ndarray,
+        payloads: Sequence[bytes],
+        blocks: Sequence[tuple[int, np.ndarray, np.ndarray]],
+        *,
+        sort: bool = True,
+    ) -> None:
+        """Append messages given as ``payloads`` (one bytes each, on ``channels`` at
+        ``log_times``) and as ``blocks`` of fixed-size payloads: (channel, log times (n,),
+        payload rows (n, size) uint8). With ``sort`` the records are written in log-time
+        order (stable: the payloads first, then the blocks in order, at equal times).
+
+        Fixed-size payloads (the high-rate topics) are encoded as arrays of rows and cost
+        one bytes slice per message here, not an object per field."""
+        chs = [np.asarray(channels, dtype=np.uint16).reshape(-1)]
+        times = [np.asarray(log_times, dtype=np.uint64).reshape(-1)]
+        sizes = [np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))]
+        for ch, t, rows in blocks:
+            chs.append(np.full(len(rows), ch, dtype=np.uint16))
+            times.append(np.asarray(t, dtype=np.uint64).reshape(-1))
+            sizes.append(np.full(len(rows), rows.shape[1], dtype=np.int64))
+        ch_all, t_all, size_all = np.concatenate(chs), np.concatenate(times), np.concatenate(sizes)
+        n = len(ch_all)
         if n == 0:
             return
-        channels = np.asarray(channels, dtype=np.uint16)
-        log_times = np.asarray(log_times, dtype=np.uint64)
-        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
+        order = np.argsort(t_all, kind="stable") if sort else np.arange(n)
+        record_sizes = size_all + _MSG_HEADER_SIZE
+        start_sorted = np.zeros(n, dtype=np.int64)
+        np.cumsum(record_sizes[order][:-1], out=start_sorted[1:])
         hdr = np.empty(n, dtype=_MSG_HEADER)
         hdr["op"] = Opcode.MESSAGE
-        hdr["len"] = sizes + _MSG_FIXED
-        hdr["ch"] = channels
-        hdr["log"] = log_times
-        hdr["pub"] = log_times
-        # per-channel sequence numbers continue across batches
-        seq = np.empty(n, dtype=np.uint32)
-        for ch in np.unique(channels).tolist():
-            mask = channels == ch
+        hdr["len"] = size_all + _MSG_FIXED
+        hdr["ch"] = ch_all
+        hdr["log"] = t_all
+        hdr["pub"] = t_all
+        # per-channel sequence numbers follow log-time order and continue across batches
+        ch_sorted = ch_all[order]
+        seq_sorted = np.empty(n, dtype=np.uint32)
+        for ch in np.unique(ch_sorted).tolist():
+            mask = ch_sorted == ch
             k = int(mask.sum())
-            start = self._seq[ch]
-            seq[mask] = np.arange(start, start + k, dtype=np.uint32)
-            self._seq[ch] = start + k
+            first = self._seq[ch]
+            seq_sorted[mask] = np.arange(first, first + k, dtype=np.uint32)
+            self._seq[ch] = first + k
             self._counts[ch] += k
+        seq = np.empty(n, dtype=np.uint32)
+        seq[order] = seq_sorted
         hdr["seq"] = seq
-        record_sizes = sizes + _MSG_HEADER_SIZE
-        offsets = self._chunk_len + np.concatenate(([0], np.cumsum(record_sizes)[:-1]))
+        # The records in log-time order: a variable payload after its header slice; the
+        # fixed-size ones cut from one (n, 31 + size) array per block (header and payload
+        # side by side), so a high-rate message costs one bytes slice.
         raw = hdr.tobytes()
-        parts: list[bytes] = [b""] * (2 * n)
-        parts[0::2] = [raw[i : i + _MSG_HEADER_SIZE] for i in range(0, n * _MSG_HEADER_SIZE, 31)]
-        parts[1::2] = payloads
-        data = b"".join(parts)
-        self._chunk_parts.append(data)
-        self._chunk_len += len(data)
-        self._chunk_index.append((channels, log_times, offsets.astype(np.uint64)))
+        k = len(payloads)
+        records: list[bytes] = [b""] * n
+        h = hdr.view(np.uint8).reshape(n, _MSG_HEADER_SIZE)
+        j = k
+        for _, _, rows in blocks:
+            m = len(rows)
+            if m:
+                width = _MSG_HEADER_SIZE + rows.shape[1]
+                block = np.concatenate((h[j : j + m], rows), axis=1).tobytes()
+                records[j : j + m] = [block[i : i + width] for i in range(0, m * width, width)]
+            j += m
+        out: list[bytes] = []
+        for i in order.tolist():
+            if i < k:
+                out.append(raw[i * _MSG_HEADER_SIZE : (i + 1) * _MSG_HEADER_SIZE])
+                out.append(payloads[i])
+            else:
+                out.append(records[i])
+        buf = b"".join(out)
+        total = len(buf)
+        t_sorted = t_all[order]
+        self._chunk_parts.append(buf)
+        self._chunk_index.append(
+            (ch_sorted, t_sorted, (self._chunk_len + start_sorted).astype(np.uint64))
+        )
+        self._chunk_len += total
         self._n_messages += n
-        t0, t1 = int(log_times.min()), int(log_times.max())
+        t0, t1 = int(t_all.min()), int(t_all.max())
         self._t_min = t0 if self._t_min is None else min(self._t_min, t0)
         self._t_max = max(self._t_max, t1)
         if self._chunk_len >= self._chunk_size:
             self._finish_chunk()
 
     def _finish_chunk(self) -> None:
+        """Close the open chunk: its checksum, compression and writing go to the writer
+        thread (zlib, zstd and file writes release the GIL, so the run goes on meanwhile);
+        chunks and metadata are written in the order they were finished."""
         if not self._chunk_parts:
             return
-        crc = 0
-        for part in self._chunk_parts:
-            crc = zlib.crc32(part, crc)
-        compressed = self._compress(self._chunk_parts)
-        size = self._chunk_len
+        parts, size = self._chunk_parts, self._chunk_len
         channels = np.concatenate([c for c, _, _ in self._chunk_index])
         times = np.concatenate([t for _, t, _ in self._chunk_index])
         offsets = np.concatenate([o for _, _, o in self._chunk_index])
         self._chunk_parts, self._chunk_len, self._chunk_index = [], 0, []
+        self._in_writer(self._write_chunk, parts, size, channels, times, offsets)
+
+    def _in_writer(self, fn: Callable[..., None], *args: object) -> None:
+        """Run ``fn(*args)`` on the writer thread, after everything handed to it before."""
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-writer")
+        self._futures = [f for f in self._futures if not f.done() or f.exception()]
+        self._futures.append(self._executor.submit(fn, *args))
+
+    def _drain(self) -> None:
+        """Wait for the writer thread; re-raise the first error it met."""
+        futures, self._futures = self._futures, []
+        try:
+            for f in futures:
+                f.result()
+        finally:
+            if self._executor is not None:
+                self._executor.shutdown(wait=True)
+                self._executor = None
+
+    def _write_chunk(self, parts: list[bytes], size: int, channels: np.ndarray,
+                     times: np.ndarray, offsets: np.ndarray) -> None:
+        crc = 0
+        for part in parts:
+            crc = zlib.crc32(part, crc)
+        compressed = self._compress(parts, size)
         chunk = Chunk(
             compression=self._compression,
             data=compressed,
@@ -243,12 +327,10 @@ class McapBatchWriter:
             )
         )
 
-    def _compress(self, parts: list[bytes]) -> bytes:
+    def _compress(self, parts: list[bytes], size: int) -> bytes:
         """The chunk's records, batch by batch into one frame: no copy of the whole chunk."""
         if self._compression == "zstd":
-            zc = zstandard.ZstdCompressor(level=self.ZSTD_LEVEL).compressobj(
-                size=self._chunk_len
-            )
+            zc = zstandard.ZstdCompressor(level=self.ZSTD_LEVEL).compressobj(size=size)
             return b"".join([*(zc.compress(p) for p in parts), zc.flush()])
         if self._compression == "lz4":
             compressor = lz4.frame.LZ4FrameCompressor()
@@ -261,6 +343,7 @@ class McapBatchWriter:
     def finish(self) -> None:
         """Close the open chunk and write Data End, the summary and the footer."""
         self._finish_chunk()
+        self._drain()
         builder = RecordBuilder()
         DataEnd(data_section_crc=self._crc).write(builder)
         self._write(builder.end())

@@ -76,8 +76,18 @@ from sbamp_twin.recording.rerun_style import (
 from sbamp_twin.recording.rerun_trail import Trail
 from sbamp_twin.recording.run_name import recording_name
 
-_NAN2 = (math.nan,) * 2
-_NAN4 = (math.nan,) * 4
+
+def _command_rows(cmd: list[tuple[float, ...]],
+                  ds: list[tuple[np.ndarray | None, np.ndarray | None]]) -> np.ndarray:
+    """Buffered commands as rows: t, step, speed, steer, V, segment (4), attractor (2);
+    NaN where a command had no DS reference."""
+    a = np.full((len(cmd), 11), np.nan)
+    a[:, :5] = cmd
+    for col, k, j in ((5, 4, 0), (9, 2, 1)):
+        rows = [i for i, d in enumerate(ds) if d[j] is not None]
+        if rows:
+            a[rows, col : col + k] = np.asarray([ds[i][j] for i in rows]).reshape(-1, k)
+    return a
 
 
 def _short_label(kind: str, text: str, t: float) -> str:
@@ -127,6 +137,10 @@ class RerunRecorder:
         self.full_rate = bool(full_rate)
         self.periods = {k: 0.0 if full_rate else p for k, p in self.VIEW_PERIODS.items()}
         self._kept = dict.fromkeys(self.periods, -math.inf)  # sim time of the last kept
+        # the same for the three 50-100 Hz streams, as attributes (checked inline per call)
+        self._kept_truth = self._kept_odom = self._kept_cmd = -math.inf
+        self._p_truth, self._p_odom, self._p_cmd = (
+            self.periods["truth"], self.periods["odom"], self.periods["cmd"])
         self.rec = rr.RecordingStream(application_id)
         self.rec.save(path)  # the blueprint (with the scene's camera) is sent by begin()
         self._recording_name = recording_name
@@ -139,7 +153,9 @@ class RerunRecorder:
         # Row buffers, one tuple per sample, turned into columns at flush time.
         self._truth: list[tuple[float, ...]] = []  # t, step, x, y, theta, speed, steering
         self._odom: list[tuple[float, ...]] = []  # t, step, x, y, vx
-        self._cmd: list[tuple[float, ...]] = []  # t, step, speed, steer, V, seg(4), attr(2)
+        self._cmd: list[tuple[float, ...]] = []  # t, step, speed, steer, V
+        # the command's DS segment (2, 2) and attractor (2,) arrays (None: no reference)
+        self._cmd_ds: list[tuple[np.ndarray | None, np.ndarray | None]] = []
         # t, step, laser x, y, theta, angle_min, angle_increment, range_min, range_max
         self._scan_rows: list[tuple[float, ...]] = []
         self._scan_ranges: list[np.ndarray] = []
@@ -153,7 +169,6 @@ class RerunRecorder:
         self._n_events = 0
         self._bytes = 0
         self._rows = 0
-        self._car_xy = (0.0, 0.0)
         self._last_pose: tuple[float, float, float] | None = None
         self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * 0.58
         self._n_scans = self._n_grids = self._n_fields = 0
@@ -185,11 +200,12 @@ class RerunRecorder:
         if self.closed or not self._rows:
             return
         with interrupt_deferred():
-            truth, odom, cmd = self._truth, self._odom, self._cmd
+            truth, odom, cmd, cmd_ds = self._truth, self._odom, self._cmd, self._cmd_ds
             scans, ranges = self._scan_rows, self._scan_ranges
             fields, scalars = self._fields, self._scalars
             grids, waypoints, plans = self._grids, self._waypoints, self._plans
-            self._truth, self._odom, self._cmd, self._fields = [], [], [], []
+            self._truth, self._odom, self._cmd, self._cmd_ds = [], [], [], []
+            self._fields = []
             self._scan_rows, self._scan_ranges = [], []
             self._grids, self._waypoints, self._plans = [], [], []
             self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
@@ -225,7 +241,7 @@ class RerunRecorder:
                 send_rows(self.rec, "map/odom", a, rr.Points3D.columns(positions=pos))
                 send_scalars(self.rec, "series/speed/odom", a, a[:, 4])
             if cmd:
-                send_commands(self.rec, np.asarray(cmd, dtype=np.float64))
+                send_commands(self.rec, _command_rows(cmd, cmd_ds))
             if scans:
                 send_scans(self.rec, np.asarray(scans, dtype=np.float64), ranges)
             if fields:
@@ -272,20 +288,27 @@ class RerunRecorder:
         self._step = int(step)
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
-        x, y, theta = pose.x, pose.y, pose.theta
-        self._car_xy = (x, y)
+        # 100 Hz: the thinning test inline (no call), a tuple appended
+        t, x, y, theta = self._t, pose.x, pose.y, pose.theta
         self._last_pose = (x, y, theta)
-        self.trail.add(self._t, x, y, speed)
-        if not self._due("truth"):
+        self.trail.add(t, x, y, speed)
+        if t + 1e-9 < self._kept_truth + self._p_truth:
             return
-        self._truth.append((self._t, self._step, x, y, theta, speed, steering))
-        self._count()
+        self._kept_truth = t
+        self._truth.append((t, self._step, x, y, theta, speed, steering))
+        self._rows += 1
+        if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
+            self.flush()
 
     def log_odometry(self, odom: Odometry) -> None:
-        if not self._due("odom"):
+        t = self._t
+        if t + 1e-9 < self._kept_odom + self._p_odom:
             return
-        self._odom.append((self._t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
-        self._count()
+        self._kept_odom = t
+        self._odom.append((t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
+        self._rows += 1
+        if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
+            self.flush()
 
     def log_scan(self, scan: Scan, laser_pose: Pose2D) -> None:
         self._n_scans += 1
@@ -391,13 +414,14 @@ class RerunRecorder:
         self._count()
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
-        if self._due("cmd"):
-            seg = _NAN4 if state.segment is None else tuple(np.ravel(state.segment).tolist())
-            att = _NAN2 if state.attractor is None else tuple(np.ravel(state.attractor).tolist())
+        t = self._t
+        if t + 1e-9 >= self._kept_cmd + self._p_cmd:
+            self._kept_cmd = t
             self._cmd.append(
-                (self._t, self._step, command.speed, command.steering_angle, state.lyapunov,
-                 *seg, *att)
+                (t, self._step, command.speed, command.steering_angle, state.lyapunov)
             )
+            # the state's own arrays (made per step by the controller): kept, not copied
+            self._cmd_ds.append((state.segment, state.attractor))
         self._n_fields += 1
         if (
             len(state.field_points)
@@ -421,11 +445,13 @@ class RerunRecorder:
         the time; the events table has the runner's whole text."""
         color = COLOR["collision"] if kind == "collision" else COLOR["disturbance"]
         self._kept = dict.fromkeys(self._kept, -math.inf)  # show the aftermath at once
+        self._kept_truth = self._kept_odom = self._kept_cmd = -math.inf
+        car = self._last_pose or (0.0, 0.0, 0.0)
         self._log("events", rr.TextLog(f"[{kind}] {text}", level="WARN", color=color))
         self._log(
             f"map/events/{self._n_events:03d}",
             rr.Points3D(
-                [[self._car_xy[0], self._car_xy[1], Z_MARKER]],
+                [[car[0], car[1], Z_MARKER]],
                 radii=RADIUS["marker"],
                 colors=color,
                 labels=_short_label(kind, text, self._t),

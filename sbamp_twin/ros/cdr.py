@@ -171,14 +171,20 @@ class FixedLayoutCdr:
                 raise ValueError(f"cannot locate {typename}.{path} in its CDR template")
             self._arrays.append((at, dtype, n))
 
-    def encode_rows(self, rows: np.ndarray) -> np.ndarray:
-        """``rows[:, j]`` holds the values of field j; returns (N, size) uint8, one per row."""
+    def encode_rows(self, rows: np.ndarray, arrays: list[np.ndarray] = ()) -> np.ndarray:  # type: ignore[assignment]
+        """``rows[:, j]`` holds the values of field j, ``arrays[i]`` (N, length) the values
+        of array i; returns (N, size) uint8, one message per row."""
         rows = np.asarray(rows, dtype=np.float64)
         n = len(rows)
         out = np.tile(self.template, (n, 1))
         for dtype, cols, idx in self._groups:
             vals = np.ascontiguousarray(rows[:, cols], dtype=dtype)
             out[:, idx] = vals.view(np.uint8).reshape(n, -1)
+        for (at, dtype, length), a in zip(self._arrays, arrays, strict=True):
+            a = np.ascontiguousarray(a, dtype=dtype).reshape(n, -1)
+            if a.shape[1] != length:
+                raise ValueError(f"arrays of {a.shape[1]} values for a template of {length}")
+            out[:, at : at + length * _SIZES[dtype]] = a.view(np.uint8)
         return out
 
     def encode(self, rows: np.ndarray) -> list[bytes]:
