@@ -23,7 +23,9 @@ cells connected to the centerline (``TrackSpace``).
 
 from __future__ import annotations
 
+import hashlib
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,6 +83,18 @@ class TrackSpace:
 
     @classmethod
     def of(cls, track: Track) -> TrackSpace:
+        """The track's free space; the last one is kept by what it was made of, so trial
+        after trial of a sweep on one map (each loads its own Track) rasterises it once."""
+        key = _track_digest(track)
+        space = _LAST_SPACE.get(key)
+        if space is None:
+            space = cls._build(track)
+            _LAST_SPACE.clear()  # keep one: a big map's raster is MBs
+            _LAST_SPACE[key] = space
+        return space
+
+    @classmethod
+    def _build(cls, track: Track) -> TrackSpace:
         xmin, ymin, xmax, ymax = track.bounds
         area = max((xmax - xmin) * (ymax - ymin), 1e-9)
         res = max(SPACE_RESOLUTION_M, math.sqrt(area / SPACE_MAX_CELLS))
@@ -112,6 +126,20 @@ class TrackSpace:
     def on_map(self, xy: FloatArray) -> np.ndarray:
         """(N, 2) points -> (N,) True where a point lies within the map's extent."""
         return self._cells(xy)[2]
+
+
+_LAST_SPACE: dict[bytes, TrackSpace] = {}
+
+
+def _track_digest(track: Track) -> bytes:
+    """Walls, centerline and bounds of ``track``, bit for bit (what ``TrackSpace`` reads)."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(struct.pack("<4d", *track.bounds))
+    h.update(np.ascontiguousarray(track.centerline.points, dtype=np.float64).tobytes())
+    for w in track.walls:
+        h.update(w.shape.encode())
+        h.update(struct.pack("<5d", w.pose.x, w.pose.y, w.pose.theta, *w.half_extents))
+    return h.digest()
 
 
 def drivable_samples(centerline: Centerline, space: TrackSpace

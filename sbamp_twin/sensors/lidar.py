@@ -43,7 +43,12 @@ from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import Scan
 from sbamp_twin.sensors.config import LidarConfig
 from sbamp_twin.sensors.obstacle_rays import ObstacleRays
-from sbamp_twin.sensors.wall_field import WallField, build_wall_field, wall_footprints
+from sbamp_twin.sensors.wall_field import (
+    WallField,
+    build_wall_field,
+    footprints_digest,
+    wall_footprints,
+)
 from sbamp_twin.sim.world import World
 
 # Cast only against group 0 (walls + obstacles): never the floor (1) or the car (2, 3).
@@ -52,6 +57,9 @@ GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
 # One wall field per (world, resolution): built once, shared by every lidar on the world.
 _FIELDS: weakref.WeakKeyDictionary[World, dict[float | None, WallField]] = (
     weakref.WeakKeyDictionary())
+# And the last one built, by the walls it was built from: a sweep worker runs trial after
+# trial on one map, each with a new World (on a 260 x 180 m map the field takes ~3 s).
+_LAST_FIELD: dict[tuple[bytes, float | None], WallField] = {}
 
 
 @nb.njit(cache=True, nogil=True)
@@ -84,8 +92,14 @@ def wall_field(world: World, resolution: float | None = None) -> WallField:
     if resolution not in cache:
         height = float(world.laser_frame()[0][2])
         model, data = world.wall_scene
-        cache[resolution] = build_wall_field(
-            wall_footprints(model, data, world.wall_geom_ids, height), resolution)
+        footprints = wall_footprints(model, data, world.wall_geom_ids, height)
+        key = (footprints_digest(footprints), resolution)
+        field = _LAST_FIELD.get(key)
+        if field is None:
+            field = build_wall_field(footprints, resolution)
+            _LAST_FIELD.clear()  # keep one: a big map's field is tens of MB
+            _LAST_FIELD[key] = field
+        cache[resolution] = field
     return cache[resolution]
 
 

@@ -22,7 +22,9 @@ exact 3-D cast could at long range (tilts of the car are ~0.1 deg).
 
 from __future__ import annotations
 
+import hashlib
 import math
+import struct
 from dataclasses import dataclass
 
 import mujoco
@@ -264,6 +266,16 @@ def wall_footprints(model: mujoco.MjModel, data: mujoco.MjData, geom_ids: NDArra
         out.append(_Footprint(kind, data.geom_xpos[g][:2].copy(),
                               math.atan2(mat[1, 0], mat[0, 0]), half))
     return out
+
+
+def footprints_digest(footprints: list[_Footprint]) -> bytes:
+    """A digest of every footprint's kind, centre, yaw and extents, bit for bit: equal
+    digests build equal fields."""
+    h = hashlib.blake2b(digest_size=16)
+    for f in footprints:
+        h.update(struct.pack("<i5d", f.kind, float(f.centre[0]), float(f.centre[1]), f.yaw,
+                             f.half[0], f.half[1]))
+    return h.digest()
 
 
 def _lattice(edges: NDArray[np.float64], pitch: float) -> bool:

@@ -272,3 +272,14 @@ def test_any_placement_on_the_corridor_runs_or_exits_2_naming_its_field(fields):
             assert {p.name: p.read_bytes() for p in out.iterdir()} == EARLIER
         else:
             assert (out / "metrics.json").read_bytes() != EARLIER["metrics.json"]
+
+
+def test_the_free_space_of_a_map_is_rasterised_once_for_trial_after_trial():
+    # Each trial of a sweep loads its own Track; the free space (seconds on a big map)
+    # comes from the last one when walls, centerline and bounds are the same bit for bit.
+    first = TrackSpace.of(load_track("corridor_5x2"))
+    assert TrackSpace.of(load_track("corridor_5x2")) is first
+    loop = TrackSpace.of(load_track("indoor_loop"))
+    assert loop is not first and loop.free.shape != first.free.shape
+    assert TrackSpace.of(load_track("corridor_5x2")) is not loop  # rebuilt, equal to the first
+    assert np.array_equal(TrackSpace.of(load_track("corridor_5x2")).free, first.free)

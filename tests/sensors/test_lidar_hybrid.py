@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -185,3 +186,25 @@ def test_auto_mode_stays_exact_on_a_few_dozen_walls_off_any_lattice(tmp_path: Pa
     assert len(world.wall_geom_ids) == 30
     assert Lidar(world, LidarConfig(noise_std=0.0)).mode == "exact"
     assert not wall_field(world).exact
+
+
+def test_a_new_world_on_the_same_walls_reuses_the_wall_field_and_another_map_does_not(
+    ring_xml: Path, ring_world: World, tmp_path: Path
+):
+    # A sweep worker builds a World per trial: the field (seconds on a big map) is built
+    # once per map, and only from walls that are bit for bit the same.
+    first, again = (World(ring_xml, start=Pose2D(R_MID, 0.0, 0.5 * math.pi)) for _ in "ab")
+    field = wall_field(first)
+    assert wall_field(again) is field
+    a, b = (Lidar(w, LidarConfig(noise_std=0.0, mode="hybrid")) for w in (again, ring_world))
+    again.step(200)  # where the fixture's world is
+    assert np.array_equal(a.cast(), b.cast())  # as from the field of its own walls
+    # One wall box twice as long: a different map, a field of its own.
+    text = ring_xml.read_text()
+    grown = re.sub(r'(name="wall_00000"[^>]*size=")([\d.]+) ',
+                   lambda m: f"{m[1]}{2 * float(m[2])} ", text, count=1)
+    assert grown != text
+    (tmp_path / "grown.xml").write_text(grown)
+    other = World(tmp_path / "grown.xml", start=Pose2D(R_MID, 0.0, 0.5 * math.pi))
+    assert wall_field(other) is not field
+    assert wall_field(other).occupied.sum() > field.occupied.sum()
