@@ -97,6 +97,11 @@ def _footprint_along_arc(x0: float, y0: float, th0: float, k: float, distance: f
     return out
 
 
+def nan_min(a: float, b: float) -> float:
+    """min(a, b) with NaN propagating, as numpy's ``min`` of the two."""
+    return a if a <= b or a != a else b
+
+
 class CommandLimiter:
     """Clamps and rate-limits commands: steering, steering rate, speed, acceleration, and
     (with ``lateral_accel``) the speed to what the commanded curvature allows:
@@ -172,13 +177,37 @@ class AckermannMapper:
                         free: FreeSpace, dense: bool = False) -> FloatArray:
         """Footprint clearance (m) at each pose along an arc, the start pose first
         (``dense``: the escape checks' fine outline and pose spacing)."""
+        pts, n = self._arc_points(pose, steer, distance, dense)
+        d = free.clearance(pts).reshape(n, -1)
+        return d.min(axis=1) - (0.0 if dense else self._radius)
+
+    def _arc_points(self, pose: Pose2D, steer: float, distance: float,
+                    dense: bool) -> tuple[FloatArray, int]:
+        """The footprint points at the poses along the arc (pose-major) and the pose count."""
         step = self.config.escape_check_step_m if dense else self.config.check_step_m
         n = max(2, math.ceil(abs(distance) / step) + 1)
         k = math.tan(steer) / self.car.wheelbase
         cx, cy = (self._dense_x, self._dense_y) if dense else (self._cx, self._cy)
-        pts = _footprint_along_arc(pose.x, pose.y, pose.theta, k, float(distance), n, cx, cy)
-        d = free.clearance(pts).reshape(n, -1)
-        return d.min(axis=1) - (0.0 if dense else self._radius)
+        return _footprint_along_arc(pose.x, pose.y, pose.theta, k, float(distance), n, cx,
+                                    cy), n
+
+    def _arc_summary(self, pose: Pose2D, steer: float, distance: float, free: FreeSpace,
+                     dense: bool = False) -> tuple[float, float, float]:
+        """Of ``_arc_clearances``: the first, the smallest after the first, and the last.
+
+        A map that answers ``clearance_min`` (``CollisionMap``) gives the three minima in one
+        compiled call that searches less (bit-identical: see its doc); any other
+        ``FreeSpace`` is asked for every point."""
+        clearance_min = getattr(free, "clearance_min", None)
+        if clearance_min is None:
+            clr = self._arc_clearances(pose, steer, distance, free, dense)
+            return float(clr[0]), float(clr[1:].min()), float(clr[-1])
+        pts, n = self._arc_points(pose, steer, distance, dense)
+        m = pts.shape[0] // n
+        first, middle, last = clearance_min(pts, np.array((m, (n - 1) * m, n * m)))
+        r = 0.0 if dense else self._radius
+        # min(x - r) = min(x) - r: subtracting a constant keeps the order of floats
+        return float(first - r), float(nan_min(middle, last) - r), float(last - r)
 
     def _arc_clearance(self, pose: Pose2D, steer: float, distance: float,
                        free: FreeSpace) -> tuple[float, bool]:
@@ -190,14 +219,17 @@ class AckermannMapper:
         # so the detailed check is skipped.
         if self._axle_key is None or self._axle_key[0] is not free or self._axle_key[1] is not pose:
             # Up to five arcs are checked from one pose per step: measure the axle once.
-            self._axle_clearance = float(free.clearance(pose.xy[None, :])[0])
+            clearance_at = getattr(free, "clearance_at", None)
+            if clearance_at is not None:
+                self._axle_clearance = float(clearance_at(pose.x, pose.y))
+            else:
+                self._axle_clearance = float(free.clearance(pose.xy[None, :])[0])
             self._axle_key = (free, pose)
         bound = self._axle_clearance - self._reach - abs(distance)
         if bound > self.config.slow_clearance_m:
             return bound, False
-        clr = self._arc_clearances(pose, steer, distance, free)
-        ahead = float(clr[1:].min())
-        return ahead, ahead >= float(clr[0]) - 1e-9
+        first, ahead, _ = self._arc_summary(pose, steer, distance, free)
+        return ahead, ahead >= first - 1e-9
 
     def _arc_free(self, pose: Pose2D, steer: float, distance: float, free: FreeSpace) -> bool:
         """An arc is drivable if it keeps the stop clearance, or if it only moves away from
@@ -316,11 +348,10 @@ class AckermannMapper:
         best: tuple[float, float, float, float] | None = None
         for direction in (1.0, -1.0):
             for steer in (full, 0.0, -full):
-                clr = self._arc_clearances(pose, steer, direction * cfg.escape_distance_m, free,
-                                           dense=True)
-                floor = max(min(float(clr[0]), cfg.stop_clearance_m) - cfg.escape_slack_m, 0.0)
-                end, low = float(clr[-1]), float(clr[1:].min())
-                if not (low > cfg.stop_clearance_m or (end > clr[0] and low >= floor)):
+                now, low, end = self._arc_summary(pose, steer, direction * cfg.escape_distance_m,
+                                                  free, dense=True)
+                floor = max(min(now, cfg.stop_clearance_m) - cfg.escape_slack_m, 0.0)
+                if not (low > cfg.stop_clearance_m or (end > now and low >= floor)):
                     continue
                 if best is None or end > best[0] + 1e-9:
                     best = (end, direction, steer, floor)
@@ -341,7 +372,8 @@ class AckermannMapper:
         if left <= 0.0:
             return False
         dist = direction * max(left, self.config.check_step_m)
-        return bool(self._arc_clearances(pose, steer, dist, free, dense=True).min() >= floor)
+        first, rest, _ = self._arc_summary(pose, steer, dist, free, dense=True)
+        return bool(nan_min(first, rest) >= floor)
 
     def _switch(self, t: float, steer: float) -> None:
         """A forward/reverse switch at ``t`` towards ``steer``: wait for the steering."""

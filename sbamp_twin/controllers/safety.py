@@ -179,6 +179,30 @@ def _min_ttc(cos_angles: np.ndarray, ranges: np.ndarray, px: np.ndarray, py: np.
     return best
 
 
+@nb.njit(cache=True, nogil=True)
+def _min_ttc_of_speeds(cos_angles: np.ndarray, ranges: np.ndarray, px: np.ndarray,
+                       py: np.ndarray, has_path: bool, k_min: float, k_max: float,
+                       half_width: float, slip: float, v0: float, use0: bool, v1: float,
+                       use1: bool, tiny: float) -> float:
+    """min(min_ttc(..., v0, path), min_ttc(..., v1, path)) over the speeds in use, as
+    Python's ``min`` folds them from inf (a NaN result is passed over); the swept path
+    only counts for a forward speed, as in ``min_ttc``."""
+    best = math.inf
+    for i in range(2):
+        if not (use0 if i == 0 else use1):
+            continue
+        v = v0 if i == 0 else v1
+        if has_path and v > 0.0:
+            r = _min_ttc(cos_angles, ranges, px, py, True, k_min, k_max, half_width, slip, v,
+                         tiny)
+        else:
+            r = _min_ttc(cos_angles, ranges, cos_angles, cos_angles, False, 0.0, 0.0, 0.0,
+                         0.0, v, tiny)
+        if r < best:
+            best = r
+    return best
+
+
 class SafetyLayer:
     """Clamps, rate limits, a watchdog on inputs and clock, and iTTC emergency braking.
 
@@ -437,19 +461,25 @@ class SafetyLayer:
 
         The measured speed catches a car already moving at a wall; the commanded one stops
         a standing car from being driven into a wall it is touching. Speeds below
-        ``aeb_min_speed`` are ignored so the car may stand or creep.
+        ``aeb_min_speed`` are ignored so the car may stand or creep. A beam set whose
+        iTTC is NaN (a NaN range) adds nothing, as in ``min(ttc, nan)``.
         """
         ttc = math.inf
-        speeds = [v for v in (self._measured_speed_or_zero(), commanded_speed)
-                  if abs(v) >= self.config.aeb_min_speed]
-        if not speeds:
+        min_speed = self.config.aeb_min_speed
+        v0 = self._measured_speed_or_zero()
+        use0 = abs(v0) >= min_speed
+        use1 = abs(commanded_speed) >= min_speed
+        if not (use0 or use1):
             return ttc
         fan = self._path_fan()  # one per step: the same for every beam set and speed
+        k_min, k_max, half_width, slip = (0.0, 0.0, 0.0, 0.0) if fan is None else fan
         for beams in (self._aeb_usable, self._aeb_refused):
             if beams.cos.shape[0]:
-                path = None if fan is None else SweptPath(beams.x, beams.y, *fan)
-                for v in speeds:
-                    ttc = min(ttc, min_ttc(beams.cos, beams.to_contact, v, path))
+                # both speeds in one compiled call, each as min_ttc would take it
+                ttc = min(ttc, float(_min_ttc_of_speeds(
+                    beams.cos, beams.to_contact, beams.x, beams.y, fan is not None, k_min,
+                    k_max, half_width, slip, v0, use0, float(commanded_speed), use1,
+                    _TINY_CLOSING)))
         return ttc
 
     def _path_fan(self) -> tuple[float, float, float, float] | None:

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sbamp_twin.controllers.ackermann import AckermannMapper
+from sbamp_twin.controllers.ackermann import AckermannMapper, nan_min
 from sbamp_twin.controllers.config import AckermannConfig, DemoConfig, SbampConfig
 from sbamp_twin.controllers.seds import SegmentDS, fit
 from sbamp_twin.messages import (
@@ -49,6 +49,8 @@ from sbamp_twin.planning.speed_profile import PathSpeedProfile, plan_limits
 # m/s: below this field speed (at the very attractor, or with a zero reach radius) the profile
 # factor stops growing, so the command fades with the field instead of jumping.
 _MIN_FIELD_SPEED = 0.1
+_NO_POINTS = np.zeros((0, 2))  # no field sampled on this step (read-only, shared)
+_NO_POINTS.setflags(write=False)
 
 
 def _smoothstep(u: float) -> float:
@@ -115,9 +117,11 @@ class SbampController:
         self._ds: SegmentDS | None = None
         self._old_ds: SegmentDS | None = None
         self._switch_t = -math.inf
-        self._last_v = np.zeros(2)
+        self._last_v = (0.0, 0.0)  # the last desired velocity (x, y)
         self._last_t: float | None = None
         self._step = 0
+        self._logged_for: SegmentDS | None = None
+        self._logged_arrays: tuple[FloatArray, FloatArray] = (_NO_POINTS, _NO_POINTS)
 
     # -- planning side ---------------------------------------------------------------
     def prepare_plan(self, result: PlanResult) -> _PreparedPlan:
@@ -186,6 +190,11 @@ class SbampController:
         k = max(2, math.ceil(n / self.config.los_step_m) + 1)
         pts = x + np.linspace(0.0, 1.0, k)[:, None] * d
         need = self.car.half_width + self.config.los_margin_m
+        clearance_min = getattr(free, "clearance_min", None)
+        if clearance_min is not None:  # a CollisionMap: the minima in one compiled call
+            first, rest = clearance_min(pts, np.array((1, k)))
+            if not first < need:  # all(c >= need) is min(c) >= need (NaN: False)
+                return bool(nan_min(first, rest) >= need)
         c = free.clearance(pts)
         if not c[0] < need:  # the usual case (NaN included: not reachable below)
             return bool(np.all(c >= need))
@@ -254,33 +263,37 @@ class SbampController:
             plan.held = True  # withhold progress until a newer plan confirms the way on
             self.stats.holds += 1
 
-    def _field(self, x: FloatArray, t: float) -> FloatArray:
+    def _field(self, x: float, y: float, t: float) -> tuple[float, float]:
         assert self._ds is not None
         # Each field is scaled to the profile before blending, so the handoff stays a
-        # smoothstep between two commands of the profile's speed.
-        v = self._profiled(self._ds.velocity(x), x)
+        # smoothstep between two commands of the profile's speed. Both fields are scaled
+        # to the same plan's profile at the same point: its speed is looked up once.
+        plan = self._plan
+        target = None if plan is None or plan.speeds is None else plan.speeds.speed_at((x, y))
+        vx, vy = self._profiled(*self._ds.velocity_xy(x, y), target)
         if self._old_ds is not None:
             a = _smoothstep((t - self._switch_t) / self.config.dwell_time_s)
             if a >= 1.0:
                 self._old_ds = None
             else:
-                v = (1.0 - a) * self._profiled(self._old_ds.velocity(x), x) + a * v
-        return v
+                ox, oy = self._profiled(*self._old_ds.velocity_xy(x, y), target)
+                b = 1.0 - a
+                vx, vy = b * ox + a * vx, b * oy + a * vy
+        return vx, vy
 
-    def _profiled(self, v: FloatArray, x: FloatArray) -> FloatArray:
-        """The field scaled by a positive factor to the plan's profile speed at ``x``."""
-        plan = self._plan
-        if plan is None or plan.speeds is None:
-            return v
-        n = math.hypot(v[0], v[1])
-        target = plan.speeds.speed_at(x)
+    def _profiled(self, vx: float, vy: float, target: float | None) -> tuple[float, float]:
+        """The field scaled by a positive factor to the plan's profile speed ``target``
+        (None: no profile, the field as it is)."""
+        if target is None:
+            return vx, vy
+        n = math.hypot(vx, vy)
         # Within the reach radius the field's own speed (gain x distance) falls below the
         # floor and the command fades with it: the last waypoint is still converged on.
         floor = max(self.config.demo_gain * self.config.waypoint_reached_m, _MIN_FIELD_SPEED)
         sigma = target / max(n, floor)
-        if plan.held:  # withheld progress: no faster than the field itself
-            sigma = min(sigma, 1.0)
-        return v * sigma
+        if self._plan is not None and self._plan.held:  # withheld progress: no faster
+            sigma = min(sigma, 1.0)  # than the field itself
+        return vx * sigma, vy * sigma
 
     # -- control side ----------------------------------------------------------------
     def compute(
@@ -291,37 +304,54 @@ class SbampController:
         dt = dt_c if self._last_t is None else min(max(t - self._last_t, 0.0), 0.1) or dt_c
         self._last_t = t
         self._step += 1
-        x = odom.pose.xy
+        pose = odom.pose
+        x = pose.xy
         self._update_attractor(x, free, t)
         if self._ds is None:
-            self._last_v = np.zeros(2)
+            self._last_v = (0.0, 0.0)
             cmd, rev = self.mapper.command(self._last_v, odom, free, t, dt)
             return cmd, ControllerState(stamp=t, arm=self.arm, valid_reference=False)
-        v = self._field(x, t)
-        dv = v - self._last_v
-        n = math.hypot(dv[0], dv[1])
+        # Plain floats from here to the command: a handful of float operations costs less
+        # than numpy's calls on 2-vectors (and is the same arithmetic, element by element).
+        vx, vy = self._field(pose.x, pose.y, t)
+        lx, ly = self._last_v
+        dvx, dvy = vx - lx, vy - ly
+        n = math.hypot(dvx, dvy)
         if n > cfg.max_velocity_jump:
-            v = self._last_v + dv * (cfg.max_velocity_jump / n)
-        self._last_v = v
-        cmd, rev = self.mapper.command(v, odom, free, t, dt)
+            scale = cfg.max_velocity_jump / n
+            vx, vy = lx + dvx * scale, ly + dvy * scale
+        self._last_v = (vx, vy)
+        cmd, rev = self.mapper.command(self._last_v, odom, free, t, dt)
         ds = self._ds
         e = x - ds.attractor
-        pts = vecs = np.zeros((0, 2))
+        pts = vecs = _NO_POINTS
         if cfg.field_every_n_steps > 0 and (self._step - 1) % cfg.field_every_n_steps == 0:
             pts, vecs = self.sample_field(x)
+        attractor, segment = self._logged(ds)
         state = ControllerState(
             stamp=t,
             arm=self.arm,
             valid_reference=True,
-            desired_velocity=v.copy(),
-            attractor=ds.attractor.copy(),
-            segment=np.stack((ds.start, ds.attractor)),
+            desired_velocity=np.array((vx, vy)),
+            attractor=attractor,
+            segment=segment,
             lyapunov=float(e @ e),
             reversing=rev,
             field_points=pts,
             field_vectors=vecs,
         )
         return cmd, state
+
+    def _logged(self, ds: SegmentDS) -> tuple[FloatArray, FloatArray]:
+        """The attractor and (start, attractor) of ``ds`` as the states carry them: made
+        once per model, read-only, shared by every state of it."""
+        if self._logged_for is not ds:
+            attractor = ds.attractor.copy()
+            segment = np.stack((ds.start, ds.attractor))
+            attractor.setflags(write=False)
+            segment.setflags(write=False)
+            self._logged_for, self._logged_arrays = ds, (attractor, segment)
+        return self._logged_arrays
 
     def sample_field(self, center: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The active field on the logging grid around ``center``: (M, 2), (M, 2)."""

@@ -24,13 +24,55 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.controllers.config import DemoConfig
 from sbamp_twin.controllers.hurwitz import project_negative_definite, project_shared_lyapunov
 from sbamp_twin.messages import FloatArray
 
 _LOG_2PI = math.log(2.0 * math.pi)
+
+
+@nb.njit(cache=True, nogil=True)
+def _velocity_one(x: float, y: float, ax: float, ay: float,
+                  comps: np.ndarray) -> tuple[float, float]:
+    """f(x, y) of the mixture whose components are the rows of ``comps`` (see
+    ``SegmentDS.__post_init__``): the scalar arithmetic of the batch path written out
+    (log-sum-exp over the components, then the gamma-weighted A_k (xi - x*)), so one
+    point costs no numpy temporaries. The first largest log weight is the shift, as
+    Python's ``max`` picks it; the logs are recomputed in the second pass (the same
+    floats) instead of being stored."""
+    k_n = comps.shape[0]
+    top = 0.0
+    for k in range(k_n):
+        dx = x - comps[k, 0]
+        dy = y - comps[k, 1]
+        lg = comps[k, 5] - 0.5 * (comps[k, 2] * dx * dx + comps[k, 3] * dx * dy
+                                  + comps[k, 4] * dy * dy)
+        if k == 0 or lg > top:
+            top = lg
+    m00 = 0.0
+    m01 = 0.0
+    m10 = 0.0
+    m11 = 0.0
+    total = 0.0
+    for k in range(k_n):
+        dx = x - comps[k, 0]
+        dy = y - comps[k, 1]
+        lg = comps[k, 5] - 0.5 * (comps[k, 2] * dx * dx + comps[k, 3] * dx * dy
+                                  + comps[k, 4] * dy * dy)
+        w = math.exp(lg - top)
+        total += w
+        m00 += w * comps[k, 6]
+        m01 += w * comps[k, 7]
+        m10 += w * comps[k, 8]
+        m11 += w * comps[k, 9]
+    ex = x - ax
+    ey = y - ay
+    inv = 1.0 / total
+    return (m00 * ex + m01 * ey) * inv, (m10 * ex + m11 * ey) * inv
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,7 +95,9 @@ class SegmentDS:
     eps: float = 0.0
     _log_norm: FloatArray = field(init=False, repr=False)
     _prec: FloatArray = field(init=False, repr=False)
-    _scalars: tuple = field(init=False, repr=False)
+    _comps: FloatArray = field(init=False, repr=False)
+    _ax: float = field(init=False, repr=False)
+    _ay: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         prec = np.linalg.inv(self.covariances)
@@ -61,26 +105,19 @@ class SegmentDS:
         log_norm = np.log(self.weights) - 0.5 * (2.0 * _LOG_2PI + logdet)
         object.__setattr__(self, "_prec", prec)
         object.__setattr__(self, "_log_norm", log_norm)
-        # Plain floats for the single-point path: a handful of Python float operations is
-        # several times faster than numpy calls on 2-vectors.
-        comps = tuple(
-            (
-                float(self.means[k, 0]),
-                float(self.means[k, 1]),
-                float(prec[k, 0, 0]),
-                float(prec[k, 0, 1] + prec[k, 1, 0]),
-                float(prec[k, 1, 1]),
-                float(log_norm[k]),
-                float(self.A[k, 0, 0]),
-                float(self.A[k, 0, 1]),
-                float(self.A[k, 1, 0]),
-                float(self.A[k, 1, 1]),
-            )
-            for k in range(self.n_components)
-        )
-        object.__setattr__(
-            self, "_scalars", (float(self.attractor[0]), float(self.attractor[1]), comps)
-        )
+        # One row per component for the single-point kernel: the position marginal's mean,
+        # its precision (off-diagonal doubled: the quadratic form is symmetric), the log
+        # normaliser and A_k.
+        comps = np.empty((self.n_components, 10))
+        comps[:, 0:2] = self.means
+        comps[:, 2] = prec[:, 0, 0]
+        comps[:, 3] = prec[:, 0, 1] + prec[:, 1, 0]
+        comps[:, 4] = prec[:, 1, 1]
+        comps[:, 5] = log_norm
+        comps[:, 6:10] = self.A.reshape(-1, 4)
+        object.__setattr__(self, "_comps", comps)
+        object.__setattr__(self, "_ax", float(self.attractor[0]))
+        object.__setattr__(self, "_ay", float(self.attractor[1]))
 
     @property
     def n_components(self) -> int:
@@ -111,27 +148,12 @@ class SegmentDS:
         e = x - self.attractor
         return np.einsum("nij,nj->ni", M, e)
 
+    def velocity_xy(self, x: float, y: float) -> tuple[float, float]:
+        """f(xi) at one point as two floats (the control step's query: one compiled call)."""
+        return _velocity_one(x, y, self._ax, self._ay, self._comps)
+
     def _velocity_one(self, x: float, y: float) -> FloatArray:
-        ax, ay, comps = self._scalars
-        logs = []
-        for mx, my, p00, p01x2, p11, c, *_ in comps:
-            dx = x - mx
-            dy = y - my
-            logs.append(c - 0.5 * (p00 * dx * dx + p01x2 * dx * dy + p11 * dy * dy))
-        top = max(logs)
-        m00 = m01 = m10 = m11 = 0.0
-        total = 0.0
-        for lg, comp in zip(logs, comps, strict=True):
-            w = math.exp(lg - top)
-            total += w
-            m00 += w * comp[6]
-            m01 += w * comp[7]
-            m10 += w * comp[8]
-            m11 += w * comp[9]
-        ex = x - ax
-        ey = y - ay
-        inv = 1.0 / total
-        return np.array([(m00 * ex + m01 * ey) * inv, (m10 * ex + m11 * ey) * inv])
+        return np.array(_velocity_one(x, y, self._ax, self._ay, self._comps))
 
     def lyapunov(self, x: FloatArray) -> FloatArray:
         """V(xi) = (xi - x*)^T P (xi - x*): float or (N,)."""

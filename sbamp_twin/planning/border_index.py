@@ -53,6 +53,23 @@ class BorderIndex:
                    occupied, ox, oy, res, out)
         return out
 
+    def distance(self, qx: float, qy: float, occupied: NDArray[np.bool_], ox: float,
+                 oy: float, res: float) -> float:
+        """``distances`` of the one point (qx, qy)."""
+        return float(_clearance_one(qx, qy, self.xs, self.ys, self.start, self.tiles_r,
+                                    self.tiles_c, self.tile, occupied, ox, oy, res))
+
+    def min_distances(self, q: FloatArray, ends: NDArray[np.int64],
+                      occupied: NDArray[np.bool_], ox: float, oy: float,
+                      res: float) -> FloatArray:
+        """The minimum of ``distances`` over each run of points ``q[ends[g - 1]:ends[g]]``
+        (``ends[-1]`` = 0): (G,), inf for an empty run, NaN for a run with a non-finite
+        point."""
+        out = np.empty(ends.shape[0])
+        _clearance_min(q, ends, self.xs, self.ys, self.start, self.tiles_r, self.tiles_c,
+                       self.tile, occupied, ox, oy, res, out)
+        return out
+
 
 @nb.njit(cache=True, nogil=True)
 def border_cells(occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -188,3 +205,84 @@ def _clearance(q: np.ndarray, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
             if own < d:
                 d = own
         out[n] = d
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _own_cell(qx: float, qy: float, occupied: np.ndarray, ox: float, oy: float,
+              res: float) -> float:
+    """Distance to the point's own cell centre if that cell is occupied, else inf."""
+    h, w = occupied.shape
+    r = math.floor((qy - oy) / res)
+    c = math.floor((qx - ox) / res)
+    if r >= 0 and r < h and c >= 0 and c < w and occupied[r, c]:
+        return math.hypot(qx - (ox + (c + 0.5) * res), qy - (oy + (r + 0.5) * res))
+    return math.inf
+
+
+@nb.njit(cache=True, nogil=True)
+def _clearance_one(qx: float, qy: float, xs: np.ndarray, ys: np.ndarray, start: np.ndarray,
+                   tiles_r: int, tiles_c: int, tile: int, occupied: np.ndarray, ox: float,
+                   oy: float, res: float) -> float:
+    """``_clearance`` of one point (with no previous point: no bound)."""
+    if not (math.isfinite(qx) and math.isfinite(qy)):
+        return math.nan
+    d = math.sqrt(_nearest_sq(qx, qy, xs, ys, start, tiles_r, tiles_c, tile, ox, oy, res,
+                              math.inf))
+    own = _own_cell(qx, qy, occupied, ox, oy, res)
+    return own if own < d else d
+
+
+@nb.njit(cache=True, nogil=True)
+def _clearance_min(q: np.ndarray, ends: np.ndarray, xs: np.ndarray, ys: np.ndarray,
+                   start: np.ndarray, tiles_r: int, tiles_c: int, tile: int,
+                   occupied: np.ndarray, ox: float, oy: float, res: float,
+                   out: np.ndarray) -> None:
+    """Per run of points, the minimum of what ``_clearance`` gives each of them.
+
+    The same minimum, found with less search: each point's border search is bounded by
+    the run's minimum so far, so a point that cannot come below it stops early (a bound
+    only prunes: if a centre is below it, the nearest one is found exactly, as in
+    ``_clearance``; if none is, the point's distance is at least the minimum so far and
+    only its own occupied cell, measured exactly, can still be nearer). The bound has the
+    same relative slack as ``_clearance``'s, far above the rounding of the squares.
+    """
+    px = math.nan
+    py = math.nan
+    pd = math.inf  # the previous point's exact distance to the border (inf: unknown)
+    lo = 0
+    for g in range(ends.shape[0]):
+        hi = ends[g]
+        best = math.inf
+        for n in range(lo, hi):
+            qx = q[n, 0]
+            qy = q[n, 1]
+            if not (math.isfinite(qx) and math.isfinite(qy)):
+                best = math.nan  # as np.min over a NaN distance
+                break
+            b_run = best * best * (1.0 + 1e-9) + 1e-9 if math.isfinite(best) else math.inf
+            b_prev = math.inf
+            if math.isfinite(pd):
+                ub = pd + math.hypot(qx - px, qy - py)
+                b_prev = ub * ub * (1.0 + 1e-9) + 1e-9
+            bound = min(b_run, b_prev)
+            sq = _nearest_sq(qx, qy, xs, ys, start, tiles_r, tiles_c, tile, ox, oy, res,
+                             bound)
+            if sq >= bound and b_prev < b_run:  # the previous point's bound (cannot happen)
+                sq = _nearest_sq(qx, qy, xs, ys, start, tiles_r, tiles_c, tile, ox, oy, res,
+                                 b_run)
+                bound = b_run
+            own = _own_cell(qx, qy, occupied, ox, oy, res)
+            if sq >= bound:  # no border centre below the run's minimum
+                pd = math.inf
+                d = own
+            else:
+                d = math.sqrt(sq)
+                px = qx
+                py = qy
+                pd = d
+                if own < d:
+                    d = own
+            if d < best:
+                best = d
+        out[g] = best
+        lo = hi

@@ -8,6 +8,8 @@ into a point, so a free segment means the car's footprint, slid along it, touche
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import convolve
@@ -140,15 +142,43 @@ class CollisionMap:
         is occupied; NaN points give NaN.
         """
         p = np.ascontiguousarray(np.atleast_2d(xy), dtype=np.float64)
+        index = self._border_index()
+        if index is None:
+            return np.full(p.shape[0], np.inf)
+        return index.distances(p, self._occupied, self.origin.x, self.origin.y,
+                               self.resolution)
+
+    def clearance_at(self, x: float, y: float) -> float:
+        """``clearance`` of the one point (x, y), as a float (the control step's query)."""
+        index = self._border_index()
+        if index is None:
+            return math.inf
+        return index.distance(float(x), float(y), self._occupied, self.origin.x,
+                              self.origin.y, self.resolution)
+
+    def clearance_min(self, xy: FloatArray, ends: NDArray[np.int64]) -> FloatArray:
+        """(N, 2) points, (G,) run ends -> (G,) the smallest ``clearance`` over each run
+        ``xy[ends[g - 1]:ends[g]]`` (the first from 0): bit-identical to the minimum of
+        ``clearance``, found with less search (see ``border_index._clearance_min``). An
+        empty run gives inf, a run with a NaN point NaN."""
+        p = np.ascontiguousarray(np.atleast_2d(xy), dtype=np.float64)
+        e = np.ascontiguousarray(ends, dtype=np.int64)
+        index = self._border_index()
+        if index is None:
+            return np.full(e.shape[0], np.inf)
+        return index.min_distances(p, e, self._occupied, self.origin.x, self.origin.y,
+                                   self.resolution)
+
+    def _border_index(self) -> BorderIndex | None:
+        """The index of border cells (built on first use; None when nothing is occupied)."""
         if self._index is None:
             rows, cols = border_cells(self._occupied)  # np.nonzero(_border(occupied))
             if rows.size == 0:
-                return np.full(p.shape[0], np.inf)
+                return None
             centres = np.column_stack((self.origin.x + (cols + 0.5) * self.resolution,
                                        self.origin.y + (rows + 0.5) * self.resolution))
             self._index = BorderIndex(rows, cols, centres, self.shape)
-        return self._index.distances(p, self._occupied, self.origin.x, self.origin.y,
-                                     self.resolution)
+        return self._index
 
     # -- sampling support ---------------------------------------------------------------
     def free_cells(self) -> NDArray[np.int64]:
