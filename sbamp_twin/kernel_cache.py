@@ -42,6 +42,10 @@ from numba.core import caching
 ENTRY_POINTS: dict[str, str] = {
     "sbamp_twin.controllers.ackermann:_footprint_along_arc":
         "float64, float64, float64, float64, float64, int64, float64[1], float64[1]",
+    "sbamp_twin.controllers.path_kernels:interp_one": "float64, float64[1], float64[1]",
+    "sbamp_twin.controllers.path_kernels:nearest_on_path":
+        "float64, float64, float64[2], float64[1]",
+    "sbamp_twin.controllers.path_kernels:point_at_arc": "float64, float64[2], float64[1]",
     "sbamp_twin.controllers.safety:_min_ttc":
         "float64[1], float64[1], float64[1], float64[1], bool, float64, float64, float64, "
         "float64, float64, float64",
@@ -58,7 +62,8 @@ ENTRY_POINTS: dict[str, str] = {
     "sbamp_twin.planning.border_index:_clearance_one":
         "float64, float64, float64[1], float64[1], int64[1], int64, int64, int64, const bool[2], "
         "float64, float64, float64",
-    "sbamp_twin.planning.border_index:border_cells": "const bool[2]",
+    "sbamp_twin.planning.border_index:_bucket_border_cells":
+        "const bool[2], const uint64[1], int64, int64, int64, float64, float64, float64",
     "sbamp_twin.planning.polyline_kernels:distance_to_polyline": "float64, float64, float64[2]",
     "sbamp_twin.planning.polyline_kernels:project_near":
         "float64, float64, float64[2], float64[2], float64[1], float64[1], float64[1], int64, "

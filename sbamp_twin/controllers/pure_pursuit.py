@@ -19,6 +19,7 @@ import numpy as np
 
 from sbamp_twin.controllers.ackermann import CommandLimiter
 from sbamp_twin.controllers.config import PurePursuitConfig
+from sbamp_twin.controllers.path_kernels import as_path, interp_one, nearest_on_path, point_at_arc
 from sbamp_twin.messages import (
     Arm,
     ControllerState,
@@ -30,7 +31,7 @@ from sbamp_twin.messages import (
 )
 from sbamp_twin.params import F1TENTH, CarParams
 from sbamp_twin.planning.config import SpeedProfileConfig
-from sbamp_twin.planning.speed_profile import PathSpeedProfile, plan_limits, speed_at
+from sbamp_twin.planning.speed_profile import PathSpeedProfile, plan_limits
 
 
 class PurePursuitController:
@@ -61,7 +62,7 @@ class PurePursuitController:
         """The path, its arc lengths and speed profile (None for a failed plan)."""
         if result.path is None or len(result.path) < 2:
             return None
-        P = np.asarray(result.path.points, dtype=np.float64)
+        P = as_path(result.path.points)
         cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))))
         return P, cum, PathSpeedProfile(P, self._limits, self.speed_profile.spacing_m)
 
@@ -79,25 +80,12 @@ class PurePursuitController:
 
     def _point_at(self, s: float) -> FloatArray:
         assert self._path is not None and self._cum is not None
-        s = min(max(s, 0.0), float(self._cum[-1]))
-        j = int(np.searchsorted(self._cum, s, side="right")) - 1
-        j = min(max(j, 0), len(self._path) - 2)
-        seg = self._cum[j + 1] - self._cum[j]
-        u = 0.0 if seg <= 0 else (s - self._cum[j]) / seg
-        return self._path[j] + u * (self._path[j + 1] - self._path[j])
+        return np.array(point_at_arc(s, self._path, self._cum))
 
     def _project(self, x: FloatArray) -> tuple[float, float]:
         """Arc length of the nearest path point and whether the car is past the end."""
         assert self._path is not None and self._cum is not None
-        a, b = self._path[:-1], self._path[1:]
-        d = b - a
-        L2 = np.maximum((d * d).sum(1), 1e-12)
-        raw = np.einsum("ij,ij->i", x - a, d) / L2
-        u = np.clip(raw, 0.0, 1.0)
-        dist = np.linalg.norm(a + u[:, None] * d - x, axis=1)
-        j = int(np.argmin(dist))
-        s = float(self._cum[j] + u[j] * math.sqrt(L2[j]))
-        return s, bool(j == len(d) - 1 and raw[j] > 1.0)
+        return nearest_on_path(float(x[0]), float(x[1]), self._path, self._cum)
 
     def compute(
         self, odom: Odometry, free: FreeSpace | None, t: float
@@ -106,9 +94,10 @@ class PurePursuitController:
         dt_c = 1.0 / cfg.control_rate_hz
         dt = dt_c if self._last_t is None else min(max(t - self._last_t, 0.0), 0.1) or dt_c
         self._last_t = t
-        x = odom.pose.xy
+        pose = odom.pose
+        x = pose.xy
         if self._path is not None:
-            s, past = self._project(x)
+            s, past = nearest_on_path(pose.x, pose.y, self._path, self._cum)
             to_end = float(np.linalg.norm(self._path[-1] - x))
             if past or to_end < cfg.goal_reached_m:
                 self._path = None  # used up: nothing left to pursue
@@ -116,26 +105,26 @@ class PurePursuitController:
             cmd = self.limiter.apply(0.0, self.limiter.steer, t, dt)
             return cmd, ControllerState(stamp=t, arm=self.arm, valid_reference=False)
         v_now = abs(self.limiter.speed)
-        target = self._point_at(s + max(cfg.lookahead_m, cfg.lookahead_time_s * v_now))
-        th = odom.pose.theta
-        dx, dy = target - x
+        tx, ty = point_at_arc(s + max(cfg.lookahead_m, cfg.lookahead_time_s * v_now),
+                              self._path, self._cum)
+        th = pose.theta
+        dx, dy = tx - pose.x, ty - pose.y
         # Target in base_link: lateral offset y_l and distance ld -> curvature 2 y_l / ld^2.
         y_l = -math.sin(th) * dx + math.cos(th) * dy
         ld2 = max(dx * dx + dy * dy, 1e-6)
         steer = math.atan(2.0 * self.car.wheelbase * y_l / ld2)
         assert self._speeds is not None
-        speed = min(cfg.nominal_speed, speed_at(s, self._speeds.s, self._speeds.v))
+        speed = min(cfg.nominal_speed, interp_one(s, self._speeds.s, self._speeds.v))
         if cfg.slow_down_gain is not None:
             speed = min(speed, cfg.slow_down_gain * to_end)
         cmd = self.limiter.apply(speed, steer, t, dt)
-        vel = np.array([math.cos(th), math.sin(th)]) * cmd.speed
         state = ControllerState(
             stamp=t,
             arm=self.arm,
             valid_reference=True,
-            desired_velocity=vel,
-            attractor=target,
-            segment=np.stack((x, target)),
+            desired_velocity=np.array((math.cos(th) * cmd.speed, math.sin(th) * cmd.speed)),
+            attractor=np.array((tx, ty)),
+            segment=np.array(((pose.x, pose.y), (tx, ty))),
             lyapunov=math.nan,  # no Lyapunov function: pure pursuit has no certificate
         )
         return cmd, state

@@ -32,6 +32,7 @@ import numpy as np
 
 from sbamp_twin.controllers.ackermann import AckermannMapper, nan_min
 from sbamp_twin.controllers.config import AckermannConfig, DemoConfig, SbampConfig
+from sbamp_twin.controllers.path_kernels import interp_one
 from sbamp_twin.controllers.seds import SegmentDS, fit
 from sbamp_twin.messages import (
     Arm,
@@ -269,7 +270,10 @@ class SbampController:
         # smoothstep between two commands of the profile's speed. Both fields are scaled
         # to the same plan's profile at the same point: its speed is looked up once.
         plan = self._plan
-        target = None if plan is None or plan.speeds is None else plan.speeds.speed_at((x, y))
+        target = None
+        if plan is not None and plan.speeds is not None:  # PathSpeedProfile.speed_at((x, y))
+            speeds = plan.speeds
+            target = interp_one(speeds.arc_length((x, y)), speeds.s, speeds.v)
         vx, vy = self._profiled(*self._ds.velocity_xy(x, y), target)
         if self._old_ds is not None:
             a = _smoothstep((t - self._switch_t) / self.config.dwell_time_s)

@@ -45,6 +45,25 @@ class BorderIndex:
         self.start = np.zeros(counts.size + 1, dtype=np.int64)
         np.cumsum(counts, out=self.start[1:])
 
+    @classmethod
+    def from_occupied(cls, occupied: NDArray[np.bool_], ox: float, oy: float, res: float,
+                      tile: int = _TILE) -> BorderIndex | None:
+        """The index of ``occupied``'s border cells (None if there is none), in one compiled
+        pass: the same arrays as ``BorderIndex(*border_cells(occupied), centres, shape)``
+        (cells in row-major order, bucketed stably by tile, centres at
+        ``origin + (index + 0.5) * res``)."""
+        occ = np.ascontiguousarray(occupied, dtype=np.bool_)
+        flat = occ.reshape(-1)
+        words = flat[: flat.shape[0] // 8 * 8].view(np.uint64)  # 8 cells per test
+        self = cls.__new__(cls)
+        h, w = occ.shape
+        self.tile = int(tile)
+        self.tiles_r = -(-h // self.tile)
+        self.tiles_c = -(-w // self.tile)
+        self.xs, self.ys, self.start = _bucket_border_cells(
+            occ, words, self.tile, self.tiles_r, self.tiles_c, float(ox), float(oy), float(res))
+        return self if self.xs.shape[0] else None
+
     def distances(self, q: FloatArray, occupied: NDArray[np.bool_], ox: float, oy: float,
                   res: float) -> FloatArray:
         """(N, 2) float64 -> (N,) distances; NaN for non-finite points."""
@@ -69,6 +88,61 @@ class BorderIndex:
         _clearance_min(q, ends, self.xs, self.ys, self.start, self.tiles_r, self.tiles_c,
                        self.tile, occupied, ox, oy, res, out)
         return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _bucket_border_cells(occupied: np.ndarray, words: np.ndarray, tile: int, tiles_r: int,
+                         tiles_c: int, ox: float, oy: float,
+                         res: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(xs, ys, start) of ``BorderIndex`` for the border cells of ``occupied``: found as
+    ``border_cells`` finds them (``words`` is the grid as uint64, so eight free cells are
+    skipped per test), then counted and placed per tile in that order (a stable sort).
+    Row, column and tile indices are carried along, not divided out per cell."""
+    h, w = occupied.shape
+    n = h * w
+    rows = np.empty(n, dtype=np.int64)
+    cols = np.empty(n, dtype=np.int64)
+    m = 0
+    n_words = words.shape[0]
+    for k in range(n_words + 1):
+        if k < n_words:
+            if words[k] == 0:
+                continue
+            lo, hi = k * 8, k * 8 + 8
+        else:
+            lo, hi = n_words * 8, n  # the cells after the last whole word
+        if lo >= hi:
+            continue
+        r = lo // w
+        c = lo - r * w
+        for _ in range(lo, hi):
+            if occupied[r, c] and (
+                    r == 0 or c == 0 or r == h - 1 or c == w - 1 or not occupied[r - 1, c]
+                    or not occupied[r + 1, c] or not occupied[r, c - 1]
+                    or not occupied[r, c + 1]):
+                rows[m] = r
+                cols[m] = c
+                m += 1
+            c += 1
+            if c == w:
+                c = 0
+                r += 1
+    row_tile = np.arange(h) // tile
+    col_tile = np.arange(w) // tile
+    start = np.zeros(tiles_r * tiles_c + 1, dtype=np.int64)
+    for q in range(m):
+        start[row_tile[rows[q]] * tiles_c + col_tile[cols[q]] + 1] += 1
+    for t in range(tiles_r * tiles_c):
+        start[t + 1] += start[t]
+    fill = start[:-1].copy()
+    xs = np.empty(m)
+    ys = np.empty(m)
+    for q in range(m):
+        t = row_tile[rows[q]] * tiles_c + col_tile[cols[q]]
+        xs[fill[t]] = ox + (cols[q] + 0.5) * res
+        ys[fill[t]] = oy + (rows[q] + 0.5) * res
+        fill[t] += 1
+    return xs, ys, start
 
 
 @nb.njit(cache=True, nogil=True)

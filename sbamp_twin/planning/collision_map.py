@@ -16,7 +16,7 @@ from scipy.ndimage import convolve
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
-from sbamp_twin.planning.border_index import BorderIndex, border_cells
+from sbamp_twin.planning.border_index import BorderIndex
 from sbamp_twin.planning.config import GridConfig
 from sbamp_twin.planning.raycast import disk_offsets, segment_clear, segments_clear
 
@@ -56,6 +56,7 @@ class CollisionMap:
         self.resolution = float(resolution)
         self.origin = origin
         self._index: BorderIndex | None = None
+        self._no_border = False  # set once the grid is known to have no occupied cell
         self._free_cells: NDArray[np.int64] | None = None
 
     # -- construction -------------------------------------------------------------------
@@ -171,13 +172,11 @@ class CollisionMap:
 
     def _border_index(self) -> BorderIndex | None:
         """The index of border cells (built on first use; None when nothing is occupied)."""
-        if self._index is None:
-            rows, cols = border_cells(self._occupied)  # np.nonzero(_border(occupied))
-            if rows.size == 0:
-                return None
-            centres = np.column_stack((self.origin.x + (cols + 0.5) * self.resolution,
-                                       self.origin.y + (rows + 0.5) * self.resolution))
-            self._index = BorderIndex(rows, cols, centres, self.shape)
+        if self._index is None and not self._no_border:
+            # the border cells of _border(occupied), bucketed (see BorderIndex.from_occupied)
+            self._index = BorderIndex.from_occupied(self._occupied, self.origin.x,
+                                                    self.origin.y, self.resolution)
+            self._no_border = self._index is None  # nothing occupied: inf, without a rescan
         return self._index
 
     # -- sampling support ---------------------------------------------------------------

@@ -121,3 +121,20 @@ def plan(points, stamp: float = 0.0) -> PlanResult:
 
 def failed_plan(goal, stamp: float = 0.0) -> PlanResult:
     return PlanResult(stamp=stamp, status="no_path", path=None, goal=np.asarray(goal, float))
+
+
+class ClearanceOnly:
+    """A CollisionMap seen only through the FreeSpace protocol: no clearance_at or
+    clearance_min, so the mapper queries every point (its generic path)."""
+
+    def __init__(self, free) -> None:
+        self._free = free
+
+    def clearance(self, xy):
+        return self._free.clearance(xy)
+
+    def points_free(self, xy):
+        return self._free.points_free(xy)
+
+    def segment_free(self, a, b):
+        return self._free.segment_free(a, b)

@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from controller_worlds import BoxWorld, EmptyPlane, KinematicCar
+from controller_worlds import BoxWorld, ClearanceOnly, EmptyPlane, KinematicCar
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -175,3 +175,33 @@ def test_a_car_boxed_in_on_every_arc_stays_at_rest():
     m, car, speeds, _ = _drive(_grid_world(ring), [1.0, 0.19], 4.0)
     assert m.escapes == 0 and np.all(speeds == 0.0)
     assert math.hypot(car.pose.x, car.pose.y) < 1e-9
+
+
+
+@pytest.mark.parametrize("case", ["escape", "boxed_in", "wall_ahead"])
+def test_the_per_run_clearance_minima_give_the_generic_path_commands_bit_for_bit(case):
+    world = {"escape": _grid_world(_STUCK_CELLS, walls=[(-0.8, -0.65, -0.2, -0.45)]),
+             "boxed_in": _grid_world([(x, y) for x in np.arange(-0.16, 0.51, 0.05)
+                                      for y in (-0.19, 0.19)]),
+             "wall_ahead": _grid_world([], walls=[(0.9, -1.0, 1.0, 1.0)])}[case]
+    v = [1.0, 0.19] if case != "wall_ahead" else [-0.2, 1.0]
+    runs = []
+    for free in (world, ClearanceOnly(world)):
+        m, car = AckermannMapper(), KinematicCar(Pose2D(0.0, 0.0, 0.0))
+        out = []
+        for k in range(int(6.0 / DT)):
+            cmd, rev = m.command(np.asarray(v, float), car.odom(k * DT), free, k * DT, DT)
+            car.step(cmd, DT)
+            out.append((cmd.speed, cmd.steering_angle, rev, m.escapes))
+        runs.append(out)
+    assert runs[0] == runs[1]
+    rng = np.random.default_rng(9)
+    m = AckermannMapper()
+    for _ in range(300):
+        pose = Pose2D(float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)),
+                      float(rng.uniform(-4, 4)))
+        steer = float(rng.uniform(-0.42, 0.42))
+        dist = float(rng.choice([0.12, -0.12, 0.8, -0.8, 0.0, 0.06]))
+        for dense in (False, True):
+            assert m._arc_summary(pose, steer, dist, world, dense) == m._arc_summary(
+                pose, steer, dist, ClearanceOnly(world), dense)

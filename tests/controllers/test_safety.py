@@ -286,3 +286,35 @@ def test_min_ttc_equals_the_masked_numpy_minimum_bit_for_bit():
         app = closing > _TINY_CLOSING
         ref = math.inf if not app.any() else float(np.min(r[app] / closing[app]))
         assert min_ttc(cos_a, r, v) == ref
+
+
+def test_aeb_over_both_speeds_equals_min_ttc_per_speed_and_beam_set_bit_for_bit():
+    from sbamp_twin.controllers.safety import SweptPath, _Beams
+
+    rng = np.random.default_rng(6)
+    for it in range(300):
+        layer = SafetyLayer(SafetyConfig(aeb_path_margin_m=None if it % 3 == 0 else 0.05))
+        sets = []
+        for _ in range(2):
+            n = int(rng.integers(0, 400))
+            a = rng.uniform(-2.4, 2.4, n)
+            r = rng.uniform(0.0, 10.0, n)
+            if n and it % 7 == 0:
+                r[int(rng.integers(n))] = np.nan  # a NaN iTTC: passed over, as min(ttc, nan)
+            sets.append(_Beams(np.cos(a), r, r * np.cos(a), r * np.sin(a)))
+        layer._aeb_usable, layer._aeb_refused = sets
+        layer._steer_now = float(rng.uniform(-0.4, 0.4))
+        measured = float(rng.choice([0.0, 0.05, 1.0, -1.0, 3.0]))
+        layer._odom = Odometry(0.0, Pose2D(0.0, 0.0, 0.0),
+                               Twist2D(measured, float(rng.normal() * 0.1),
+                                       float(rng.normal())))
+        commanded = float(rng.choice([0.0, 0.05, 0.5, -0.5, 2.0]))
+        fan = layer._path_fan()
+        want = math.inf
+        for beams in sets:
+            if beams.cos.shape[0]:
+                path = None if fan is None else SweptPath(beams.x, beams.y, *fan)
+                for v in (measured, commanded):
+                    if abs(v) >= layer.config.aeb_min_speed:
+                        want = min(want, min_ttc(beams.cos, beams.to_contact, v, path))
+        assert layer._aeb_ttc(commanded) == want

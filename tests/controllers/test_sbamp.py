@@ -217,3 +217,29 @@ def test_a_car_inside_the_margin_commits_to_waypoints_along_lines_that_take_it_a
         c.on_plan(plan([[0.0, 0.0], target], stamp=2.0 + k), world)
         _, st = c.compute(_odom(0.0, 0.0, t=2.0 + k), world, 2.0 + k)
         np.testing.assert_allclose(st.attractor, [2.0, 0.3])
+
+
+def test_sight_lines_on_a_collision_map_decide_as_the_generic_clearance_path():
+    """``_reachable`` asks a CollisionMap for per-run minima; any other FreeSpace for every
+    point: the same answer on every line (clear, through walls, starting inside the margin)."""
+    from controller_worlds import ClearanceOnly
+
+    from sbamp_twin.planning.collision_map import CollisionMap
+
+    rng = np.random.default_rng(10)
+    occ = np.zeros((120, 200), dtype=bool)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    for _ in range(12):
+        r, col = int(rng.integers(0, 115)), int(rng.integers(0, 195))
+        occ[r: r + int(rng.integers(1, 6)), col: col + int(rng.integers(1, 6))] = True
+    world = CollisionMap(occ, occ, 0.05, Pose2D(-5.0, -3.0, 0.0))
+    c = SbampController()
+    seen = set()
+    for _ in range(600):
+        x = rng.uniform([-5, -3], [5, 3])
+        target = x + rng.normal(size=2) * rng.choice([0.1, 1.0, 4.0])
+        got = c._reachable(x, target, world)
+        assert got == c._reachable(x, target, ClearanceOnly(world))
+        seen.add(got)
+    assert seen == {True, False}

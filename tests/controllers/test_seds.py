@@ -98,3 +98,44 @@ def test_unknown_options_are_rejected_with_a_message():
         fit(np.zeros(2), np.ones(2), stability="bogus")
     with pytest.raises(ValueError, match="gmm must be"):
         fit(np.zeros(2), np.ones(2), gmm="bogus")
+
+
+def _velocity_reference(ds, x: float, y: float) -> tuple[float, float]:
+    """The former single-point path: the mixture in Python floats."""
+    import math
+
+    prec = np.linalg.inv(ds.covariances)
+    _, logdet = np.linalg.slogdet(ds.covariances)
+    log_norm = np.log(ds.weights) - 0.5 * (2.0 * math.log(2.0 * math.pi) + logdet)
+    logs = []
+    for k in range(ds.n_components):
+        dx, dy = x - float(ds.means[k, 0]), y - float(ds.means[k, 1])
+        p00, p01x2, p11 = (float(prec[k, 0, 0]), float(prec[k, 0, 1] + prec[k, 1, 0]),
+                           float(prec[k, 1, 1]))
+        logs.append(float(log_norm[k]) - 0.5 * (p00 * dx * dx + p01x2 * dx * dy + p11 * dy * dy))
+    top = max(logs)
+    m = [0.0, 0.0, 0.0, 0.0]
+    total = 0.0
+    for k, lg in enumerate(logs):
+        w = math.exp(lg - top)
+        total += w
+        for i, a in enumerate(ds.A[k].ravel()):
+            m[i] += w * float(a)
+    ex, ey = x - float(ds.attractor[0]), y - float(ds.attractor[1])
+    inv = 1.0 / total
+    return (m[0] * ex + m[1] * ey) * inv, (m[2] * ex + m[3] * ey) * inv
+
+
+def test_the_compiled_single_point_field_equals_the_float_arithmetic_bit_for_bit():
+    rng = np.random.default_rng(2)
+    for i in range(60):
+        s = rng.uniform(-20, 20, 2)
+        ds = fit(s, s + rng.normal(size=2) * rng.uniform(0.05, 5.0),
+                 n_components=int(rng.integers(1, 4)), seed=i)
+        pts = ds.attractor + rng.normal(size=(200, 2)) * rng.choice([0.01, 0.3, 2.0, 30.0],
+                                                                    size=(200, 1))
+        for x, y in pts:
+            assert ds.velocity_xy(float(x), float(y)) == _velocity_reference(ds, float(x),
+                                                                              float(y))
+            assert np.array_equal(ds.velocity(np.array([x, y])),
+                                  np.array(_velocity_reference(ds, float(x), float(y))))

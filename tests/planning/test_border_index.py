@@ -75,3 +75,58 @@ def test_border_cells_equal_nonzero_of_the_border_mask():
         rows, cols = border_cells(occ)
         ref_rows, ref_cols = np.nonzero(_border(occ))
         assert np.array_equal(rows, ref_rows) and np.array_equal(cols, ref_cols)
+
+
+def test_one_point_and_per_run_minima_equal_the_clearance_bit_for_bit():
+    # clearance_at is clearance of one point; clearance_min the minimum of clearance over
+    # each run of points (bounded searches, NaN runs, empty runs)
+    rng = np.random.default_rng(11)
+    for _ in range(60):
+        occ, res, o = _random_map(rng)
+        cm = CollisionMap(occ, occ, res, o)
+        xmin, ymin, xmax, ymax = cm.bounds
+        n = int(rng.integers(1, 200))
+        if rng.random() < 0.5:  # a walk of close points, as the outline along an arc
+            start = (rng.uniform(xmin, xmax), rng.uniform(ymin, ymax))
+            q = start + np.cumsum(rng.normal(scale=0.03, size=(n, 2)), axis=0)
+        else:
+            q = np.column_stack((rng.uniform(xmin - 1, xmax + 1, n),
+                                 rng.uniform(ymin - 1, ymax + 1, n)))
+        if rng.random() < 0.2:
+            q[rng.integers(n)] = np.nan
+        full = cm.clearance(q)
+        for i in range(n):
+            assert np.array_equal(cm.clearance_at(*q[i]), full[i], equal_nan=True)
+        ends = np.concatenate((np.sort(rng.integers(0, n + 1, int(rng.integers(0, 5)))), [n]))
+        got = cm.clearance_min(q, ends)
+        lo = 0
+        for g, hi in enumerate(ends):
+            want = full[lo:hi].min() if hi > lo else np.inf
+            assert np.array_equal(got[g], want, equal_nan=True)
+            lo = hi
+
+
+def test_the_index_built_in_one_pass_equals_the_index_of_border_cells():
+    from sbamp_twin.planning.border_index import BorderIndex, border_cells
+
+    rng = np.random.default_rng(12)
+    for i in range(150):
+        if i % 3:
+            occ, res, o = _random_map(rng)
+        else:  # scattered cells, full and empty grids, widths below one word
+            h, w = (int(v) for v in rng.integers(1, 40, 2))
+            occ = rng.random((h, w)) < rng.choice([0.0, 0.1, 0.6, 1.0])
+            res, o = 0.05, Pose2D(float(rng.normal()), float(rng.normal()), 0.0)
+        occ.setflags(write=False)
+        rows, cols = border_cells(occ)
+        fast = BorderIndex.from_occupied(occ, o.x, o.y, res)
+        if rows.size == 0:
+            assert fast is None
+            continue
+        ref = BorderIndex(rows, cols, np.column_stack((o.x + (cols + 0.5) * res,
+                                                       o.y + (rows + 0.5) * res)), occ.shape)
+        assert fast is not None
+        for name in ("xs", "ys", "start"):
+            a, b = getattr(ref, name), getattr(fast, name)
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+        assert (ref.tile, ref.tiles_r, ref.tiles_c) == (fast.tile, fast.tiles_r, fast.tiles_c)
