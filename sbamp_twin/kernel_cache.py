@@ -52,6 +52,9 @@ ENTRY_POINTS: dict[str, str] = {
     "sbamp_twin.controllers.safety:_min_ttc_of_speeds":
         "float64[1], float64[1], float64[1], float64[1], bool, float64, float64, float64, "
         "float64, float64, bool, float64, bool, float64",
+    "sbamp_twin.controllers.scan_check:scan_pass":
+        "float32[1], float64, float64, float64, float64, bool[1], float64[1], float64[1], "
+        "float64[1], float64",
     "sbamp_twin.controllers.seds:_velocity_one": "float64, float64, float64, float64, float64[2]",
     "sbamp_twin.planning.border_index:_clearance":
         "float64[2], float64[1], float64[1], int64[1], int64, int64, int64, const bool[2], "

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -50,9 +51,11 @@ import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships
 from sbamp_twin.controllers.config import SafetyConfig
 from sbamp_twin.controllers.scan_check import (
     ScanVerdict,
-    aeb_selection,
+    check_header,
     check_odometry,
-    check_scan,
+    scan_pass,
+    verdict_of_counts,
+    weak_limit,
 )
 from sbamp_twin.messages import DriveCommand, Odometry, Scan
 from sbamp_twin.params import F1TENTH, CarParams
@@ -245,19 +248,24 @@ class SafetyLayer:
         self._aeb_usable = _NO_BEAMS  # AEB's beams of the last usable scan
         self._aeb_refused = _NO_BEAMS  # obstacles of a refused scan whose header was sane
         self._table_key: tuple[float, float, int] | None = None  # see _beam_table
-        self._table: tuple[NDArray[np.float64], ...] = ()
+        self._table: tuple[NDArray[Any], ...] = ()
 
     # -- inputs -----------------------------------------------------------------------
     def on_scan(self, scan: Scan) -> ScanVerdict:
         """Check a scan; a usable one refreshes the watchdog and replaces AEB's beams."""
         cfg = self.config
-        verdict = check_scan(scan, cfg.lidar, cfg.min_valid_beam_fraction,
-                             cfg.front_sector_rad)
+        # check_scan and the AEB beams of a sane header in one compiled pass over the ranges
+        verdict = check_header(scan, cfg.lidar)
+        beams = _NO_BEAMS
+        if verdict is None:
+            n_valid, n_ahead, n_valid_ahead, *arrays = self._scan_pass(scan)
+            beams = _Beams(*arrays)
+            verdict = verdict_of_counts(scan.num_beams, n_valid, n_ahead, n_valid_ahead,
+                                        cfg.min_valid_beam_fraction)
         if verdict.usable and self._scan_stamp is not None and scan.stamp <= self._scan_stamp:
             verdict = ScanVerdict("repeated_stamp", f"scan stamp {scan.stamp!r} is not newer "
                                   f"than the last one ({self._scan_stamp!r})", header_ok=True)
         if verdict.header_ok:
-            beams = self._contact_beams(scan)
             if verdict.usable:
                 self._aeb_usable, self._aeb_refused = beams, _NO_BEAMS
             else:
@@ -356,7 +364,7 @@ class SafetyLayer:
             speed = 0.0
 
         self._count(active, stop_reason)
-        self.last_detail = "; ".join(reasons)
+        self.last_detail = "; ".join(reasons) if reasons else ""
         out = DriveCommand(
             stamp=stamp,
             speed=speed,
@@ -384,20 +392,26 @@ class SafetyLayer:
         else:
             self._odom_reject = reason
 
-    def _contact_beams(self, scan: Scan) -> _Beams:
-        keep, ranges = aeb_selection(scan)
-        cos, sin, exit_d = (a[keep] for a in self._beam_table(scan))
-        return _Beams(cos, np.maximum(ranges - exit_d, 0.0),
-                      self.lidar_x + ranges * cos, ranges * sin)
+    def _scan_pass(self, scan: Scan) -> tuple:
+        """``scan_pass`` of a scan whose header is sane: the counts and AEB's beams."""
+        r = np.ascontiguousarray(scan.ranges)
+        inf = math.inf
+        lo = weak_limit(r, scan.range_min) if math.isfinite(scan.range_min) else -inf
+        hi = weak_limit(r, scan.range_max) if math.isfinite(scan.range_max) else inf
+        cos, sin, exit_d, ahead = self._beam_table(scan)
+        return scan_pass(r, lo, hi, float(scan.range_min), float(scan.range_max), ahead, cos,
+                         sin, exit_d, float(self.lidar_x))
 
-    def _beam_table(self, scan: Scan) -> tuple[NDArray[np.float64], ...]:
+    def _beam_table(self, scan: Scan) -> tuple[NDArray[Any], ...]:
         """cos, sin and footprint exit distance of every beam angle of ``scan``'s header,
-        made once per header (a lidar keeps its header: only the ranges change)."""
+        and whether it lies in the sector ahead, made once per header (a lidar keeps its
+        header: only the ranges change)."""
         key = (float(scan.angle_min), float(scan.angle_increment), scan.num_beams)
         if self._table_key != key:
             angles = scan.angles()
             self._table = (np.cos(angles), np.sin(angles),
-                           beam_exit_distance(angles, self.lidar_x, self.car))
+                           beam_exit_distance(angles, self.lidar_x, self.car),
+                           np.abs(angles) <= self.config.front_sector_rad)
             self._table_key = key
         return self._table
 
@@ -503,13 +517,17 @@ class SafetyLayer:
         return min(kappas), max(kappas), self.car.half_width + margin, slip
 
     def _count(self, active: list[str], stop_reason: str | None) -> None:
-        now = set(active)
-        for kind in now:
-            self.interventions[kind] += 1
-            if kind not in self._active:
-                self.episodes[kind] += 1
+        if active:
+            now = set(active)
+            for kind in now:
+                self.interventions[kind] += 1
+                if kind not in self._active:
+                    self.episodes[kind] += 1
+            self.last_intervention = next((k for k in reversed(KINDS) if k in now), None)
+        else:  # the usual step: nothing intervened
+            now = set()
+            self.last_intervention = None
         self._active = now
-        self.last_intervention = next((k for k in reversed(KINDS) if k in now), None)
         if stop_reason is not None and stop_reason != self.last_stop_reason:
             self.stops[stop_reason] = self.stops.get(stop_reason, 0) + 1
         self.last_stop_reason = stop_reason

@@ -223,13 +223,14 @@ class SbampController:
         """Within ``waypoint_reached_m``, or past the waypoint along its segment and within
         ``waypoint_passed_m``: a car cannot orbit into a point beside it (turning radius)."""
         wp = plan.points[plan.index]
-        dist = float(np.linalg.norm(x - wp))
+        e = x - wp
+        dist = math.sqrt(e.dot(e))  # np.linalg.norm(e), without its checks
         # At speed the car covers more than the radii within a dwell time: they grow with it.
         run = float(np.hypot(*self._last_v)) * self.config.dwell_time_s
         if dist < max(self.config.waypoint_reached_m, run):
             return True
         d = wp - plan.points[plan.index - 1]
-        return bool(d @ (x - wp) > 0.0 and dist < max(self.config.waypoint_passed_m, 2.0 * run))
+        return bool(d @ e > 0.0 and dist < max(self.config.waypoint_passed_m, 2.0 * run))
 
     def _switch_to(self, ds: SegmentDS, t: float) -> None:
         if self._ds is not None and ds is not self._ds:

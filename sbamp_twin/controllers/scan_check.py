@@ -25,9 +25,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.controllers.config import LidarSpec
 from sbamp_twin.messages import Odometry, Scan
 
@@ -101,20 +103,79 @@ def check_scan(scan: Scan, spec: LidarSpec | None, min_valid_fraction: float,
     if bad is not None:
         return bad
     valid = valid_beams(scan.ranges, scan.range_min, scan.range_max)
-    n = valid.shape[0]
-    share = float(np.count_nonzero(valid)) / n
+    ahead = np.abs(scan.angles()) <= front_sector_rad
+    return verdict_of_counts(valid.shape[0], int(np.count_nonzero(valid)),
+                             int(np.count_nonzero(ahead)),
+                             int(np.count_nonzero(valid & ahead)), min_valid_fraction)
+
+
+def verdict_of_counts(n: int, n_valid: int, n_ahead: int, n_valid_ahead: int,
+                      min_valid_fraction: float) -> ScanVerdict:
+    """The verdict on a scan with a sane header from its counts of beams: all, valid, in
+    the sector ahead, valid in the sector ahead."""
+    share = float(n_valid) / n
     if share < min_valid_fraction:
         return ScanVerdict("too_few_valid_beams",
                            f"{share:.0%} of {n} beams valid (< {min_valid_fraction:.0%})",
                            header_ok=True)
-    ahead = np.abs(scan.angles()) <= front_sector_rad
-    if ahead.any():
-        share_ahead = float(np.count_nonzero(valid & ahead)) / float(np.count_nonzero(ahead))
+    if n_ahead:
+        share_ahead = float(n_valid_ahead) / float(n_ahead)
         if share_ahead < min_valid_fraction:
             return ScanVerdict("too_few_valid_beams_ahead",
                                f"{share_ahead:.0%} of the beams ahead valid "
                                f"(< {min_valid_fraction:.0%})", header_ok=True)
     return ScanVerdict(None, header_ok=True)
+
+
+def weak_limit(ranges: NDArray[np.floating], limit: float) -> float:
+    """``limit`` as numpy compares it with ``ranges``: a Python float is cast to the
+    array's dtype (NEP 50), so a float32 scan is checked against the float32 limit (an
+    integer array is compared in float64)."""
+    dtype = np.asarray(ranges).dtype
+    return float(dtype.type(limit)) if np.issubdtype(dtype, np.floating) else float(limit)
+
+
+@nb.njit(cache=True, nogil=True)
+def scan_pass(ranges: np.ndarray, valid_lo: float, valid_hi: float, range_min: float,
+              range_max: float, ahead: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray,
+              exit_t: np.ndarray, lidar_x: float) -> tuple:
+    """One pass over a scan with a sane header: the counts of ``check_scan`` (valid beams,
+    in [valid_lo, valid_hi] = ``weak_limit`` of the range limits or +-inf; and of those in
+    the sector ``ahead``) and AEB's obstacle beams (``aeb_selection`` in float64: -inf and
+    readings below range_min at range_min, readings within the limits as they are) with
+    their cos, range to the body (``max(r - exit, 0)`` as ``np.maximum``) and point in
+    base_link. Returns (n_valid, n_ahead, n_valid_ahead, cos, to_contact, x, y)."""
+    n = ranges.shape[0]
+    n_valid = 0
+    n_ahead = 0
+    n_valid_ahead = 0
+    out_c = np.empty(n)
+    out_d = np.empty(n)
+    out_x = np.empty(n)
+    out_y = np.empty(n)
+    m = 0
+    for i in range(n):
+        r = np.float64(ranges[i])
+        finite = math.isfinite(r)
+        valid = math.isinf(r) or (finite and r >= valid_lo and r <= valid_hi)
+        if valid:
+            n_valid += 1
+        if ahead[i]:
+            n_ahead += 1
+            if valid:
+                n_valid_ahead += 1
+        close = r == -math.inf or (finite and r < range_min)
+        if close or (finite and r >= range_min and r <= range_max):
+            if close:
+                r = range_min
+            c = cos_t[i]
+            d = r - exit_t[i]
+            out_c[m] = c
+            out_d[m] = d if d > 0.0 or d != d else 0.0
+            out_x[m] = lidar_x + r * c
+            out_y[m] = r * sin_t[i]
+            m += 1
+    return (n_valid, n_ahead, n_valid_ahead, out_c[:m], out_d[:m], out_x[:m], out_y[:m])
 
 
 def aeb_beams(scan: Scan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -295,3 +295,45 @@ def test_check_scan_accepts_the_simulated_lidar_and_a_few_dropouts() -> None:
     drop = scan.ranges.copy()
     drop[::10] = np.nan
     assert check_scan(replace(scan, ranges=drop), SPEC, 0.75, 0.5).usable
+
+
+def test_the_one_pass_scan_check_gives_check_scan_and_aebs_beams_bit_for_bit() -> None:
+    """``SafetyLayer.on_scan`` counts beams and selects AEB's obstacles in one compiled pass:
+    the verdict of ``check_scan`` and the beams of the numpy formulas, whatever the ranges
+    (REP 117 codes, NaN, readings on the float32 limits, beyond them) and the header."""
+    from sbamp_twin.controllers.safety import beam_exit_distance
+    from sbamp_twin.controllers.scan_check import aeb_selection
+
+    rng = np.random.default_rng(21)
+    lo32, hi32 = float(np.float32(SPEC.range_min)), float(np.float32(SPEC.range_max))
+    specials = np.array([np.inf, -np.inf, np.nan, 0.0, -0.0, SPEC.range_min, lo32,
+                         SPEC.range_max, hi32, np.nextafter(lo32, 0), 40.0, -1.0])
+    for it in range(200):
+        scan = corridor(1.0 + it * 0.07)
+        r = scan.ranges.astype(np.float64)
+        k = int(rng.integers(0, SPEC.num_beams))
+        r[rng.integers(0, SPEC.num_beams, k)] = rng.choice(specials, k)
+        if it % 4 == 0:  # whole stretches of dropouts, some ahead
+            a = int(rng.integers(0, SPEC.num_beams))
+            r[a: a + int(rng.integers(1, 500))] = rng.choice([np.nan, np.inf, -np.inf])
+        scan = replace(scan, ranges=r.astype(np.float32))
+        if it % 9 == 0:
+            scan = replace(scan, range_min=0.0)
+        for spec in (SPEC, None):
+            cfg = SafetyConfig(lidar=spec, min_valid_beam_fraction=float(rng.uniform(0.3, 0.9)))
+            layer = SafetyLayer(cfg)
+            got = layer.on_scan(scan)
+            want = check_scan(scan, spec, cfg.min_valid_beam_fraction, cfg.front_sector_rad)
+            assert got == want
+            if not got.header_ok:  # e.g. range_min 0 against the configured lidar
+                assert layer._aeb_usable.cos.shape == layer._aeb_refused.cos.shape == (0,)
+                continue
+            beams = layer._aeb_usable if got.usable else layer._aeb_refused
+            keep, ranges = aeb_selection(scan)
+            angles = scan.angles()[keep]
+            cos, sin = np.cos(scan.angles())[keep], np.sin(scan.angles())[keep]
+            exit_d = beam_exit_distance(scan.angles(), layer.lidar_x, layer.car)[keep]
+            assert angles.shape == beams.cos.shape
+            for a, b in ((cos, beams.cos), (np.maximum(ranges - exit_d, 0.0), beams.to_contact),
+                         (layer.lidar_x + ranges * cos, beams.x), (ranges * sin, beams.y)):
+                assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
