@@ -240,7 +240,7 @@ class AckermannMapper:
     # -- the mapping -----------------------------------------------------------------
     def command(
         self,
-        desired_velocity: FloatArray,
+        desired_velocity: FloatArray | tuple[float, float],
         odom: Odometry,
         free: FreeSpace | None,
         t: float,

@@ -96,8 +96,10 @@ class PurePursuitController:
         self._last_t = t
         pose = odom.pose
         x = pose.xy
+        px, py = float(x[0]), float(x[1])
         if self._path is not None:
-            s, past = nearest_on_path(pose.x, pose.y, self._path, self._cum)
+            assert self._cum is not None
+            s, past = nearest_on_path(px, py, self._path, self._cum)
             to_end = float(np.linalg.norm(self._path[-1] - x))
             if past or to_end < cfg.goal_reached_m:
                 self._path = None  # used up: nothing left to pursue
@@ -105,10 +107,11 @@ class PurePursuitController:
             cmd = self.limiter.apply(0.0, self.limiter.steer, t, dt)
             return cmd, ControllerState(stamp=t, arm=self.arm, valid_reference=False)
         v_now = abs(self.limiter.speed)
+        assert self._cum is not None
         tx, ty = point_at_arc(s + max(cfg.lookahead_m, cfg.lookahead_time_s * v_now),
                               self._path, self._cum)
         th = pose.theta
-        dx, dy = tx - pose.x, ty - pose.y
+        dx, dy = tx - px, ty - py
         # Target in base_link: lateral offset y_l and distance ld -> curvature 2 y_l / ld^2.
         y_l = -math.sin(th) * dx + math.cos(th) * dy
         ld2 = max(dx * dx + dy * dy, 1e-6)
@@ -124,7 +127,7 @@ class PurePursuitController:
             valid_reference=True,
             desired_velocity=np.array((math.cos(th) * cmd.speed, math.sin(th) * cmd.speed)),
             attractor=np.array((tx, ty)),
-            segment=np.array(((pose.x, pose.y), (tx, ty))),
+            segment=np.array(((px, py), (tx, ty))),
             lyapunov=math.nan,  # no Lyapunov function: pure pursuit has no certificate
         )
         return cmd, state

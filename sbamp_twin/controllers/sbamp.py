@@ -265,16 +265,17 @@ class SbampController:
             plan.held = True  # withhold progress until a newer plan confirms the way on
             self.stats.holds += 1
 
-    def _field(self, x: float, y: float, t: float) -> tuple[float, float]:
+    def _field(self, xy: FloatArray, t: float) -> tuple[float, float]:
         assert self._ds is not None
         # Each field is scaled to the profile before blending, so the handoff stays a
         # smoothstep between two commands of the profile's speed. Both fields are scaled
         # to the same plan's profile at the same point: its speed is looked up once.
+        x, y = float(xy[0]), float(xy[1])
         plan = self._plan
         target = None
-        if plan is not None and plan.speeds is not None:  # PathSpeedProfile.speed_at((x, y))
+        if plan is not None and plan.speeds is not None:  # PathSpeedProfile.speed_at(xy)
             speeds = plan.speeds
-            target = interp_one(speeds.arc_length((x, y)), speeds.s, speeds.v)
+            target = interp_one(speeds.arc_length(xy), speeds.s, speeds.v)
         vx, vy = self._profiled(*self._ds.velocity_xy(x, y), target)
         if self._old_ds is not None:
             a = _smoothstep((t - self._switch_t) / self.config.dwell_time_s)
@@ -309,8 +310,7 @@ class SbampController:
         dt = dt_c if self._last_t is None else min(max(t - self._last_t, 0.0), 0.1) or dt_c
         self._last_t = t
         self._step += 1
-        pose = odom.pose
-        x = pose.xy
+        x = odom.pose.xy
         self._update_attractor(x, free, t)
         if self._ds is None:
             self._last_v = (0.0, 0.0)
@@ -318,7 +318,7 @@ class SbampController:
             return cmd, ControllerState(stamp=t, arm=self.arm, valid_reference=False)
         # Plain floats from here to the command: a handful of float operations costs less
         # than numpy's calls on 2-vectors (and is the same arithmetic, element by element).
-        vx, vy = self._field(pose.x, pose.y, t)
+        vx, vy = self._field(x, t)
         lx, ly = self._last_v
         dvx, dvy = vx - lx, vy - ly
         n = math.hypot(dvx, dvy)

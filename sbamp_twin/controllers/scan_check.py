@@ -155,7 +155,7 @@ def scan_pass(ranges: np.ndarray, valid_lo: float, valid_hi: float, range_min: f
     out_y = np.empty(n)
     m = 0
     for i in range(n):
-        r = np.float64(ranges[i])
+        r = float(ranges[i])
         finite = math.isfinite(r)
         valid = math.isinf(r) or (finite and r >= valid_lo and r <= valid_hi)
         if valid:
