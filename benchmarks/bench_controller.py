@@ -6,7 +6,7 @@ safety layer's checks of odometry and scans), against another git revision of th
 
 Run: ``python benchmarks/bench_controller.py fit [--segments 30] [--seed 0]`` and
 ``python benchmarks/bench_controller.py step [--against main] [--scenario ...yaml]
-[--duration 20] [--repeat 5]`` (no sub-command: both, ``step`` without a baseline).
+[--duration 20] [--repeat 5] [--rtf]`` (no sub-command: both, ``step`` without a baseline).
 
 ``fit``: the baseline is the authors' public recipe re-implemented here from its
 description, as a yardstick only (it is not product code): per fit, a 2-component
@@ -25,7 +25,10 @@ safety layer of this tree and of ``--against`` (a checkout of that revision in a
 folder, each in its own process), ``--repeat`` passes each after one warm-up pass (the
 kernels' cache loads), best pass kept. Printed per run: us per control step and per step
 for the input checks, the ratio baseline / ours, and how many steps gave bit-identical
-commands and controller states (every float of both compared as bytes).
+commands and controller states (every float of both compared as bytes). With ``--rtf`` it
+then times whole closed-loop runs (recorders off) of both trees, alternating, each in a
+fresh process after a 1 s warm-up, and prints the best real-time factor of each and their
+ratio (``--rtf-scenario``: a scenario file or ``track:NAME`` for a plain drive).
 """
 
 from __future__ import annotations
@@ -162,13 +165,40 @@ def fit_main(args: argparse.Namespace) -> None:
 
 ROOT = Path(__file__).resolve().parents[1]
 _STEP_DEFAULTS = ("scenarios/straightaway.yaml", "scenarios/exp3_loop_disturbances.yaml")
+_RTF_DEFAULTS = ("scenarios/straightaway.yaml", "track:indoor_loop")
 
 
 def _scenario(path: str, arm: str, duration: float):
+    """A scenario file, or ``track:NAME``: a plain drive of that track (no disturbances)."""
+    if path.startswith("track:"):
+        from sbamp_twin.scenario import _validate
+
+        return _validate({"name": f"bench_{path[6:]}", "track": path[6:], "arm": arm,
+                          "duration_s": duration, "stop_at_end": False,
+                          "record": {"rerun": False, "mcap": False}}, "bench_controller")
     from sbamp_twin.scenario import load_scenario
 
     sc = load_scenario(ROOT / path if not Path(path).is_absolute() else Path(path))
     return sc.with_overrides(arm=arm, duration_s=duration, stop_at_end=False)
+
+
+def closed_loop_rtf(path: str, arm: str, duration: float) -> float:
+    """Real-time factor of one closed-loop run, recorders off, after a 1 s warm-up run
+    (imports and kernel cache loads are not the loop's)."""
+    from sbamp_twin.runtime.sim_runner import run_scenario
+
+    run_scenario(_scenario(path, arm, 1.0), None, record=False)
+    t0 = time.perf_counter()
+    res = run_scenario(_scenario(path, arm, duration), None, record=False)
+    return float(res.metrics["duration_s"]) / (time.perf_counter() - t0)
+
+
+def _rtf_in(tree: Path, path: str, arm: str, duration: float) -> float:
+    """``closed_loop_rtf`` in a fresh process that imports the package from ``tree``."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "_rtf", path, arm,
+                          str(duration)], env=env, check=True, capture_output=True, text=True)
+    return float(out.stdout.split()[-1])
 
 
 def _map_data(free) -> tuple | None:
@@ -339,6 +369,23 @@ def step_main(args: argparse.Namespace) -> None:
                              f", inputs {min(base['inputs_s']) / min(ours['inputs_s']):4.2f}x"
                              f" | {same} of {n} steps identical")
                 print(line, flush=True)
+    if not args.rtf:
+        return
+    print(f"closed loop, recorders off, {args.duration:g} s, best of {args.repeat} runs "
+          "(each in a fresh process after a 1 s warm-up; the trees alternate)")
+    for path in args.rtf_scenario or list(_RTF_DEFAULTS):
+        for arm in args.arms:
+            ours, base = [], []
+            for _ in range(args.repeat):
+                ours.append(_rtf_in(ROOT, path, arm, args.duration))
+                if args.against:
+                    base.append(_rtf_in(_tree_of(args.against), path, arm, args.duration))
+            line = f"  {path:28s} {arm:17s} RTF {max(ours):5.1f}x"
+            if base:
+                line += (f" | baseline {max(base):5.1f}x | ratio {max(ours) / max(base):4.2f}x"
+                         f" ({(1.0 / max(base) - 1.0 / max(ours)) * 1e3:+.1f} ms wall per "
+                         "sim second saved)")
+            print(line, flush=True)
 
 
 def main() -> None:
@@ -357,11 +404,23 @@ def main() -> None:
                     help="arms to run")
     sp.add_argument("--duration", type=float, default=20.0, help="sim seconds per trace")
     sp.add_argument("--repeat", type=int, default=5, help="timed replay passes, best kept")
+    sp.add_argument("--rtf", action="store_true",
+                    help="also time whole closed-loop runs (real-time factor) in both trees")
+    sp.add_argument("--rtf-scenario", action="append", default=None,
+                    help=f"scenario for --rtf (repeatable; track:NAME drives a track; "
+                         f"default {', '.join(_RTF_DEFAULTS)})")
+    tp = sub.add_parser("_rtf")  # internal: one closed-loop run's RTF, in its own process
+    tp.add_argument("path")
+    tp.add_argument("arm")
+    tp.add_argument("duration", type=float)
     rp = sub.add_parser("_replay")  # internal: one tree's replay, in its own process
     rp.add_argument("trace", type=Path)
     rp.add_argument("out", type=Path)
     rp.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
+    if args.what == "_rtf":
+        print(closed_loop_rtf(args.path, args.arm, args.duration))
+        return
     if args.what == "_replay":
         with args.trace.open("rb") as f:
             result = replay(pickle.load(f), args.repeat)

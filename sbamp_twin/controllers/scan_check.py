@@ -55,12 +55,19 @@ class ScanVerdict:
 
 def check_header(scan: Scan, spec: LidarSpec | None) -> ScanVerdict | None:
     """A refusal for a broken or mismatching header, or None if the header is fine."""
-    fields = {"stamp": scan.stamp, "angle_min": scan.angle_min,
-              "angle_increment": scan.angle_increment, "range_min": scan.range_min,
-              "range_max": scan.range_max}
-    for name, value in fields.items():
-        if not _finite(value):
-            return ScanVerdict(f"non_finite_{name}", f"scan {name} is {value!r}")
+    try:  # the usual header: five finite numbers, checked without conversions
+        finite = (math.isfinite(scan.stamp) and math.isfinite(scan.angle_min)
+                  and math.isfinite(scan.angle_increment) and math.isfinite(scan.range_min)
+                  and math.isfinite(scan.range_max))
+    except (TypeError, ValueError):  # not a number (a malformed message): named below
+        finite = False
+    if not finite:
+        fields = {"stamp": scan.stamp, "angle_min": scan.angle_min,
+                  "angle_increment": scan.angle_increment, "range_min": scan.range_min,
+                  "range_max": scan.range_max}
+        for name, value in fields.items():
+            if not _finite(value):
+                return ScanVerdict(f"non_finite_{name}", f"scan {name} is {value!r}")
     n = scan.num_beams
     if n == 0:
         return ScanVerdict("no_beams", "scan has no beams")
@@ -202,9 +209,16 @@ def aeb_selection(scan: Scan) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
 
 def check_odometry(odom: Odometry) -> tuple[str, str] | None:
     """(reason, detail) if the odometry cannot be used, else None."""
+    p, tw = odom.pose, odom.twist
+    try:  # the usual message: seven finite numbers, checked without conversions
+        if (math.isfinite(odom.stamp) and math.isfinite(p.x) and math.isfinite(p.y)
+                and math.isfinite(p.theta) and math.isfinite(tw.vx) and math.isfinite(tw.vy)
+                and math.isfinite(tw.omega)):
+            return None
+    except (TypeError, ValueError):  # not a number (a malformed message): named below
+        pass
     if not _finite(odom.stamp):
         return "non_finite_stamp", f"odometry stamp is {odom.stamp!r}"
-    p, tw = odom.pose, odom.twist
     if not all(_finite(v) for v in (p.x, p.y, p.theta)):
         return "non_finite_pose", "odometry pose is not finite"
     if not all(_finite(v) for v in (tw.vx, tw.vy, tw.omega)):

@@ -337,3 +337,32 @@ def test_the_one_pass_scan_check_gives_check_scan_and_aebs_beams_bit_for_bit() -
             for a, b in ((cos, beams.cos), (np.maximum(ranges - exit_d, 0.0), beams.to_contact),
                          (layer.lidar_x + ranges * cos, beams.x), (ranges * sin, beams.y)):
                 assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def test_odometry_check_names_the_same_reason_for_any_value_it_may_carry() -> None:
+    from sbamp_twin.controllers.scan_check import check_odometry
+
+    def finite(v) -> bool:
+        try:
+            return math.isfinite(float(v))
+        except (TypeError, ValueError):
+            return False
+
+    def reference(o: Odometry):  # every field converted with float() first
+        if not finite(o.stamp):
+            return "non_finite_stamp"
+        if not all(finite(v) for v in (o.pose.x, o.pose.y, o.pose.theta)):
+            return "non_finite_pose"
+        if not all(finite(v) for v in (o.twist.vx, o.twist.vy, o.twist.omega)):
+            return "non_finite_twist"
+        return None
+
+    rng = np.random.default_rng(22)
+    values = [0.0, 1.5, -3, True, np.float32(2.0), np.float64(np.nan), math.inf, -math.inf,
+              math.nan, "1.0", "x", None, np.array(1.0)]
+    for _ in range(3000):
+        v = [values[int(i)] if rng.random() < 0.3 else float(rng.normal())
+             for i in rng.integers(0, len(values), 7)]
+        o = Odometry(v[0], Pose2D(v[1], v[2], v[3]), Twist2D(v[4], v[5], v[6]))
+        got = check_odometry(o)
+        assert (None if got is None else got[0]) == reference(o)
