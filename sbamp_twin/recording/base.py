@@ -115,8 +115,16 @@ class MultiRecorder:
         # cached on the instance (this is called per event, so no closure per call).
         if name != "begin" and name != "set_time" and not name.startswith("log_"):
             raise AttributeError(name)
-        methods = [getattr(r, name) for r in self.recorders]
-        if len(methods) == 2:  # the usual pair (Rerun and MCAP): no loop per event
+        # a recorder whose class says it ignores this call (MCAP: ground truth) is skipped
+        methods = [getattr(r, name) for r in self.recorders
+                   if name not in getattr(type(r), "IGNORED_CALLS", ())]
+        if not methods:
+
+            def fan_out(*args: Any) -> None:
+                return None
+        elif len(methods) == 1:
+            fan_out = methods[0]
+        elif len(methods) == 2:  # the usual pair (Rerun and MCAP): no loop per event
             first, second = methods
 
             def fan_out(*args: Any) -> None:

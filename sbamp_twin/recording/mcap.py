@@ -171,6 +171,8 @@ class McapRecorder:
     """Writes ``run.mcap`` (``path`` may be the file or its directory)."""
 
     FLUSH_MESSAGES = 2048  # buffered messages (all topics) per batch
+    # calls that record nothing here (MultiRecorder skips them): no topic on the car
+    IGNORED_CALLS = frozenset({"log_truth", "log_obstacles", "log_scalars"})
     FLUSH_BYTES = 8 << 20
 
     def __init__(

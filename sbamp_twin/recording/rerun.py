@@ -49,7 +49,7 @@ from sbamp_twin.recording.base import RRD_NAME, GridSource, StaticScene, grid_pe
 from sbamp_twin.recording.rerun_convert import (
     obstacle_archetypes,
     quantized,
-    scaled_field,
+    scaled_fields,
     xyz,
 )
 from sbamp_twin.recording.rerun_layout import default_blueprint
@@ -75,6 +75,10 @@ from sbamp_twin.recording.rerun_style import (
 )
 from sbamp_twin.recording.rerun_trail import Trail
 from sbamp_twin.recording.run_name import recording_name
+
+_PLANNER_SERIES = tuple(
+    f"series/planner/{k}" for k in ("latency_ms", "iterations", "tree_size", "solved", "cost")
+)
 
 
 def _command_rows(cmd: list[tuple[float, ...]],
@@ -246,8 +250,10 @@ class RerunRecorder:
                 send_scans(self.rec, np.asarray(scans, dtype=np.float64), ranges)
             if fields:
                 idx = np.array([(t, st) for t, st, _, _ in fields], dtype=np.float64)
-                origins = np.concatenate([o for _, _, o, _ in fields])
-                vectors = np.concatenate([v for _, _, _, v in fields])
+                origins = np.concatenate([np.reshape(o, (-1, 2)) for _, _, o, _ in fields])
+                vectors = scaled_fields(
+                    [np.reshape(v, (-1, 2)) for _, _, _, v in fields], self._field_longest
+                )
                 cols = rr.Arrows3D.columns(
                     origins=xyz(origins, Z_DS), vectors=xyz(vectors, 0.0)
                 ).partition([len(o) for _, _, o, _ in fields])
@@ -403,14 +409,13 @@ class RerunRecorder:
         self._plans.append((self._t, self._step, strips, path, goal))
         self._rows += self.trail.queue(self._t, self._step)
         self._count()
-        for key, value in (
-            ("latency_ms", 1e3 * result.compute_time_s),
-            ("iterations", result.iterations),
-            ("tree_size", result.tree_size),
-            ("solved", float(result.solved)),
-            ("cost", result.cost),
-        ):
-            self._scalar(f"series/planner/{key}", float(value))
+        scalars, t, step = self._scalars, self._t, self._step
+        for entity, value in zip(_PLANNER_SERIES, (
+            1e3 * result.compute_time_s, result.iterations, result.tree_size,
+            float(result.solved), result.cost,
+        ), strict=True):
+            scalars[entity].append((t, step, float(value)))
+        self._rows += 5
         self._count()
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
@@ -428,9 +433,8 @@ class RerunRecorder:
             and (self._n_fields - 1) % self.every_n == 0
             and self._due("field")
         ):
-            points = np.array(state.field_points, dtype=np.float64).reshape(-1, 2)  # copies
-            vectors = scaled_field(state.field_vectors, self._field_longest)
-            self._fields.append((self._t, self._step, points, vectors))
+            # the state's own arrays (sampled afresh by the controller): kept, scaled at flush
+            self._fields.append((self._t, self._step, state.field_points, state.field_vectors))
             self._rows += 1
         self._count()
 

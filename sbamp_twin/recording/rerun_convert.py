@@ -110,6 +110,21 @@ def scaled_field(vectors: np.ndarray, longest: float) -> np.ndarray:
     return v * (longest / top) if top > 0 else v
 
 
+def scaled_fields(fields: list[np.ndarray], longest: float) -> np.ndarray:
+    """``scaled_field`` of each (K_i, 2) field, all at once: the fields stacked."""
+    v = np.concatenate(fields).astype(np.float64, copy=False)
+    sizes = np.array([len(f) for f in fields])
+    if not len(v):
+        return v.reshape(0, 2)
+    norms = np.hypot(v[:, 0], v[:, 1])
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    nonempty = sizes > 0
+    top = np.zeros(len(fields))
+    top[nonempty] = np.maximum.reduceat(norms, starts[nonempty])
+    scale = np.divide(longest, top, out=np.ones_like(top), where=top > 0)
+    return v * np.repeat(scale, sizes)[:, None]
+
+
 __all__ = [
     "POSITION_QUANTUM_M",
     "equal_strips",
@@ -119,5 +134,6 @@ __all__ = [
     "quantized",
     "quat_z",
     "scaled_field",
+    "scaled_fields",
     "xyz",
 ]

@@ -3,6 +3,8 @@ frame, walls, centerline, the car's footprint and lidar, and the look of every s
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import rerun as rr
 
@@ -59,12 +61,22 @@ def log_scene(rec: rr.RecordingStream, scene: StaticScene) -> None:
         rr.Points3D([[car.lidar_x, 0.0, 0.13]], radii=0.05, colors=(20, 20, 24)),
         static=True,
     )
-    for entity, (name, color, width) in SERIES.items():
-        rec.log(entity, rr.SeriesLines(colors=color, names=name, widths=width), static=True)
-    # Styles of the columnar entities, once: static components join every row.
+    for entity, arch in _styles():
+        rec.log(entity, arch, static=True)
+
+
+@functools.cache
+def _styles() -> tuple[tuple[str, rr.AsComponents], ...]:
+    """The series' and the columnar entities' looks (static components join every row of
+    their entity), built once per process: they never change, and an archetype costs
+    ~0.1 ms to build, a third of logging it."""
+    out: list[tuple[str, rr.AsComponents]] = [
+        (entity, rr.SeriesLines(colors=color, names=name, widths=width))
+        for entity, (name, color, width) in SERIES.items()
+    ]
     points = rr.Points3D.from_fields
     lines = rr.LineStrips3D.from_fields
-    for entity, arch in (
+    out += [
         ("map/scan", points(radii=RADIUS["scan"], colors=COLOR["scan"])),
         ("map/odom", points(radii=RADIUS["odom"], colors=COLOR["odom"])),
         ("map/ds/attractor", points(radii=RADIUS["attractor"], colors=COLOR["attractor"])),
@@ -81,8 +93,8 @@ def log_scene(rec: rr.RecordingStream, scene: StaticScene) -> None:
             "map/grid",
             rr.GridMap.from_fields(colormap=rr.components.Colormap.RvizMap, opacity=0.8),
         ),
-    ):
-        rec.log(entity, arch, static=True)
+    ]
+    return tuple(out)
 
 
 __all__ = ["log_scene"]

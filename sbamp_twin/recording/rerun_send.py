@@ -74,10 +74,16 @@ def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarra
 
 def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
     idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
-    blobs = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
-    data: list[np.ndarray] | np.ndarray = blobs
-    if len({d.size for d in blobs}) == 1:
-        data = np.stack(blobs)  # one contiguous copy: rerun's fast path for equal blobs
+    data: list[np.ndarray] | np.ndarray
+    shapes = {g.data.shape for _, _, g in grids}
+    if len(shapes) == 1:  # one contiguous array: rerun's fast path for equal blobs
+        (h, w), = shapes
+        data = np.empty((len(grids), h, w), dtype=np.uint8)
+        for i, (_, _, g) in enumerate(grids):
+            data[i] = g.data[::-1].view(np.uint8)  # rows flipped in the one copy
+        data = data.reshape(len(grids), h * w)
+    else:
+        data = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
     fmt = [
         rr.components.ImageFormat(
             width=g.width, height=g.height, color_model="L", channel_datatype="U8"

@@ -8,7 +8,7 @@ allows (a teleport) starts a new piece without a segment across the jump.
 
 from __future__ import annotations
 
-import math
+import functools
 from collections import defaultdict
 
 import numpy as np
@@ -18,6 +18,11 @@ from sbamp_twin.recording.rerun_send import send_rows
 from sbamp_twin.recording.rerun_style import COLOR, RADIUS, Z_TRAIL
 
 Row = tuple[float, int, int, int, int]  # sim time, step, piece, start, end
+
+
+@functools.cache
+def _style() -> rr.LineStrips3D:
+    return rr.LineStrips3D.from_fields(radii=RADIUS["trail"], colors=COLOR["trail"])
 
 
 class Trail:
@@ -38,9 +43,11 @@ class Trail:
         """One truth sample: extend the trail, or break it where the car jumped."""
         last, self._last = self._last, (t, x, y)
         jumped = False
-        if last is not None:
-            reach = 2.0 * max(abs(speed), 1.0) * (t - last[0])
-            jumped = math.hypot(x - last[1], y - last[2]) > self.JUMP_M + reach
+        if last is not None:  # (100 Hz: squared distances, no call)
+            v = abs(speed)
+            reach = self.JUMP_M + 2.0 * (v if v > 1.0 else 1.0) * (t - last[0])
+            dx, dy = x - last[1], y - last[2]
+            jumped = reach < 0.0 or dx * dx + dy * dy > reach * reach
         keep = self._n % self.EVERY == 0
         self._n += 1
         if not (keep or jumped):
@@ -78,8 +85,7 @@ class Trail:
             entity = f"map/trail/{piece:04d}"
             if piece >= self._styled:  # a new piece: its look, once
                 self._styled = piece + 1
-                style = rr.LineStrips3D.from_fields(radii=RADIUS["trail"], colors=COLOR["trail"])
-                rec.log(entity, style, static=True)
+                rec.log(entity, _style(), static=True)
             cols = rr.LineStrips3D.columns(strips=[points[s:e] for _, _, _, s, e in prow])
             send_rows(rec, entity, np.asarray(prow, dtype=np.float64), cols)
 
