@@ -52,6 +52,19 @@ def equal_strips(strips: np.ndarray) -> pa.Array:
     return pa.ListArray.from_arrays(offsets, inner, type=dtype)
 
 
+def ragged_strips(strips: list[np.ndarray]) -> pa.Array:
+    """Strips of any lengths ((K_i, 3) each) as one Arrow LineStrip3D array, built from the
+    stacked points and their offsets (rerun's converter takes ~20 us per strip)."""
+    dtype = rr.components.LineStrip3DBatch._ARROW_DATATYPE
+    lengths = np.fromiter((len(q) for q in strips), dtype=np.int64, count=len(strips))
+    points = (np.concatenate([np.asarray(q, dtype=np.float32).reshape(-1, 3) for q in strips])
+              if strips else np.zeros((0, 3), dtype=np.float32))
+    inner = rr.components.Position3DBatch(points).as_arrow_array()
+    offsets = np.zeros(len(strips) + 1, dtype=np.int32)
+    np.cumsum(lengths, out=offsets[1:])
+    return pa.ListArray.from_arrays(pa.array(offsets), inner, type=dtype)
+
+
 def quat_z(theta: float) -> list[float]:
     """xyzw quaternion of a yaw ``theta``."""
     return [0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)]
@@ -133,6 +146,7 @@ __all__ = [
     "obstacle_archetypes",
     "quantized",
     "quat_z",
+    "ragged_strips",
     "scaled_field",
     "scaled_fields",
     "xyz",

@@ -17,6 +17,7 @@ from sbamp_twin.recording.rerun_convert import (
     grid_image_rows,
     quantized,
     quat_z,
+    ragged_strips,
 )
 from sbamp_twin.recording.rerun_style import Z_DS, Z_GRID, Z_POINTS
 
@@ -115,9 +116,9 @@ def send_plans(rec: rr.RecordingStream, plans: list[PlanRow]) -> None:
         send_rows(rec, "map/plan/tree", idx[with_tree], cols)
     # a plan without a path clears the drawn path (an empty row)
     paths = [p[3] for p in plans]
-    cols = rr.LineStrips3D.columns(strips=[q for q in paths if q is not None]).partition(
-        [0 if q is None else 1 for q in paths]
-    )
+    cols = rr.LineStrips3D.columns(
+        strips=ragged_strips([q for q in paths if q is not None])
+    ).partition([0 if q is None else 1 for q in paths])
     send_rows(rec, "map/plan/path", idx, cols)
     goals = [p[4] for p in plans]
     cols = rr.Points3D.columns(positions=np.concatenate(goals)).partition(

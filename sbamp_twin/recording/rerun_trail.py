@@ -14,6 +14,7 @@ from collections import defaultdict
 import numpy as np
 import rerun as rr
 
+from sbamp_twin.recording.rerun_convert import ragged_strips
 from sbamp_twin.recording.rerun_send import send_rows
 from sbamp_twin.recording.rerun_style import COLOR, RADIUS, Z_TRAIL
 
@@ -86,7 +87,8 @@ class Trail:
             if piece >= self._styled:  # a new piece: its look, once
                 self._styled = piece + 1
                 rec.log(entity, _style(), static=True)
-            cols = rr.LineStrips3D.columns(strips=[points[s:e] for _, _, _, s, e in prow])
+            cols = rr.LineStrips3D.columns(
+                strips=ragged_strips([points[s:e] for _, _, _, s, e in prow]))
             send_rows(rec, entity, np.asarray(prow, dtype=np.float64), cols)
 
 
