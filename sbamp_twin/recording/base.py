@@ -53,13 +53,21 @@ class StaticScene:
 # at close for the final map if a newer grid was offered since the last one it kept.
 GridSource = Callable[[float], OccupancyGrid]
 
-# Grid cells a recorder takes in per simulated second, at most (unless ``full_rate``): a
-# grid costs ~20-35 ns per cell to build and record, whatever is known of it, so a map of
-# more cells is recorded less often than once per second (the race circuit's ~480k cells
-# every 2.5 s, the final map at close) and grids stay within ~5 ms per simulated second;
-# the other built-in tracks and the 20 m rolling window of a big map (160k cells) go at
-# 1 Hz.
-GRID_CELLS_PER_S = 200_000
+# Grid cells a recorder takes in per simulated second, at most (unless ``full_rate``): in a
+# run a grid costs ~25 ns per cell to build and record (more than the build alone: its
+# ~1 MB of temporaries evict the stack's data from the caches), whatever is known of it,
+# and grids were the largest part of what recording costs. So a map of more cells is
+# recorded less often than once per second: the built-in tracks' grids (120-130k cells)
+# and the 20 m rolling window of a big map (160k) every 2-2.7 s, the race circuit's
+# ~480k cells every 8 s, ~1.5 ms per simulated second. A recorder also takes the first
+# grid offered after an event (a disturbance, an obstacle, a collision: the map then
+# shows the aftermath at once), and the map as it is at the end at close.
+GRID_CELLS_PER_S = 60_000
+
+# Least sim time between two DS fields in recording.rrd (unless ``full_rate``): the field
+# changes with each plan (4 Hz), so 5 Hz shows every fitted field; the runtime samples it
+# no more often than this (a sample costs ~0.15 ms of the controller's time).
+FIELD_PERIOD_S = 0.2
 
 
 def grid_period(base_s: float, cells: int) -> float:

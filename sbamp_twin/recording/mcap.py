@@ -498,6 +498,7 @@ class McapRecorder:
 
     def log_event(self, kind: str, text: str) -> None:
         self._put("/events", self.types.new(STRING, data=f"{kind}: {text}"))
+        self._last_grid_t = -math.inf  # the next grid offered shows the aftermath
 
     def log_scalars(self, values: dict[str, float]) -> None:
         """Scalars go to the .rrd and metrics.json, not to ROS topics."""

@@ -13,8 +13,9 @@ is not logged again. Columns are built by ``rerun_send``, the trail by ``rerun_t
 
 Rates: by default the file holds what a person can see at replay speed, not every sample
 (``VIEW_PERIODS``: scans at 4 Hz, trees at 1 Hz, the 100 Hz truth / odometry and 60 Hz
-command series at <= 50 Hz, DS fields at 10 Hz), and every stream keeps its first sample
-after an event (a disturbance or a collision is shown with the very next scan and tree);
+command series at <= 50 Hz, DS fields at 5 Hz, grids by ``base.GRID_CELLS_PER_S``), and
+every stream keeps its first sample after an event (a disturbance or a collision is shown
+with the very next scan, tree and grid);
 ``full_rate=True`` records every sample. Scans and trees are most of the bytes: their
 points are rounded to ``rerun_convert.POSITION_QUANTUM_M`` (~1 mm) so the file's
 compression can shrink them (raw float32 hits of a noisy lidar do not compress); deltas
@@ -45,7 +46,13 @@ from sbamp_twin.messages import (
     Scan,
     Waypoint,
 )
-from sbamp_twin.recording.base import RRD_NAME, GridSource, StaticScene, grid_period
+from sbamp_twin.recording.base import (
+    FIELD_PERIOD_S,
+    RRD_NAME,
+    GridSource,
+    StaticScene,
+    grid_period,
+)
 from sbamp_twin.recording.rerun_convert import (
     obstacle_archetypes,
     quantized,
@@ -113,7 +120,8 @@ class RerunRecorder:
     FLUSH_BYTES = 32 << 20
     # Least sim time (s) between two recorded samples of a stream, unless ``full_rate``.
     VIEW_PERIODS: ClassVar[dict[str, float]] = {
-        "scan": 0.25, "tree": 1.0, "truth": 0.02, "odom": 0.02, "cmd": 0.02, "field": 0.1
+        "scan": 0.25, "tree": 1.0, "truth": 0.02, "odom": 0.02, "cmd": 0.02,
+        "field": FIELD_PERIOD_S,
     }
 
     def __init__(
@@ -450,6 +458,7 @@ class RerunRecorder:
         color = COLOR["collision"] if kind == "collision" else COLOR["disturbance"]
         self._kept = dict.fromkeys(self._kept, -math.inf)  # show the aftermath at once
         self._kept_truth = self._kept_odom = self._kept_cmd = -math.inf
+        self._last_grid_t = -math.inf  # the next grid offered is taken
         car = self._last_pose or (0.0, 0.0, 0.0)
         self._log("events", rr.TextLog(f"[{kind}] {text}", level="WARN", color=color))
         self._log(

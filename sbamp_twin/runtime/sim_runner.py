@@ -28,7 +28,7 @@ from sbamp_twin.messages import Pose2D
 from sbamp_twin.metrics import RunMetrics, write_metrics
 from sbamp_twin.metrics_report import RunMetricsReport
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
-from sbamp_twin.recording.base import NullRecorder, Recorder, StaticScene
+from sbamp_twin.recording.base import FIELD_PERIOD_S, NullRecorder, Recorder, StaticScene
 from sbamp_twin.recording.factory import open_recorders
 from sbamp_twin.runtime.config import StackConfig
 from sbamp_twin.runtime.disturbances import (
@@ -171,10 +171,15 @@ class SimRun:
             lidar=lidar_spec(scenario.lidar)))  # the safety layer checks scans
         if record_fields is None:
             record_fields = recorder is not None
-        if not record_fields and stack_cfg.controller.field_every_n_steps:
+        ctl = stack_cfg.controller
+        if not record_fields and ctl.field_every_n_steps:
             # The sampled vector field only feeds the recorders; without one, skip sampling.
-            stack_cfg = stack_cfg.replace(
-                controller=stack_cfg.controller.replace(field_every_n_steps=0))
+            stack_cfg = stack_cfg.replace(controller=ctl.replace(field_every_n_steps=0))
+        elif ctl.field_every_n_steps and not scenario.record.full_rate:
+            # ... and no more often than recording.rrd keeps one (FIELD_PERIOD_S)
+            every = math.floor(FIELD_PERIOD_S * ctl.control_rate_hz + 1e-9)
+            if every > ctl.field_every_n_steps:
+                stack_cfg = stack_cfg.replace(controller=ctl.replace(field_every_n_steps=every))
         self.stack: Stack | PolicyStack
         if scenario.arm == "policy":  # an outside controller in place of the stack
             self.stack = PolicyStack(stack_cfg, scenario.policy, self.observe)

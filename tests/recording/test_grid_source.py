@@ -102,19 +102,36 @@ def test_both_recorders_share_one_build_per_instant(tmp_path: Path, scene) -> No
 def test_big_maps_are_recorded_less_often_but_the_last_one_at_close(
     tmp_path: Path, scene
 ) -> None:
-    side = 600  # 360,000 cells: one grid per 1.8 s
+    side = 420  # 176,400 cells: one grid per 2.9 s
     period = grid_period(1.0, side * side)
     assert period == pytest.approx(side * side / GRID_CELLS_PER_S)
-    assert grid_period(1.0, 400 * 400) == 1.0  # a 20 m rolling window stays at 1 Hz
+    assert 2.0 < grid_period(1.0, 400 * 400) < 3.0  # a 20 m rolling window: every 2-3 s
+    assert grid_period(1.0, 200 * 200) == 1.0  # a small map at 1 Hz
     source = Source((side, side))
     rec = MultiRecorder([RerunRecorder(tmp_path), McapRecorder(tmp_path)])
     rec.begin(scene)
     _offer(rec, source, 24)  # 6 s of cycles
     rec.close()
-    kept = [0.0, 2.0, 4.0]  # the first cycle at least ``period`` after the last kept
+    kept = [0.0, 3.0]  # the first cycle at least ``period`` after the last kept
     assert source.stamps == [*kept, 6.0]
-    assert _rrd_grid_steps(tmp_path / "recording.rrd") == [0, 8, 16, 24]
-    assert len(_mcap_grids(tmp_path / "run.mcap")) == 4
+    assert _rrd_grid_steps(tmp_path / "recording.rrd") == [0, 12, 24]
+    assert len(_mcap_grids(tmp_path / "run.mcap")) == 3
+
+
+def test_the_first_grid_after_an_event_is_recorded_at_once_by_both(tmp_path: Path, scene) -> None:
+    source = Source((420, 420))  # one grid per 2.9 s
+    rec = MultiRecorder([RerunRecorder(tmp_path), McapRecorder(tmp_path)])
+    rec.begin(scene)
+    for k in range(8):  # planning cycles at 4 Hz; a disturbance at 1.25 s
+        rec.set_time(0.25 * k, k)
+        if k == 5:
+            rec.log_event("disturbance", "push")
+        rec.log_grid_from(source)
+    rec.set_time(2.0, 8)
+    rec.close()
+    assert source.stamps == [0.0, 1.25, 2.0]  # one build per stamp for both; the end
+    assert _rrd_grid_steps(tmp_path / "recording.rrd") == [0, 5, 8]
+    assert len(_mcap_grids(tmp_path / "run.mcap")) == 3
 
 
 def _recorded_run(out: Path | None, duration: float = 3.0) -> dict:
@@ -171,3 +188,20 @@ def test_a_recorded_run_has_the_unrecorded_metrics_and_the_same_recording_every_
     assert _mcap_content(tmp_path / "a" / "run.mcap") == _mcap_content(tmp_path / "b" / "run.mcap")
     assert _rrd_content(tmp_path / "a" / "recording.rrd") == _rrd_content(
         tmp_path / "b" / "recording.rrd")
+
+
+@pytest.mark.parametrize("full_rate, every", [(False, 12), (True, 6)])
+def test_the_ds_field_is_sampled_no_more_often_than_the_recording_keeps_it(
+    full_rate: bool, every: int
+) -> None:
+    from sbamp_twin.recording.base import FIELD_PERIOD_S
+    from sbamp_twin.runtime.sim_runner import SimRun
+    from sbamp_twin.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "scenarios" / "straightaway.yaml")
+    sc = sc.with_overrides(record={**sc.record.model_dump(), "full_rate": full_rate})
+    assert sc.stack_config().controller.field_every_n_steps == 6  # the controller's 10 Hz
+    sim = SimRun(sc, None, record_fields=True)
+    assert sim.stack.config.controller.field_every_n_steps == every
+    assert every / sc.rates.control_hz >= (0.1 if full_rate else FIELD_PERIOD_S) - 1e-9
+    assert SimRun(sc, None, record_fields=False).stack.config.controller.field_every_n_steps == 0
