@@ -192,8 +192,9 @@ class McapRecorder:
         ``full_rate``, a changed grid waits until ``grid_period_s`` of sim time has passed
         since the last one (the latest waiting grid is written then, or at close), as
         map servers publish maps; the planner's 4 Hz grids were 2/3 of the file. Maps of
-        more than ``base.GRID_CELLS_PER_S`` cells wait longer (``base.grid_period``), and
-        grids offered with ``log_grid_from`` are built only when written."""
+        more than ``base.GRID_CELLS_PER_S`` cells wait longer (``base.grid_period``), the
+        first grid after an event does not wait, and grids offered with ``log_grid_from``
+        are built only when written."""
         path = Path(path)
         if path.is_dir():
             path = path / MCAP_NAME
