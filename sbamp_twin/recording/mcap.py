@@ -227,6 +227,8 @@ class McapRecorder:
         # streams per (topic, frame ids): (log time s, stamp s, field values...).
         self._pending: list[tuple[int, float, bytes]] = []
         self._rows: dict[tuple[str, str, str], list[tuple[float, ...]]] = {}
+        # paths per (frame id, length): (log time, stamp, points)
+        self._paths: dict[tuple[str, int], list[tuple[float, float, np.ndarray]]] = {}
         # scans per (frame id, beam count): (row of log time, stamp, fields..., ranges)
         self._scans: dict[tuple[str, int], list[tuple[tuple[float, ...], np.ndarray]]] = {}
         self._n_buffered = 0
@@ -322,12 +324,13 @@ class McapRecorder:
     def flush(self) -> None:
         """Encode the buffered messages and hand them to the writer as one batch (the
         fixed-layout streams as blocks of payload rows, no bytes object per message)."""
-        if not (self._pending or self._rows or self._scans) or self._file is None:
+        if not (self._pending or self._rows or self._scans or self._paths) or self._file is None:
             return
         with interrupt_deferred():
             pending, self._pending = self._pending, []
             rows, self._rows = self._rows, {}
             scans, self._scans = self._scans, {}
+            paths, self._paths = self._paths, {}
             self._n_buffered = self._pending_bytes = 0
             epoch = np.uint64(self._epoch_ns)
             channels = np.array([c for c, _, _ in pending], dtype=np.int64)
@@ -351,6 +354,7 @@ class McapRecorder:
                 ranges = np.stack([r for _, r in batch])
                 blocks.append((self._channels["/scan"], _log_times(a[:, 0], epoch),
                                enc.encode_rows(fields, [ranges])))
+            blocks += [self._path_block(frame, n, batch) for (frame, n), batch in paths.items()]
             self._writer.write_blocks(channels, times, [p for _, _, p in pending], blocks)
 
     # ------------------------------------------------------------------ Recorder
@@ -465,21 +469,44 @@ class McapRecorder:
         self._put_row(("/next_waypoint", waypoint.frame_id, ""), row)
 
     def log_plan(self, result: PlanResult) -> None:
+        # Buffered (a copy of the points) and encoded per batch, paths of one length at
+        # once (flush); the quaternions by the same math as path_to_ros.
         path = result.path
         if path is None or self.closed:
             return
-        pts = np.asarray(path.points, dtype=np.float64).reshape(-1, 2)
-        enc = self._encoder(("/rrt_path", path.frame_id, "", str(len(pts))))
-        sec, nanosec = self._stamp(path.stamp)
-        values = np.empty((len(pts), 6))
-        values[:, 0], values[:, 1], values[:, 2:4] = sec, nanosec, pts
-        # the quaternions by the same math as path_to_ros (yaw_to_quaternion per pose)
-        half = [0.5 * y for y in cv._path_headings(pts).tolist()]
-        values[:, 4] = [math.sin(h) for h in half]
-        values[:, 5] = [math.cos(h) for h in half]
-        self._put_bytes(
-            "/rrt_path", enc.encode_one(np.concatenate(([sec, nanosec], values.ravel())))
-        )
+        pts = np.array(path.points, dtype=np.float64).reshape(-1, 2)
+        key = (path.frame_id, len(pts))
+        paths = self._paths.get(key)
+        if paths is None:
+            paths = self._paths[key] = []
+        paths.append((self._t, path.stamp, pts))
+        self._count(pts.nbytes)
+
+    def _path_block(self, frame: str, n: int,
+                    batch: list[tuple[float, float, np.ndarray]]) -> tuple[int, np.ndarray,
+                                                                             np.ndarray]:
+        """/rrt_path messages of ``n`` poses: what path_to_ros gives (each pose facing the
+        next waypoint, yaw_to_quaternion's math per pose), as payload rows."""
+        m = len(batch)
+        pts = np.stack([q for _, _, q in batch]).reshape(m, n, 2)
+        sec, nanosec = _stamp_columns(np.array([s for _, s, _ in batch], dtype=np.float64))
+        sec = sec + self.epoch_s
+        yaw = np.zeros((m, n))
+        if n >= 2:  # _path_headings, per path: along the segment leaving each point
+            d = np.diff(pts, axis=1)
+            yaw[:, :-1] = np.arctan2(d[..., 1], d[..., 0])
+            yaw[:, -1] = yaw[:, -2]
+        half = (0.5 * yaw).ravel().tolist()
+        values = np.empty((m, n, 6))
+        values[:, :, 0] = sec[:, None]
+        values[:, :, 1] = nanosec[:, None]
+        values[:, :, 2:4] = pts
+        values[:, :, 4] = np.reshape([math.sin(h) for h in half], (m, n))
+        values[:, :, 5] = np.reshape([math.cos(h) for h in half], (m, n))
+        fields = np.column_stack((sec, nanosec, values.reshape(m, 6 * n)))
+        enc = self._encoder(("/rrt_path", frame, "", str(n)))
+        times = _log_times([t for t, _, _ in batch], np.uint64(self._epoch_ns))
+        return self._channels["/rrt_path"], times, enc.encode_rows(fields)
 
     def log_command(self, command: DriveCommand, state: ControllerState) -> None:
         if self.closed:

@@ -76,7 +76,6 @@ from sbamp_twin.recording.rerun_style import (
     RADIUS,
     Z_DS,
     Z_MARKER,
-    Z_PATH,
     Z_POINTS,
     Z_TREE,
 )
@@ -410,10 +409,10 @@ class RerunRecorder:
             z = np.full((len(edges), 2, 1), Z_TREE, np.float32)
             strips = np.concatenate((edges, z), 2)
             self._bytes += strips.nbytes
-        path = None
+        path = None  # planar copies: placed in 3-D per batch (send_plans)
         if result.path is not None and len(result.path) > 0:
-            path = xyz(result.path.points, Z_PATH)
-        goal = xyz(result.goal, Z_POINTS).reshape(-1, 3)[:1]
+            path = np.array(result.path.points, dtype=np.float64).reshape(-1, 2)
+        goal = np.array(result.goal, dtype=np.float64).reshape(-1)[:2]
         self._plans.append((self._t, self._step, strips, path, goal))
         self._rows += self.trail.queue(self._t, self._step)
         self._count()

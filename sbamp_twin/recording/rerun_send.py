@@ -18,8 +18,9 @@ from sbamp_twin.recording.rerun_convert import (
     quantized,
     quat_z,
     ragged_strips,
+    xyz,
 )
-from sbamp_twin.recording.rerun_style import Z_DS, Z_GRID, Z_POINTS
+from sbamp_twin.recording.rerun_style import Z_DS, Z_GRID, Z_PATH, Z_POINTS
 
 
 def send_commands(rec: rr.RecordingStream, a: np.ndarray) -> None:
@@ -101,7 +102,8 @@ def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyG
     send_rows(rec, "map/grid", idx, cols)
 
 
-# One buffered plan: (sim time, step, tree strips or None, path or None, goal).
+# One buffered plan: (sim time, step, tree strips or None, planar path or None,
+# planar goal).
 PlanRow = tuple[float, int, np.ndarray | None, np.ndarray | None, np.ndarray]
 
 
@@ -114,15 +116,21 @@ def send_plans(rec: rr.RecordingStream, plans: list[PlanRow]) -> None:
             strips=equal_strips(np.concatenate(trees))
         ).partition([len(e) for e in trees])
         send_rows(rec, "map/plan/tree", idx[with_tree], cols)
-    # a plan without a path clears the drawn path (an empty row)
-    paths = [p[3] for p in plans]
-    cols = rr.LineStrips3D.columns(
-        strips=ragged_strips([q for q in paths if q is not None])
-    ).partition([0 if q is None else 1 for q in paths])
+    # a plan without a path clears the drawn path (an empty row); paths and goals are
+    # planar (float64) and placed in 3-D here, all of a batch at once
+    paths = [p[3] for p in plans if p[3] is not None]
+    strips: list[np.ndarray] = []
+    if paths:
+        points = xyz(np.concatenate(paths), Z_PATH)
+        strips = np.split(points, np.cumsum([len(q) for q in paths])[:-1])
+    cols = rr.LineStrips3D.columns(strips=ragged_strips(strips)).partition(
+        [0 if p[3] is None else 1 for p in plans]
+    )
     send_rows(rec, "map/plan/path", idx, cols)
     goals = [p[4] for p in plans]
-    cols = rr.Points3D.columns(positions=np.concatenate(goals)).partition(
-        [len(g) for g in goals]
+    goal_xy = np.concatenate([g for g in goals if len(g) == 2]).reshape(-1, 2)
+    cols = rr.Points3D.columns(positions=xyz(goal_xy, Z_POINTS)).partition(
+        [1 if len(g) == 2 else 0 for g in goals]
     )
     send_rows(rec, "map/plan/goal", idx, cols)
 
