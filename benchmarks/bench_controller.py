@@ -22,13 +22,15 @@ and the ratios baseline / ours measured in the same run on the same random segme
 controller and the safety layer (odometry, scans, plans, control ticks with the map they
 read); that trace is then replayed, without the physics, through a fresh controller and
 safety layer of this tree and of ``--against`` (a checkout of that revision in a temp
-folder, each in its own process), ``--repeat`` passes each after one warm-up pass (the
-kernels' cache loads), best pass kept. Printed per run: us per control step and per step
-for the input checks, the ratio baseline / ours, and how many steps gave bit-identical
+folder, each in its own process; ``--rounds`` processes per tree, the trees alternating),
+``--repeat`` passes each after one warm-up pass (the kernels' cache loads), best pass kept.
+Printed per run: us per control step and per step for the input checks, the ratio
+baseline / ours, and how many steps gave bit-identical
 commands and controller states (every float of both compared as bytes). With ``--rtf`` it
 then times whole closed-loop runs (recorders off) of both trees, alternating, each in a
-fresh process after a 1 s warm-up, and prints the best real-time factor of each and their
-ratio (``--rtf-scenario``: a scenario file or ``track:NAME`` for a plain drive).
+fresh process with its kernels loaded and after a 1 s warm-up, and prints the best
+real-time factor of each and their ratio (``--rtf-scenario``: a scenario file or
+``track:NAME`` for a plain drive).
 """
 
 from __future__ import annotations
@@ -183,10 +185,12 @@ def _scenario(path: str, arm: str, duration: float):
 
 
 def closed_loop_rtf(path: str, arm: str, duration: float) -> float:
-    """Real-time factor of one closed-loop run, recorders off, after a 1 s warm-up run
-    (imports and kernel cache loads are not the loop's)."""
+    """Real-time factor of one closed-loop run, recorders off, after every kernel is loaded
+    (or compiled) and a 1 s warm-up run: imports and kernel loads are not the loop's."""
+    from sbamp_twin.kernel_cache import compile_all
     from sbamp_twin.runtime.sim_runner import run_scenario
 
+    compile_all()
     run_scenario(_scenario(path, arm, 1.0), None, record=False)
     t0 = time.perf_counter()
     res = run_scenario(_scenario(path, arm, duration), None, record=False)
@@ -345,7 +349,7 @@ def _replay_in(tree: Path, trace_file: Path, repeat: int) -> dict:
 def step_main(args: argparse.Namespace) -> None:
     scenarios = args.scenario or list(_STEP_DEFAULTS)
     print(f"control step (controller + safety filter) replayed from closed-loop traces, "
-          f"{args.duration:g} s each, best of {args.repeat} passes"
+          f"{args.duration:g} s each, best of {args.rounds} x {args.repeat} passes"
           + (f"; baseline: {args.against}" if args.against else ""))
     with tempfile.TemporaryDirectory() as tmp:
         for path in scenarios:
@@ -354,25 +358,32 @@ def step_main(args: argparse.Namespace) -> None:
                 trace_file = Path(tmp) / f"{Path(path).stem}-{arm}.pkl"
                 with trace_file.open("wb") as f:
                     pickle.dump(trace, f, protocol=pickle.HIGHEST_PROTOCOL)
-                ours = _replay_in(ROOT, trace_file, args.repeat)
-                n = len(ours["outcomes"])
+                # the trees alternate, a block of passes each, so a busy spell on the shared
+                # machine does not fall on one tree only; the best pass of each is kept
+                trees = [ROOT] + ([_tree_of(args.against)] if args.against else [])
+                results: list[list[dict]] = [[] for _ in trees]
+                for _ in range(args.rounds):
+                    for i, tree in enumerate(trees):
+                        results[i].append(_replay_in(tree, trace_file, args.repeat))
+                ours, *rest = ([min(p for r in res for p in r[key]) for key in
+                                ("control_s", "inputs_s")] for res in results)
+                n = len(results[0][0]["outcomes"])
                 line = (f"  {Path(path).stem:28s} {arm:17s} {n:5d} steps: "
-                        f"{min(ours['control_s']) / n * 1e6:7.1f} us/step, inputs "
-                        f"{min(ours['inputs_s']) / n * 1e6:6.1f} us/step")
-                if args.against:
-                    base = _replay_in(_tree_of(args.against), trace_file, args.repeat)
-                    same = sum(a == b for a, b in zip(ours["outcomes"], base["outcomes"],
-                                                      strict=True))
-                    line += (f" | baseline {min(base['control_s']) / n * 1e6:7.1f} us/step, "
-                             f"inputs {min(base['inputs_s']) / n * 1e6:6.1f}"
-                             f" | ratio {min(base['control_s']) / min(ours['control_s']):4.2f}x"
-                             f", inputs {min(base['inputs_s']) / min(ours['inputs_s']):4.2f}x"
-                             f" | {same} of {n} steps identical")
+                        f"{ours[0] / n * 1e6:7.1f} us/step, inputs {ours[1] / n * 1e6:6.1f} "
+                        "us/step")
+                if rest:
+                    base = rest[0]
+                    same = sum(a == b for a, b in zip(results[0][0]["outcomes"],
+                                                      results[1][0]["outcomes"], strict=True))
+                    line += (f" | baseline {base[0] / n * 1e6:7.1f} us/step, inputs "
+                             f"{base[1] / n * 1e6:6.1f} | ratio {base[0] / ours[0]:4.2f}x, "
+                             f"inputs {base[1] / ours[1]:4.2f}x | {same} of {n} steps identical")
                 print(line, flush=True)
     if not args.rtf:
         return
     print(f"closed loop, recorders off, {args.duration:g} s, best of {args.repeat} runs "
-          "(each in a fresh process after a 1 s warm-up; the trees alternate)")
+          "(each in a fresh process, kernels loaded, after a 1 s warm-up; the trees "
+          "alternate)")
     for path in args.rtf_scenario or list(_RTF_DEFAULTS):
         for arm in args.arms:
             ours, base = [], []
@@ -403,7 +414,10 @@ def main() -> None:
     sp.add_argument("--arms", nargs="+", default=["sbamp", "rrt_pure_pursuit"],
                     help="arms to run")
     sp.add_argument("--duration", type=float, default=20.0, help="sim seconds per trace")
-    sp.add_argument("--repeat", type=int, default=5, help="timed replay passes, best kept")
+    sp.add_argument("--repeat", type=int, default=5,
+                    help="timed replay passes per process (best kept); closed-loop runs")
+    sp.add_argument("--rounds", type=int, default=2,
+                    help="replay processes per tree, the trees alternating")
     sp.add_argument("--rtf", action="store_true",
                     help="also time whole closed-loop runs (real-time factor) in both trees")
     sp.add_argument("--rtf-scenario", action="append", default=None,
