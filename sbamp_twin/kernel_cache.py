@@ -67,7 +67,16 @@ ENTRY_POINTS: dict[str, str] = {
         "float64, float64, float64",
     "sbamp_twin.planning.border_index:_bucket_border_cells":
         "const bool[2], const uint64[1], int64, int64, int64, float64, float64, float64",
+    "sbamp_twin.planning.grid_kernels:clear_footprint":
+        "float32[2], bool[2], uint8[2], int32[2], float64, float64, float64, float64, float64, "
+        "float64, float64, float64, float64, float64, float64, int64[1], int64[1]",
+    "sbamp_twin.planning.grid_kernels:recount":
+        "float32[2], float64, uint8[2], int32[2], int64[1], int64[1]",
+    "sbamp_twin.planning.grid_kernels:snapshot": "int32[2], bool[2], uint8[2], bool",
     "sbamp_twin.planning.polyline_kernels:distance_to_polyline": "float64, float64, float64[2]",
+    "sbamp_twin.planning.polyline_kernels:locate_on":
+        "float64, float64, float64[2], float64[2], float64[1], float64[1], float64[1], float64, "
+        "bool, bool, float64, float64, float64, float64",
     "sbamp_twin.planning.polyline_kernels:project_near":
         "float64, float64, float64[2], float64[2], float64[1], float64[1], float64[1], int64, "
         "int64, bool",
@@ -86,15 +95,23 @@ ENTRY_POINTS: dict[str, str] = {
         "float64[2], const uint8[2], float64, float64, float64, int64[1], float64[1], float64, "
         "float64, float64, float64, float64, float64, bool, int64, float64, int64[1], int64[1], "
         "float64[1], int64[1]",
-    "sbamp_twin.planning.rrt_star:_reachable":
-        "int64[1], int64[1], int64, bool[1], bool[1], int64[1]",
-    "sbamp_twin.planning.rrt_star:_rebuild":
-        "int64[1], int64, int64, int64[1], int64[1], float64[1], float64[2], int64[1]",
-    "sbamp_twin.planning.rrt_star:_reparent":
-        "int64[1], int64[1], int64[1], float64[1], float64[2], int64, int64, int64[1]",
-    "sbamp_twin.planning.rrt_star:_rewire_to_root":
-        "float64[2], int64[1], float64[1], int64[1], int64[1], int64, int64, float64, "
-        "const uint8[2], float64, float64, float64, int64[1]",
+    "sbamp_twin.planning.tree_kernels:bound_by_cost":
+        "float64[2], int64[1], float64[1], int64[1], int64[1], bool[1], int64, int64, int64, "
+        "float64, float64, float64, float64, float64, const uint8[2], float64, float64, float64, "
+        "bool[1], bool[1], int64[1], int64[1]",
+    "sbamp_twin.planning.tree_kernels:chain_to": "int64[1], int64, int64[1]",
+    "sbamp_twin.planning.tree_kernels:goal_and_margin":
+        "float64[2], int64[1], float64[1], int64[1], int64[1], bool[1], int64, int64, float64, "
+        "float64, float64, float64, const uint8[2], float64, float64, float64, bool[1], bool[1], "
+        "int64[1], int64[1]",
+    "sbamp_twin.planning.tree_kernels:prune_and_reroot":
+        "float64[2], int64[1], float64[1], int64[1], int64[1], bool[1], int64, int64, int64, "
+        "bool, bool, float64, float64, float64, const uint8[2], float64, float64, float64, "
+        "bool[1], bool[1], int64[1], int64[1], float64[1]",
+    "sbamp_twin.planning.tree_kernels:shortcut_path":
+        "float64[2], int64[1], float64[1], int64[1], int64[1], int64, const uint8[2], float64, "
+        "float64, float64, int64[1], int64[1]",
+    "sbamp_twin.planning.tree_kernels:tree_edges": "float64[2], int64[1], int64",
     "sbamp_twin.sensors.lidar:_ranges":
         "float64[1], float64[1], bool, float64, float64, float32[1]",
     "sbamp_twin.sensors.wall_field:_march":

@@ -36,12 +36,13 @@ class CollisionMap:
 
     ``blocked`` is True where the car's centre may not be: inflated occupied cells, and unknown
     cells when the map was built with ``unknown_is_free=False``. ``occupied`` are the raw
-    (uninflated) occupied cells used for ``clearance``.
+    (uninflated) occupied cells used for ``clearance``. ``free_cells``: the flat indices of
+    the cells not blocked, ascending, when the caller has them (else found on first use).
     """
 
     def __init__(
-        self, blocked: NDArray[np.bool_], occupied: NDArray[np.bool_], resolution: float,
-        origin: Pose2D,
+        self, blocked: NDArray[np.bool_] | NDArray[np.uint8], occupied: NDArray[np.bool_],
+        resolution: float, origin: Pose2D, *, free_cells: NDArray[np.int64] | None = None,
     ) -> None:
         if blocked.shape != occupied.shape or blocked.ndim != 2:
             raise UserInputError(
@@ -57,7 +58,7 @@ class CollisionMap:
         self.origin = origin
         self._index: BorderIndex | None = None
         self._no_border = False  # set once the grid is known to have no occupied cell
-        self._free_cells: NDArray[np.int64] | None = None
+        self._free_cells: NDArray[np.int64] | None = free_cells
 
     # -- construction -------------------------------------------------------------------
     @classmethod

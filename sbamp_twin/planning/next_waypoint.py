@@ -12,6 +12,8 @@ paper's "waypoint misidentification" after a large rotation).
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -19,6 +21,7 @@ from sbamp_twin.centerline import Centerline
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, FreeSpace, Odometry, Waypoint, wrap_angle
 from sbamp_twin.planning.config import WaypointConfig
+from sbamp_twin.planning.polyline_kernels import locate_on
 
 
 class NextWaypointSelector:
@@ -31,11 +34,13 @@ class NextWaypointSelector:
         self.centerline = centerline
         self.config = config
         cl = centerline
-        self._a = cl.points if cl.closed else cl.points[:-1]
+        self._a = np.ascontiguousarray(cl.points if cl.closed else cl.points[:-1])
         self._seg = (np.roll(cl.points, -1, axis=0) if cl.closed else cl.points[1:]) - self._a
         self._len = np.linalg.norm(self._seg, axis=1)
         self._s0 = np.concatenate(([0.0], np.cumsum(self._len)))[: len(self._len)]
         self._heading = np.arctan2(self._seg[:, 1], self._seg[:, 0])
+        self._len2 = np.maximum(self._len**2, 1e-12)
+        self._s0_list = self._s0.tolist()  # for bisect: one goal per cycle, no array call
         self._last_s: float | None = None
         self._last_xy: FloatArray | None = None
 
@@ -45,20 +50,6 @@ class NextWaypointSelector:
         self._last_xy = None
 
     # -- geometry -------------------------------------------------------------------------
-    def _project_all(self, p: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Distance from p to every segment and the arc length of each foot point."""
-        len2 = np.maximum(self._len**2, 1e-12)
-        t = np.clip(np.einsum("ij,ij->i", p - self._a, self._seg) / len2, 0.0, 1.0)
-        foot = self._a + t[:, None] * self._seg
-        return np.linalg.norm(p - foot, axis=1), self._s0 + t * self._len
-
-    def _arc_diff(self, s_from: FloatArray | float, s_to: FloatArray | float) -> FloatArray:
-        d = np.asarray(s_to) - np.asarray(s_from)
-        if self.centerline.closed:
-            total = self.centerline.length
-            d = (d + 0.5 * total) % total - 0.5 * total
-        return np.asarray(d, dtype=np.float64)
-
     def _wrap_s(self, s: FloatArray) -> FloatArray:
         total = self.centerline.length
         return s % total if self.centerline.closed else np.clip(s, 0.0, total)
@@ -73,34 +64,38 @@ class NextWaypointSelector:
         normals = np.column_stack((-np.sin(h), np.cos(h)))
         return pts, normals, i
 
+    def _point_at(self, s: float) -> tuple[FloatArray, int]:
+        """``_frame_at`` of one arc length without the normals, in scalars: (point, segment)."""
+        total = self.centerline.length
+        s_w = s % total if self.centerline.closed else min(max(s, 0.0), total)
+        i = min(max(bisect.bisect_right(self._s0_list, s_w) - 1, 0), len(self._len) - 1)
+        seg_len = float(self._len[i])
+        t = (s_w - self._s0_list[i]) / max(seg_len, 1e-12) if seg_len > 0 else 0.0
+        a, seg = self._a[i], self._seg[i]
+        return np.array([a[0] + t * seg[0], a[1] + t * seg[1]]), i
+
     def _index_at(self, s: float) -> int:
         """The centerline point index nearest to arc length ``s``."""
-        _, _, i = self._frame_at(np.array([s]))
-        k = int(i[0])
-        s_w = float(self._wrap_s(np.array(s)))
-        frac = (s_w - self._s0[k]) / max(self._len[k], 1e-12)
+        _, k = self._point_at(s)
+        total = self.centerline.length
+        s_w = s % total if self.centerline.closed else min(max(s, 0.0), total)
+        frac = (s_w - self._s0_list[k]) / max(float(self._len[k]), 1e-12)
         return self.centerline.wrap_index(k + 1 if frac > 0.5 else k)
 
     # -- selection ------------------------------------------------------------------------
     def _localize(self, xy: FloatArray, theta: float) -> tuple[float, bool]:
         cfg = self.config
-        dist, s_foot = self._project_all(xy)
         last_s = self._last_s
-        if (last_s is not None and self._last_xy is not None
-                and float(np.linalg.norm(xy - self._last_xy)) <= cfg.relocalize_distance_m):
-            window = np.abs(self._arc_diff(last_s, s_foot)) <= cfg.track_window_m
-            i = int(np.argmin(np.where(window, dist, np.inf))) if window.any() else None
-        else:
-            i = None
-        ambiguous = False
-        if i is None:  # global re-localisation
-            i = int(np.argmin(dist))
-            close = dist <= dist[i] + cfg.ambiguity_margin_m
-            apart = np.abs(self._arc_diff(s_foot[i], s_foot)) > cfg.ambiguity_separation_m
-            ambiguous = bool(np.any(close & apart))
+        tracking = (last_s is not None and self._last_xy is not None
+                    and float(np.linalg.norm(xy - self._last_xy)) <= cfg.relocalize_distance_m)
+        i, s, ambiguous = locate_on(
+            float(xy[0]), float(xy[1]), self._a, self._seg, self._len2, self._len, self._s0,
+            self.centerline.length, self.centerline.closed, tracking,
+            last_s if last_s is not None else 0.0, cfg.track_window_m, cfg.ambiguity_margin_m,
+            cfg.ambiguity_separation_m)
         if abs(wrap_angle(theta - float(self._heading[i]))) > cfg.heading_ambiguity_rad:
             ambiguous = True
-        return float(s_foot[i]), ambiguous
+        return s, ambiguous
 
     def _candidates(self, s_goal: float) -> tuple[FloatArray, FloatArray]:
         """Goal candidates in order of preference: along the line, then lateral offsets."""
@@ -145,11 +140,8 @@ class NextWaypointSelector:
         s_goal = s_car + lookahead
         if not self.centerline.closed:
             s_goal = min(s_goal, self.centerline.length)
-        if free is None:
-            p = self._frame_at(np.array([s_goal]))[0][0]
-            s_pick = s_goal
-        else:
-            p, s_pick = self._frame_at(np.array([s_goal]))[0][0], s_goal
+        p, s_pick = self._point_at(s_goal)[0], s_goal
+        if free is not None:
             if not free.points_free(p[None])[0]:
                 # The nominal goal (the first candidate) is blocked: walk on and sideways.
                 cand, s_cand = self._candidates(s_goal)

@@ -16,11 +16,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.ndimage import convolve
 
 from sbamp_twin.controllers.scan_check import check_header
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
+from sbamp_twin.planning import grid_kernels
 from sbamp_twin.planning.collision_map import CollisionMap, inflate
 from sbamp_twin.planning.config import GridConfig
 from sbamp_twin.planning.raycast import disk_offsets, fuse_scan
@@ -78,12 +78,10 @@ class OccupancyGridMapper:
         self._seen = np.zeros(h * w, dtype=np.uint8)
         self._scan_id = 0
 
-    def _recount_inflation(self) -> None:
-        dr, dc = self._disk
-        k = int(max(np.abs(dr).max(), np.abs(dc).max()))
-        kernel = np.zeros((2 * k + 1, 2 * k + 1), dtype=np.int32)
-        kernel[dr + k, dc + k] = 1
-        self._infl = convolve(self._occ.astype(np.int32), kernel, mode="constant", cval=0)
+    def _recount(self) -> None:
+        """Occupied cells and inflation counts from the log-odds, from scratch."""
+        grid_kernels.recount(self._logodds, self.config.l_occupied, self._occ, self._infl,
+                             self._disk[0], self._disk[1])
 
     def _load_prior(self, prior: OccupancyGrid) -> None:
         cfg = self.config
@@ -106,8 +104,7 @@ class OccupancyGridMapper:
         lo[occ] = cfg.prior_occupied_logodds
         lo[free] = cfg.prior_free_logodds
         self._known[r0:r1, c0:c1] |= src >= 0
-        self._occ[:] = (self._logodds > cfg.l_occupied).astype(np.uint8)
-        self._recount_inflation()
+        self._recount()
 
     def _ensure_window(self, lx: float, ly: float) -> None:
         """Rolling mode: (re)place the window so the laser sits away from its edges."""
@@ -134,8 +131,7 @@ class OccupancyGridMapper:
                 self._logodds[r0:r1, c0:c1] = old[0][r0 - dr : r1 - dr, c0 - dc : c1 - dc]
                 self._known[r0:r1, c0:c1] = old[1][r0 - dr : r1 - dr, c0 - dc : c1 - dc]
         self._origin = (new_ox, new_oy)
-        self._occ[:] = (self._logodds > cfg.l_occupied).astype(np.uint8)
-        self._recount_inflation()
+        self._recount()
 
     # -- public API ---------------------------------------------------------------------
     @property
@@ -195,38 +191,16 @@ class OccupancyGridMapper:
         """
         if not pose.is_finite():
             return 0
-        res = self.config.resolution
-        x0, x1, hw = -rear, front, half_width
+        x0, x1, hw = -float(rear), float(front), float(half_width)
         if x1 <= x0 or hw <= 0.0:
             return 0
-        corners = pose.transform_points(np.array([[x0, -hw], [x1, -hw], [x1, hw], [x0, hw]]))
-        h, w = self._logodds.shape
-        c0, r0 = np.floor((corners.min(axis=0) - self._origin) / res).astype(int)
-        c1, r1 = np.ceil((corners.max(axis=0) - self._origin) / res).astype(int)
-        c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, w), min(r1, h)
-        if c0 >= c1 or r0 >= r1:
-            return 0
-        cols, rows = np.meshgrid(np.arange(c0, c1), np.arange(r0, r1))
-        cx = self._origin[0] + (cols + 0.5) * res - pose.x
-        cy = self._origin[1] + (rows + 0.5) * res - pose.y
-        c, s = math.cos(pose.theta), math.sin(pose.theta)
-        lx, ly = c * cx + s * cy, -s * cx + c * cy
-        inside = (lx >= x0) & (lx <= x1) & (np.abs(ly) <= hw)
-        rows, cols = rows[inside], cols[inside]
-        cfg = self.config
-        self._logodds[rows, cols] = np.minimum(self._logodds[rows, cols], cfg.l_min)
-        self._known[rows, cols] = True
-        flipped = self._occ[rows, cols] > 0
-        if not flipped.any():
-            return 0
-        fr, fc = rows[flipped], cols[flipped]
-        self._occ[fr, fc] = 0
-        dr, dc = self._disk  # the inflation disk each flipped cell had added
-        rr, cc = (fr[:, None] + dr[None, :]).ravel(), (fc[:, None] + dc[None, :]).ravel()
-        ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        np.subtract.at(self._infl, (rr[ok], cc[ok]), 1)
-        self._snapshot = None
-        return int(flipped.sum())
+        flipped = grid_kernels.clear_footprint(
+            self._logodds, self._known, self._occ, self._infl, self._origin[0],
+            self._origin[1], self.config.resolution, pose.x, pose.y, math.cos(pose.theta),
+            math.sin(pose.theta), x0, x1, hw, self.config.l_min, self._disk[0], self._disk[1])
+        if flipped:
+            self._snapshot = None
+        return int(flipped)
 
     def message(self, stamp: float) -> OccupancyGrid:
         """The grid as a ROS-style message: -1 unknown, else occupancy probability 0..100."""
@@ -242,11 +216,10 @@ class OccupancyGridMapper:
     def collision_map(self) -> CollisionMap:
         """An immutable snapshot of the inflated view (cached until the next change)."""
         if self._snapshot is None:
-            blocked = self._infl > 0
-            if not self.config.unknown_is_free:
-                blocked |= ~self._known
-            self._snapshot = CollisionMap(blocked, self._occ.astype(bool),
-                                          self.config.resolution, self.origin)
+            blocked, occupied, free = grid_kernels.snapshot(
+                self._infl, self._known, self._occ, not self.config.unknown_is_free)
+            self._snapshot = CollisionMap(blocked, occupied, self.config.resolution,
+                                          self.origin, free_cells=free)
         return self._snapshot
 
 

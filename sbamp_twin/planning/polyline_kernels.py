@@ -111,3 +111,56 @@ def distance_to_polyline(px: float, py: float, line: np.ndarray) -> float:
         if d2 < best:
             best = d2
     return math.sqrt(best)
+
+
+@nb.njit(cache=True, nogil=True)
+def locate_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, len2: np.ndarray,
+              seg_len: np.ndarray, s0: np.ndarray, total: float, closed: bool, tracking: bool,
+              last_s: float, window_m: float, margin_m: float,
+              separation_m: float) -> tuple[int, float, bool]:
+    """Where (px, py) lies on a centerline of segments ``a[j] -> a[j] + seg[j]`` (arc length
+    ``s0[j]`` at each start, ``len2 = max(|seg|^2, 1e-12)``): (segment, arc length of the
+    foot, ambiguous), as ``NextWaypointSelector`` defines them.
+
+    ``tracking``: the nearest foot within ``window_m`` of arc of ``last_s``, if any;
+    otherwise the nearest of all, ambiguous when another foot more than ``separation_m``
+    of arc away is within ``margin_m`` as near. Arc differences wrap on a closed line.
+    """
+    n = a.shape[0]
+    dist = np.empty(n)
+    s_foot = np.empty(n)
+    for j in range(n):
+        dot = (px - a[j, 0]) * seg[j, 0] + (py - a[j, 1]) * seg[j, 1]
+        t = min(max(dot / len2[j], 0.0), 1.0)
+        ex = px - (a[j, 0] + t * seg[j, 0])
+        ey = py - (a[j, 1] + t * seg[j, 1])
+        dist[j] = math.sqrt(ex * ex + ey * ey)
+        s_foot[j] = s0[j] + t * seg_len[j]
+    i = -1
+    if tracking:
+        best = math.inf
+        for j in range(n):
+            if abs(_arc_diff(last_s, s_foot[j], total, closed)) <= window_m:
+                if i < 0 or dist[j] < best:
+                    i, best = j, dist[j]
+    ambiguous = False
+    if i < 0:  # global re-localisation
+        i = 0
+        for j in range(1, n):
+            if dist[j] < dist[i]:
+                i = j
+        bound = dist[i] + margin_m
+        for j in range(n):
+            if dist[j] <= bound and abs(_arc_diff(s_foot[i], s_foot[j], total,
+                                                 closed)) > separation_m:
+                ambiguous = True
+                break
+    return i, s_foot[i], ambiguous
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _arc_diff(s_from: float, s_to: float, total: float, closed: bool) -> float:
+    d = s_to - s_from
+    if closed:
+        d = (d + 0.5 * total) % total - 0.5 * total
+    return d

@@ -26,86 +26,18 @@ import numpy as np
 import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.messages import FloatArray, Path, PlanResult, PlanStatus, Pose2D
+from sbamp_twin.planning import tree_kernels
 from sbamp_twin.planning.collision_map import CollisionMap
 from sbamp_twin.planning.config import RRTStarConfig
 from sbamp_twin.planning.neighbor_grid import grid_build, grid_insert, grid_nearest, grid_within
 from sbamp_twin.planning.raycast import segment_clear
+from sbamp_twin.planning.tree_kernels import _link, _shift_subtree, _unlink
 
 
-# -- compiled tree kernels ------------------------------------------------------------------
+# -- the compiled growth kernel ---------------------------------------------------------------
 # nogil (here and in every planning/controller kernel): on the car the planner thread runs
 # these while the control timer runs Python on the other core; holding the GIL for a
 # chunk of iterations would stall control steps for as long.
-@nb.njit(cache=True, nogil=True)
-def _unlink(child, sib, parent, j):
-    p = parent[j]
-    if p < 0:
-        return
-    if child[p] == j:
-        child[p] = sib[j]
-    else:
-        k = child[p]
-        while sib[k] != j:
-            k = sib[k]
-        sib[k] = sib[j]
-    sib[j] = -1
-
-
-@nb.njit(cache=True, nogil=True)
-def _link(child, sib, parent, j, p):
-    parent[j] = p
-    sib[j] = child[p]
-    child[p] = j
-
-
-@nb.njit(cache=True, nogil=True)
-def _shift_subtree(child, sib, cost, j, delta, stack):
-    """Add ``delta`` to the cost of node j and all of its descendants."""
-    top = 0
-    stack[0] = j
-    top = 1
-    while top > 0:
-        top -= 1
-        k = stack[top]
-        cost[k] += delta
-        c = child[k]
-        while c >= 0:
-            stack[top] = c
-            top += 1
-            c = sib[c]
-
-
-@nb.njit(cache=True, nogil=True)
-def _reparent(child, sib, parent, cost, xy, j, p, stack):
-    new_cost = cost[p] + math.hypot(xy[j, 0] - xy[p, 0], xy[j, 1] - xy[p, 1])
-    _unlink(child, sib, parent, j)
-    _link(child, sib, parent, j, p)
-    _shift_subtree(child, sib, cost, j, new_cost - cost[j], stack)
-
-
-@nb.njit(cache=True, nogil=True)
-def _rebuild(parent, n, root, child, sib, cost, xy, stack):
-    """Rebuild child lists from ``parent`` and recompute every cost from the root."""
-    for i in range(n):
-        child[i] = -1
-        sib[i] = -1
-    for i in range(n):
-        if parent[i] >= 0:
-            _link(child, sib, parent, i, parent[i])
-    cost[root] = 0.0
-    top = 1
-    stack[0] = root
-    while top > 0:
-        top -= 1
-        k = stack[top]
-        c = child[k]
-        while c >= 0:
-            cost[c] = cost[k] + math.hypot(xy[c, 0] - xy[k, 0], xy[c, 1] - xy[k, 1])
-            stack[top] = c
-            top += 1
-            c = sib[c]
-
-
 @nb.njit(cache=True, nogil=True)
 def _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cost, goal_tol):
     """The rewiring radius for a tree of n nodes (see ``_grow`` for the constant)."""
@@ -239,56 +171,6 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
     return n, U.shape[0], best, best_cost
 
 
-@nb.njit(cache=True, nogil=True)
-def _rewire_to_root(xy, parent, cost, child, sib, n, root, eta, blocked, ox, oy, res, stack):
-    """Hang every node within ``eta`` of the root directly on it where that is shorter.
-
-    ``cost`` is the tree's cost before any of these rewires, an upper bound afterwards (a
-    rewire only lowers costs), so most nodes are rejected without work; the others get their
-    current cost by walking up to the root. Child lists and costs are rebuilt once at the end
-    rather than shifting a subtree per rewire, which in a dense tree near the car is quadratic.
-    """
-    rx, ry = xy[root, 0], xy[root, 1]
-    changed = False
-    for j in range(n):
-        if j == root:
-            continue
-        d = math.hypot(xy[j, 0] - rx, xy[j, 1] - ry)
-        if not (0.0 < d <= eta) or d >= cost[j] - 1e-12:
-            continue
-        now = 0.0
-        k = j
-        while parent[k] >= 0:
-            p = parent[k]
-            now += math.hypot(xy[k, 0] - xy[p, 0], xy[k, 1] - xy[p, 1])
-            k = p
-        if d < now - 1e-12 and segment_clear(blocked, ox, oy, res, rx, ry, xy[j, 0], xy[j, 1]):
-            parent[j] = root
-            changed = True
-    if changed:
-        _rebuild(parent, n, root, child, sib, cost, xy, stack)
-
-
-@nb.njit(cache=True, nogil=True)
-def _reachable(child, sib, root, keep, out, stack):
-    """Mark in ``out`` the nodes reachable from the root through kept nodes only."""
-    out[:] = False
-    if not keep[root]:
-        return
-    stack[0] = root
-    top = 1
-    while top > 0:
-        top -= 1
-        k = stack[top]
-        out[k] = True
-        c = child[k]
-        while c >= 0:
-            if keep[c]:
-                stack[top] = c
-                top += 1
-            c = sib[c]
-
-
 # -- the planner ------------------------------------------------------------------------------
 class RRTStar:
     """Anytime RRT* with tree reuse. One instance per car; call ``plan`` once per cycle.
@@ -332,6 +214,11 @@ class RRTStar:
         self._near = np.empty(cap, dtype=np.int64)
         self._near_d = np.empty(cap)
         self._grid_next = np.empty(cap, dtype=np.int64)
+        # scratch of the maintenance kernels (tree_kernels)
+        self._keep = np.zeros(cap, dtype=np.bool_)
+        self._reach = np.zeros(cap, dtype=np.bool_)
+        self._remap = np.empty(cap, dtype=np.int64)
+        self._chain_buf = np.empty(cap, dtype=np.int64)
         self._n = 0
         self._root = -1
         self._map: CollisionMap | None = None
@@ -343,88 +230,41 @@ class RRTStar:
     def tree_size(self) -> int:
         return self._n
 
-    # -- tree maintenance -------------------------------------------------------------------
+    # -- tree maintenance (compiled: tree_kernels) ------------------------------------------
     def _init_tree(self, root_xy: FloatArray) -> None:
         self.reset()
         self._xy[0] = root_xy
         self._n, self._root = 1, 0
 
-    def _keep_only(self, keep: np.ndarray) -> None:
-        """Drop every node not kept, with its subtree, and compact the arrays."""
-        reach = np.zeros(self.config.max_nodes, dtype=np.bool_)
-        full_keep = np.zeros(self.config.max_nodes, dtype=np.bool_)
-        full_keep[: self._n] = keep
-        _reachable(self._child, self._sib, self._root, full_keep, reach, self._stack)
-        idx = np.flatnonzero(reach[: self._n])
-        if idx.size == self._n:
-            return
-        remap = np.full(self._n + 1, -1, dtype=np.int64)  # remap[-1] stays -1 for the root
-        remap[idx] = np.arange(idx.size)
-        m = idx.size
-        self._xy[:m] = self._xy[idx]
-        self._parent[:m] = remap[self._parent[idx]]
-        self._is_goal[:m] = self._is_goal[idx]
-        self._root = int(remap[self._root])
-        self._best = int(remap[self._best]) if self._best >= 0 else -1
-        self._n = m
-        _rebuild(self._parent, m, self._root, self._child, self._sib, self._cost, self._xy,
-                 self._stack)
+    def _tree(self) -> tuple[np.ndarray, ...]:
+        return self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal
 
-    def _reroot(self, root_xy: FloatArray, free: CollisionMap) -> bool:
-        """Make ``root_xy`` the root; False if it cannot be connected to the tree."""
-        n = self._n
-        if np.linalg.norm(self._xy[self._root] - root_xy) < 1e-9:
-            return True
-        if n >= self.config.max_nodes:
-            return False
-        i = int(np.argmin(np.linalg.norm(self._xy[:n] - root_xy, axis=1)))
-        if not free.segment_free(root_xy, self._xy[i]):
-            return False
-        self._xy[n] = root_xy
-        prev, cur = n, i
-        while cur >= 0:  # reverse the parent pointers from i up to the old root
-            nxt = int(self._parent[cur])
-            self._parent[cur] = prev
-            prev, cur = cur, nxt
-        self._parent[n] = -1
-        self._root, self._n = n, n + 1
-        _rebuild(self._parent, self._n, n, self._child, self._sib, self._cost, self._xy,
-                 self._stack)
-        # Rewire the neighbourhood of the new root: the old tree was shortest from elsewhere.
-        _rewire_to_root(self._xy, self._parent, self._cost, self._child, self._sib, self._n,
-                        self._root, self.config.eta, free.blocked, free.origin.x, free.origin.y,
-                        free.resolution, self._stack)
-        return True
-
-    def _refresh_goal(self, goal: FloatArray, free: CollisionMap) -> None:
-        n = self._n
-        d = np.linalg.norm(self._xy[:n] - goal, axis=1)
-        near = d <= self.config.goal_tolerance
-        if near.any():
-            idx = np.flatnonzero(near)
-            near[idx] = free.segments_free(self._xy[idx], np.repeat(goal[None], idx.size, 0))
-        self._is_goal[:n] = near
-        total = np.where(near, self._cost[:n] + d, np.inf)
-        self._best = int(np.argmin(total)) if near.any() else -1
-        self._best_cost = float(total[self._best]) if near.any() else math.inf
-        self._goal = goal.copy()
+    def _scratch(self) -> tuple[np.ndarray, ...]:
+        return self._keep, self._reach, self._remap, self._stack
 
     def _prepare(self, root_xy: FloatArray, goal: FloatArray, free: CollisionMap) -> None:
+        """Prune what the new grid blocks, re-root at the car (connected to the nearest node
+        if the segment is clear, then its neighbourhood rewired), find the nodes that reach
+        the goal and drop those beyond ``prune_margin_m`` (see ``_prune_to_margin``); a new
+        tree when the old one cannot be reused."""
         if not self.config.reuse_tree or self._n == 0:
             self._init_tree(root_xy)
         else:
-            if free is not self._map:
-                n = self._n
-                kids = np.flatnonzero(self._parent[:n] >= 0)
-                keep = np.ones(n, dtype=np.bool_)
-                keep[kids] = free.segments_free(self._xy[self._parent[kids]], self._xy[kids])
-                keep &= free.points_free(self._xy[:n])
-                self._keep_only(keep)
-            if self._n == 0 or not self._reroot(root_xy, free):
+            # A 1-D norm: numpy's (BLAS) rounding, which the kernel's would not match.
+            at_root = bool(np.linalg.norm(self._xy[self._root] - root_xy) < 1e-9)
+            ok, self._n, self._root, self._best = tree_kernels.prune_and_reroot(
+                *self._tree(), self._n, self._root, self._best, free is not self._map,
+                at_root, float(root_xy[0]), float(root_xy[1]), self.config.eta, free.blocked,
+                free.origin.x, free.origin.y, free.resolution, *self._scratch(),
+                self._near_d)  # growth scratch, free between cycles
+            if not ok:
                 self._init_tree(root_xy)
         self._map = free
-        self._refresh_goal(goal, free)
-        self._prune_to_margin(free)
+        self._goal = goal.copy()
+        self._n, self._root, self._best, self._best_cost = tree_kernels.goal_and_margin(
+            *self._tree(), self._n, self._root, float(goal[0]), float(goal[1]),
+            self.config.goal_tolerance, self.config.prune_margin_m, free.blocked,
+            free.origin.x, free.origin.y, free.resolution, *self._scratch())
 
     def _prune_to_margin(self, free: CollisionMap) -> None:
         """Drop the nodes that cannot come within ``prune_margin_m`` of the best path's cost.
@@ -436,55 +276,41 @@ class RRTStar:
         """
         if self._best < 0 or not math.isfinite(self.config.prune_margin_m):
             return
-        n = self._n
-        f = self._cost[:n] + np.linalg.norm(self._xy[:n] - self._goal, axis=1)
-        keep = f <= self._best_cost + self.config.prune_margin_m
-        if not keep.all():
-            self._keep_only(keep)
-            self._refresh_goal(self._goal, free)
+        self._bound(free, self.config.prune_margin_m)
+
+    def _bound(self, free: CollisionMap, slack: float) -> bool:
+        pruned, self._n, self._root, self._best, self._best_cost = tree_kernels.bound_by_cost(
+            *self._tree(), self._n, self._root, self._best, self._best_cost,
+            float(self._goal[0]), float(self._goal[1]), slack, self.config.goal_tolerance,
+            free.blocked, free.origin.x, free.origin.y, free.resolution, *self._scratch())
+        return bool(pruned)
 
     def _bound_tree(self, free: CollisionMap) -> bool:
         """When full, drop nodes that cannot lead to a better path. False if none could go."""
         if self._best < 0:
             return False
-        n = self._n
-        f = self._cost[:n] + np.linalg.norm(self._xy[:n] - self._goal, axis=1)
-        keep = f <= self._best_cost + 1e-9
-        if keep.all():
-            return False
-        self._keep_only(keep)
-        self._refresh_goal(self._goal, free)
-        return True
+        return self._bound(free, 1e-9)
 
     def _shortcut(self, free: CollisionMap) -> None:
         """Greedy shortcut of the best path, applied as rewires so the tree keeps it."""
-        chain = self._chain()
-        i = 0
-        while i < len(chain) - 2:
-            rest = np.asarray(chain[i + 2 :])
-            ok = free.segments_free(np.repeat(self._xy[chain[i]][None], rest.size, 0),
-                                    self._xy[rest])
-            if not ok.any():
-                i += 1
-                continue
-            j = i + 2 + int(np.flatnonzero(ok)[-1])
-            _reparent(self._child, self._sib, self._parent, self._cost, self._xy,
-                      chain[j], chain[i], self._stack)
-            i = j
+        tree_kernels.shortcut_path(self._xy, self._parent, self._cost, self._child, self._sib,
+                                   self._best, free.blocked, free.origin.x, free.origin.y,
+                                   free.resolution, self._chain_buf, self._stack)
         g = self._best
         self._best_cost = float(self._cost[g] + np.linalg.norm(self._xy[g] - self._goal))
 
-    def _chain(self) -> list[int]:
-        out = [self._best]
-        while self._parent[out[-1]] >= 0:
-            out.append(int(self._parent[out[-1]]))
-        return out[::-1]
+    def _chain(self) -> np.ndarray:
+        """Node indices from the root to the best goal node."""
+        m = tree_kernels.chain_to(self._parent, self._best, self._chain_buf)
+        return self._chain_buf[:m]
 
     # -- one planning cycle -------------------------------------------------------------------
     def _run(self, free: CollisionMap, t0: float) -> int:
         cfg = self.config
-        area = free.free_cells().size * free.resolution**2
+        free_cells = free.free_cells()
+        area = free_cells.size * free.resolution**2
         gamma = cfg.gamma if cfg.gamma is not None else -1.0  # adaptive, see _grow
+        blocked, ox, oy, res = free.blocked, free.origin.x, free.origin.y, free.resolution
         done = 0
         while True:
             k = cfg.chunk_iterations
@@ -497,11 +323,10 @@ class RRTStar:
             u = self._rng.random((k, 4))
             self._n, it, self._best, self._best_cost = _grow(
                 self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal,
-                self._n, self._root, u, free.blocked, free.origin.x, free.origin.y,
-                free.resolution, free.free_cells(), self._goal, cfg.goal_tolerance,
-                cfg.step_size, gamma, area, cfg.eta, cfg.goal_bias, cfg.informed, self._best,
-                self._best_cost, self._stack, self._near, self._near_d,
-                self._grid_next)
+                self._n, self._root, u, blocked, ox, oy, res, free_cells, self._goal,
+                cfg.goal_tolerance, cfg.step_size, gamma, area, cfg.eta, cfg.goal_bias,
+                cfg.informed, self._best, self._best_cost, self._stack, self._near,
+                self._near_d, self._grid_next)
             done += it
             if it < k and not self._bound_tree(free):
                 break  # the tree is full and nothing can be pruned
@@ -518,8 +343,7 @@ class RRTStar:
                    iterations: int = 0) -> PlanResult:
             edges = np.zeros((0, 2, 2))
             if self.config.report_tree_edges and self._n > 1 and status != "start_off_map":
-                kids = np.flatnonzero(self._parent[: self._n] >= 0)
-                edges = np.stack((self._xy[self._parent[kids]], self._xy[kids]), axis=1)
+                edges = tree_kernels.tree_edges(self._xy, self._parent, self._n)
             return PlanResult(stamp, status, path, goal_out, iterations, self._n,
                               time.perf_counter() - t0,
                               path.length() if path is not None else math.inf, edges)

@@ -207,7 +207,7 @@ def test_hits_under_the_car_are_cleared_and_only_those():
     assert occ[cells[~under, 0], cells[~under, 1]].all()  # the rest stays, walls included
     # The inflated view is updated incrementally like a scan's flips: it matches a recount.
     counts = m._infl.copy()
-    m._recount_inflation()
+    m._recount()
     np.testing.assert_array_equal(counts, m._infl)
     assert m.collision_map() is not before
     assert m.clear_footprint(right, **car) == 0  # nothing left to clear
