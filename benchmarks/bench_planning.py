@@ -1,25 +1,39 @@
-"""Planning benchmarks: grid update time per 812-beam scan, and our RRT* against OMPL's RRTstar.
+"""Planning benchmarks: grid update time per 812-beam scan, the closed loop's planning cycle and
+mapping path against their former Python (replayed from real runs), and our RRT* against OMPL's
+RRTstar.
 
-Both planners get the same inflated grid (the CollisionMap's ``blocked`` cells), start, goal,
-goal tolerance and steering range; OMPL checks motions by sampling states at half a cell
-(through a Python validity callback, which costs it time), ours walks the grid exactly.
-Printed ratios are ours / OMPL: cost ratio < 1 means our path is shorter at that budget.
+The closed-loop part records every mapping and planning call of a real SBAMP run (scans fused
+and footprints cleared per scan; per planning cycle the collision snapshot, the next waypoint
+and the RRT* plan), replays the calls through the package and through the former numpy
+versions (``planning_baseline.py``), checks that both give identical results and prints each
+one's cost and the ratio.
 
-    python benchmarks/bench_planning.py [--quick]
+Both planners of the OMPL comparison get the same inflated grid (the CollisionMap's ``blocked``
+cells), start, goal, goal tolerance and steering range; OMPL checks motions by sampling states
+at half a cell (through a Python validity callback, which costs it time), ours walks the grid
+exactly. Printed ratios are ours / OMPL: cost ratio < 1 means our path is shorter at that
+budget.
+
+    python benchmarks/bench_planning.py [--quick] [--loop-only]
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import math
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
 from sbamp_twin.planning.collision_map import CollisionMap
+from sbamp_twin.planning.next_waypoint import NextWaypointSelector
 from sbamp_twin.planning.occupancy_grid import OccupancyGridMapper
 from sbamp_twin.planning.rrt_star import RRTStar, RRTStarConfig
 
@@ -81,6 +95,130 @@ def bench_grid(n_scans: int) -> None:
         m.collision_map()
     snap_us = (time.perf_counter() - t0) / 20 * 1e6
     print(f"  collision_map() snapshot rebuild {snap_us:.0f} us (cached while no cell flips)")
+
+
+def record_calls(scenario) -> tuple[list[tuple], object]:
+    """Run ``scenario`` and record, in order, every call the stack makes to its mapper, its
+    waypoint selector and its planner (with the arguments); returns them and the SimRun."""
+    from sbamp_twin.runtime.sim_runner import SimRun
+
+    run = SimRun(scenario)
+    stack, calls = run.stack, []
+
+    def recorded(kind: str, fn):
+        def call(*args):
+            calls.append((kind, args))
+            return fn(*args)
+        return call
+
+    mapper, selector = stack.mapper, stack.selector
+    mapper.update = recorded("update", mapper.update)
+    mapper.clear_footprint = recorded("footprint", mapper.clear_footprint)
+    mapper.collision_map = recorded("snapshot", mapper.collision_map)
+    selector.select = recorded("select", selector.select)
+    stack.run_planner = recorded("plan", stack.run_planner)
+    run.run()
+    return calls, run
+
+
+def _same_plan(a, b) -> bool:
+    return (a.status == b.status and a.iterations == b.iterations and a.tree_size == b.tree_size
+            and (a.cost == b.cost or (math.isnan(a.cost) and math.isnan(b.cost)))
+            and ((a.path is None and b.path is None)
+                 or (a.path is not None and b.path is not None
+                     and np.array_equal(a.path.points, b.path.points)))
+            and np.array_equal(a.tree_edges, b.tree_edges))
+
+
+def replay_calls(calls, run, legacy: bool) -> tuple[dict[str, float], list]:
+    """Replay recorded calls through fresh objects (the package's, or the baseline's when
+    ``legacy``); returns the seconds spent per kind of call and every call's result."""
+    from planning_baseline import LegacyMapper, LegacyRRTStar, LegacySelector
+
+    cfg, track = run.stack.config, run.track
+    mapper = (LegacyMapper if legacy else OccupancyGridMapper)(cfg.grid, bounds=track.bounds)
+    selector = (LegacySelector if legacy else NextWaypointSelector)(track.centerline,
+                                                                    cfg.waypoint)
+    planner = (LegacyRRTStar if legacy else RRTStar)(cfg.planner,
+                                                     rng=np.random.default_rng(1))
+    spent = dict.fromkeys(("update", "footprint", "snapshot", "select", "plan"), 0.0)
+    out: list = []
+    free = waypoint = None  # this replay's latest snapshot and goal, as the stack passes them
+    for kind, args in calls:
+        t0 = time.perf_counter()
+        if kind == "update":
+            r = mapper.update(*args)
+        elif kind == "footprint":
+            r = mapper.clear_footprint(*args)
+        elif kind == "snapshot":
+            r = free = mapper.collision_map()
+        elif kind == "select":
+            r = waypoint = selector.select(args[0], free, *args[2:])
+        else:
+            req = args[0]
+            r = planner.plan(req.start, waypoint.xy, free, req.stamp)
+        spent[kind] += time.perf_counter() - t0
+        out.append(r)
+    return spent, out
+
+
+def _results_equal(a: list, b: list) -> bool:
+    for x, y in zip(a, b, strict=True):
+        if isinstance(x, CollisionMap):
+            same = (np.array_equal(x.blocked, y.blocked) and np.array_equal(x.occupied, y.occupied)
+                    and np.array_equal(x.free_cells(), y.free_cells()))
+        elif hasattr(x, "status"):
+            same = _same_plan(x, y)
+        else:
+            same = x == y
+        if not same:
+            return False
+    return True
+
+
+def bench_closed_loop(duration: float, passes: int) -> None:
+    """The planning cycle's and the mapping path's cost in real runs, against the former
+    numpy versions, replayed from the same recorded calls (best of ``passes``)."""
+    from bench_stack import track_scenario
+
+    from sbamp_twin.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    runs = {"straightaway": load_scenario(root / "scenarios" / "straightaway.yaml")
+            .with_overrides(duration_s=duration, record={"rerun": False, "mcap": False}),
+            "indoor_loop": track_scenario("indoor_loop", duration)}
+    print(f"\nclosed loop, SBAMP, {duration:g} s per track: the mapping and planning calls of the "
+          f"run replayed through the former numpy code (before) and the package (now), best of "
+          f"{passes}; results identical:")
+    print(f"  {'track':13s} {'calls':>24s} {'before':>10s} {'now':>10s} {'ratio':>7s}")
+    for name, scenario in runs.items():
+        calls, run = record_calls(scenario)
+        n_scans = sum(k == "update" for k, _ in calls)
+        n_plans = sum(k == "plan" for k, _ in calls)
+        best = {True: {}, False: {}}
+        results = {}
+        replay_calls(calls, run, True)  # warm: load the kernels
+        replay_calls(calls, run, False)
+        for _ in range(passes):
+            for legacy in (True, False):
+                spent, results[legacy] = replay_calls(calls, run, legacy)
+                for k, v in spent.items():
+                    best[legacy][k] = min(best[legacy].get(k, math.inf), v)
+        if not _results_equal(results[True], results[False]):
+            raise SystemExit(f"{name}: the replays differ: the change is not bit-identical")
+        rows = (("per scan: fuse", ("update",), n_scans, 1e6, "us"),
+                ("per scan: footprint", ("footprint",), n_scans, 1e6, "us"),
+                ("per cycle: snapshot", ("snapshot",), n_plans, 1e3, "ms"),
+                ("per cycle: waypoint", ("select",), n_plans, 1e3, "ms"),
+                ("per cycle: RRT* plan", ("plan",), n_plans, 1e3, "ms"),
+                ("whole run", tuple(best[True]), 1, 1e3, "ms"))
+        for label, kinds, count, scale, unit in rows:
+            b = sum(best[True][k] for k in kinds) / count * scale
+            now = sum(best[False][k] for k in kinds) / count * scale
+            print(f"  {name:13s} {label:>24s} {b:7.3f} {unit} {now:7.3f} {unit} "
+                  f"{b / now:6.2f}x")
+        print(f"  ({name}: {n_scans} scans, {n_plans} planning cycles in "
+              f"{duration:g} s of sim)")
 
 
 def hallway_loop_map() -> OccupancyGrid:
@@ -188,7 +326,12 @@ def ompl_first(cm: CollisionMap, start, goal, budget: float, seed: int) -> float
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one track, two budgets, one seed")
+    ap.add_argument("--loop-only", action="store_true",
+                    help="only the closed-loop replay (planning cycle and mapping path)")
     args = ap.parse_args()
+    bench_closed_loop(10.0 if args.quick else 20.0, 3)
+    if args.loop_only:
+        return
     bench_grid(50 if args.quick else 300)
     budgets = (0.05, 0.2) if args.quick else (0.05, 0.2, 1.0)
     seeds = (0,) if args.quick else (0, 1, 2)

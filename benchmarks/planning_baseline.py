@@ -14,8 +14,17 @@ import math
 import numpy as np
 from scipy.ndimage import convolve
 
-from sbamp_twin.messages import FloatArray, Odometry, Path, PlanResult, PlanStatus, Pose2D
-from sbamp_twin.messages import FreeSpace, Waypoint, wrap_angle
+from sbamp_twin.messages import (
+    FloatArray,
+    FreeSpace,
+    Odometry,
+    Path,
+    PlanResult,
+    PlanStatus,
+    Pose2D,
+    Waypoint,
+    wrap_angle,
+)
 from sbamp_twin.planning.collision_map import CollisionMap
 from sbamp_twin.planning.next_waypoint import NextWaypointSelector
 from sbamp_twin.planning.occupancy_grid import OccupancyGridMapper

@@ -21,26 +21,34 @@ from sbamp_twin.planning.raycast import _stamp
 def snapshot(infl, known, occ, unknown_blocks):
     """The arrays of one ``CollisionMap``: (blocked uint8: inflated or, when
     ``unknown_blocks``, never seen; occupied bool; flat indices of the free cells, ascending).
+    Branch-free flat loops (they vectorise): a few times faster than the numpy masks and
+    ``flatnonzero``.
     """
     h, w = infl.shape
+    n = h * w
     blocked = np.empty((h, w), dtype=np.uint8)
     occupied = np.empty((h, w), dtype=np.bool_)
-    nf = 0
-    for r in range(h):
-        for c in range(w):
-            b = infl[r, c] > 0 or (unknown_blocks and not known[r, c])
-            blocked[r, c] = 1 if b else 0
-            occupied[r, c] = occ[r, c] != 0
-            if not b:
-                nf += 1
-    free = np.empty(nf, dtype=np.int64)
-    flat = blocked.reshape(-1)
+    b_flat, o_flat = blocked.reshape(-1), occupied.reshape(-1)
+    i_flat, k_flat, c_flat = infl.reshape(-1), known.reshape(-1), occ.reshape(-1)
+    n_blocked = 0
+    if unknown_blocks:
+        for i in range(n):
+            b = np.uint8(i_flat[i] > 0) | np.uint8(not k_flat[i])
+            b_flat[i] = b
+            n_blocked += b
+    else:
+        for i in range(n):
+            b = np.uint8(i_flat[i] > 0)
+            b_flat[i] = b
+            n_blocked += b
+    for i in range(n):
+        o_flat[i] = c_flat[i] != 0
+    free = np.empty(n - n_blocked + 1, dtype=np.int64)  # one spare: written, never kept
     k = 0
-    for i in range(h * w):
-        if flat[i] == 0:
-            free[k] = i
-            k += 1
-    return blocked, occupied, free
+    for i in range(n):
+        free[k] = i
+        k += 1 - b_flat[i]
+    return blocked, occupied, free[: n - n_blocked]
 
 
 @nb.njit(cache=True, nogil=True)
