@@ -77,6 +77,14 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
                    goal_tol)
     head, meta = grid_build(xy, n, ox, oy, ox + w * res, oy + h * res, cell,
                             np.empty(0, dtype=np.int64), grid_next)
+    # The goal nodes in ascending order (new ones come last), so a rewire re-checks those
+    # rather than scanning the whole tree for them.
+    goals = np.empty(cap, dtype=np.int64)
+    n_goals = 0
+    for i in range(n):
+        if is_goal[i]:
+            goals[n_goals] = i
+            n_goals += 1
     for it in range(U.shape[0]):
         if n >= cap:
             return n, it, best, best_cost
@@ -157,17 +165,19 @@ def _grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, re
         d_goal = math.hypot(px - gx, py - gy)
         if d_goal <= goal_tol and segment_clear(blocked, ox, oy, res, px, py, gx, gy):
             is_goal[new] = True
+            goals[n_goals] = new
+            n_goals += 1
             if cost[new] + d_goal < best_cost:
                 best_cost = cost[new] + d_goal
                 best = new
         if rewired:
             # Rewiring may have lowered any goal node's cost (costs never rise while growing).
-            for i in range(n):
-                if is_goal[i]:
-                    cg = cost[i] + math.hypot(xy[i, 0] - gx, xy[i, 1] - gy)
-                    if cg < best_cost:
-                        best_cost = cg
-                        best = i
+            for q in range(n_goals):
+                i = goals[q]
+                cg = cost[i] + math.hypot(xy[i, 0] - gx, xy[i, 1] - gy)
+                if cg < best_cost:
+                    best_cost = cg
+                    best = i
     return n, U.shape[0], best, best_cost
 
 
