@@ -112,6 +112,8 @@ ENTRY_POINTS: dict[str, str] = {
         "float64[2], int64[1], float64[1], int64[1], int64[1], int64, const uint8[2], float64, "
         "float64, float64, int64[1], int64[1]",
     "sbamp_twin.planning.tree_kernels:tree_edges": "float64[2], int64[1], int64",
+    "sbamp_twin.planning.tree_kernels:where_on_map":
+        "const uint8[2], float64, float64, float64, float64, float64",
     "sbamp_twin.sensors.lidar:_ranges":
         "float64[1], float64[1], bool, float64, float64, float32[1]",
     "sbamp_twin.sensors.wall_field:_march":

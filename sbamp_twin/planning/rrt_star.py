@@ -358,19 +358,24 @@ class RRTStar:
                               time.perf_counter() - t0,
                               path.length() if path is not None else math.inf, edges)
 
-        if g.size != 2 or not free.contains(g)[0]:
+        grid = free.blocked, free.origin.x, free.origin.y, free.resolution
+        goal_on, goal_free = (tree_kernels.where_on_map(*grid, float(g[0]), float(g[1]))
+                              if g.size == 2 else (False, False))
+        if not goal_on:
             return result("goal_off_map")
-        if not start.is_finite() or not free.contains(start.xy)[0]:
+        start_on, start_free = (tree_kernels.where_on_map(*grid, float(start.x), float(start.y))
+                                if start.is_finite() else (False, False))
+        if not start_on:
             return result("start_off_map")
         status: PlanStatus = "solved"
         root_xy = start.xy
-        if not free.points_free(root_xy)[0]:
+        if not start_free:
             status = "start_in_collision"
             esc = free.nearest_free(root_xy, self.config.escape_radius)
             if esc is None:
                 return result(status)
             root_xy = esc
-        if not free.points_free(g)[0]:
+        if not goal_free:
             moved = free.nearest_free(g, self.config.goal_tolerance)
             if moved is None:
                 return result("goal_in_collision")

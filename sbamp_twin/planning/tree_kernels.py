@@ -163,6 +163,14 @@ def _free_at(blocked, ox, oy, res, x, y):
     return blocked[r, c] == 0
 
 
+@nb.njit(cache=True, nogil=True)
+def where_on_map(blocked, ox, oy, res, x, y):
+    """(``CollisionMap.contains``, ``CollisionMap.points_free``) of one point, in one call."""
+    h, w = blocked.shape
+    on = x >= ox and x < ox + w * res and y >= oy and y < oy + h * res
+    return on, on and _free_at(blocked, ox, oy, res, x, y)
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
 def _row_norm(xy, i, gx, gy):
     """``np.linalg.norm(xy[i] - g)`` as a row of ``norm(..., axis=1)`` computes it."""

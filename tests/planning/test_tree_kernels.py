@@ -180,3 +180,18 @@ def test_shortcut_chain_and_edges_match_the_numpy_expressions(seed: int) -> None
                      *_args(free), buf, t["stack"])
     for k in ("parent", "cost", "child", "sib"):
         np.testing.assert_array_equal(t[k][:n], ref[k][:n])
+
+
+def test_where_on_map_is_contains_and_points_free_of_one_point() -> None:
+    rng = np.random.default_rng(5)
+    free = _map()
+    xmin, ymin, xmax, ymax = free.bounds
+    res = free.resolution
+    edges = [xmin, xmax, ymin, ymax, np.nextafter(xmax, -np.inf), np.nextafter(ymax, -np.inf)]
+    pts = [rng.uniform((xmin - 0.5, ymin - 0.5), (xmax + 0.5, ymax + 0.5)) for _ in range(3000)]
+    pts += [np.array([x, y]) for x in edges for y in edges]
+    pts += [rng.integers(-2, 130, 2) * res for _ in range(500)]  # on cell edges
+    pts += [np.array([math.nan, 1.0]), np.array([1.0, math.inf]), np.array([-math.inf, 1.0])]
+    for p in pts:
+        expected = (bool(free.contains(p)[0]), bool(free.points_free(p)[0]))
+        assert tk.where_on_map(*_args(free), float(p[0]), float(p[1])) == expected, p
