@@ -211,14 +211,16 @@ def bench_closed_loop(duration: float, passes: int) -> None:
                 ("per cycle: snapshot", ("snapshot",), n_plans, 1e3, "ms"),
                 ("per cycle: waypoint", ("select",), n_plans, 1e3, "ms"),
                 ("per cycle: RRT* plan", ("plan",), n_plans, 1e3, "ms"),
+                ("per cycle: all three", ("snapshot", "select", "plan"), n_plans, 1e3, "ms"),
                 ("whole run", tuple(best[True]), 1, 1e3, "ms"))
         for label, kinds, count, scale, unit in rows:
             b = sum(best[True][k] for k in kinds) / count * scale
             now = sum(best[False][k] for k in kinds) / count * scale
             print(f"  {name:13s} {label:>24s} {b:7.3f} {unit} {now:7.3f} {unit} "
                   f"{b / now:6.2f}x")
-        print(f"  ({name}: {n_scans} scans, {n_plans} planning cycles in "
-              f"{duration:g} s of sim)")
+        print(f"  ({name}: {n_scans} scans, {n_plans} planning cycles in {duration:g} s of "
+              f"sim; the snapshot now also lists the free cells RRT* samples, which the "
+              f"former plan did)")
 
 
 def hallway_loop_map() -> OccupancyGrid:

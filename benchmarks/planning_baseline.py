@@ -2,15 +2,16 @@
 into compiled kernels (3c925c4), kept as the baseline ``bench_planning`` times.
 
 Each class overrides only the methods that changed and uses the package's kernels for the
-rest (the growth, the traversal, the rewiring), so a replay through these and through the
-package must give identical results; the benchmark checks that it does. Only the benchmark
-imports this module.
+rest (the traversal, the rewiring); the growth kernel is the former one (``legacy_grow``). A
+replay through these and through the package must give identical results; the benchmark
+checks that it does. Only the benchmark imports this module.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 from scipy.ndimage import convolve
 
@@ -26,10 +27,128 @@ from sbamp_twin.messages import (
     wrap_angle,
 )
 from sbamp_twin.planning.collision_map import CollisionMap
+from sbamp_twin.planning.neighbor_grid import grid_build, grid_insert, grid_nearest, grid_within
 from sbamp_twin.planning.next_waypoint import NextWaypointSelector
 from sbamp_twin.planning.occupancy_grid import OccupancyGridMapper
-from sbamp_twin.planning.rrt_star import RRTStar, _grow
-from sbamp_twin.planning.tree_kernels import _reachable, _rebuild, _reparent, _rewire_to_root
+from sbamp_twin.planning.raycast import segment_clear
+from sbamp_twin.planning.rrt_star import RRTStar, _radius
+from sbamp_twin.planning.tree_kernels import (
+    _link,
+    _reachable,
+    _rebuild,
+    _reparent,
+    _rewire_to_root,
+    _shift_subtree,
+    _unlink,
+)
+
+
+@nb.njit(cache=True, nogil=True)
+def legacy_grow(xy, parent, cost, child, sib, is_goal, n, root, U, blocked, ox, oy, res, free_cells,
+          goal, goal_tol, step, gamma, free_area, eta, goal_bias, informed, best, best_cost, stack,
+          near, near_d, grid_next):
+    """``rrt_star._grow`` before the goal-node list: a rewire rescans the whole tree."""
+    cap = xy.shape[0]
+    h, w = blocked.shape
+    nf = free_cells.shape[0]
+    gx, gy = goal[0], goal[1]
+    it = 0
+    cell = _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cost,
+                   goal_tol)
+    head, meta = grid_build(xy, n, ox, oy, ox + w * res, oy + h * res, cell,
+                            np.empty(0, dtype=np.int64), grid_next)
+    for it in range(U.shape[0]):
+        if n >= cap:
+            return n, it, best, best_cost
+        u0, u1, u2, u3 = U[it, 0], U[it, 1], U[it, 2], U[it, 3]
+        if u0 < goal_bias:
+            sx, sy = gx, gy
+        elif informed and best >= 0:
+            rx, ry = xy[root, 0], xy[root, 1]
+            c_min = math.hypot(gx - rx, gy - ry)
+            a = 0.5 * (best_cost + goal_tol)
+            b = math.sqrt(max(a * a - 0.25 * c_min * c_min, 0.0))
+            rho = math.sqrt(u1)
+            phi = 2.0 * math.pi * u2
+            ex, ey = a * rho * math.cos(phi), b * rho * math.sin(phi)
+            ct = (gx - rx) / c_min if c_min > 0 else 1.0
+            st = (gy - ry) / c_min if c_min > 0 else 0.0
+            sx = 0.5 * (rx + gx) + ct * ex - st * ey
+            sy = 0.5 * (ry + gy) + st * ex + ct * ey
+        else:
+            if nf == 0:
+                continue
+            idx = free_cells[min(int(u1 * nf), nf - 1)]
+            sx = ox + (idx % w + u2) * res
+            sy = oy + (idx // w + u3) * res
+        i_near, d_best = grid_nearest(meta, head, grid_next, xy, n, sx, sy)
+        d_best = math.sqrt(d_best)
+        if d_best < 1e-9:
+            continue
+        t = min(1.0, step / d_best)
+        px = xy[i_near, 0] + t * (sx - xy[i_near, 0])
+        py = xy[i_near, 1] + t * (sy - xy[i_near, 1])
+        c, r = math.floor((px - ox) / res), math.floor((py - oy) / res)
+        if c < 0 or r < 0 or c >= w or r >= h or blocked[r, c] != 0:
+            continue
+        radius = _radius(xy, n, root, gx, gy, gamma, free_area, eta, informed, best, best_cost,
+                         goal_tol)
+        m = grid_within(meta, head, grid_next, xy, n, px, py, radius, i_near, near)
+        for k in range(m):
+            i = near[k]
+            near_d[k] = math.sqrt((xy[i, 0] - px) ** 2 + (xy[i, 1] - py) ** 2)
+        # Choose the best parent: try candidates in order of cost through them.
+        through = np.empty(m)
+        for k in range(m):
+            through[k] = cost[near[k]] + near_d[k]
+        order = np.argsort(through)
+        p_best = -1
+        for k in order:
+            j = near[k]
+            if segment_clear(blocked, ox, oy, res, xy[j, 0], xy[j, 1], px, py):
+                p_best = k
+                break
+        if p_best < 0:
+            continue
+        new = n
+        n += 1
+        xy[new, 0] = px
+        xy[new, 1] = py
+        child[new] = -1
+        sib[new] = -1
+        _link(child, sib, parent, new, near[p_best])
+        cost[new] = through[p_best]
+        is_goal[new] = False
+        grid_insert(meta, head, grid_next, xy, new)
+        # Rewire: route neighbours through the new node where that is shorter.
+        rewired = False
+        for k in range(m):
+            j = near[k]
+            if k == p_best or j == root:
+                continue
+            c_via = cost[new] + near_d[k]
+            if c_via < cost[j] - 1e-12 and segment_clear(
+                blocked, ox, oy, res, px, py, xy[j, 0], xy[j, 1]
+            ):
+                _unlink(child, sib, parent, j)
+                _link(child, sib, parent, j, new)
+                _shift_subtree(child, sib, cost, j, c_via - cost[j], stack)
+                rewired = True
+        d_goal = math.hypot(px - gx, py - gy)
+        if d_goal <= goal_tol and segment_clear(blocked, ox, oy, res, px, py, gx, gy):
+            is_goal[new] = True
+            if cost[new] + d_goal < best_cost:
+                best_cost = cost[new] + d_goal
+                best = new
+        if rewired:
+            # Rewiring may have lowered any goal node's cost (costs never rise while growing).
+            for i in range(n):
+                if is_goal[i]:
+                    cg = cost[i] + math.hypot(xy[i, 0] - gx, xy[i, 1] - gy)
+                    if cg < best_cost:
+                        best_cost = cg
+                        best = i
+    return n, U.shape[0], best, best_cost
 
 
 class LegacyRRTStar(RRTStar):
@@ -170,7 +289,7 @@ class LegacyRRTStar(RRTStar):
             if cfg.time_budget_s is not None and time.perf_counter() - t0 >= cfg.time_budget_s:
                 break
             u = self._rng.random((k, 4))
-            self._n, it, self._best, self._best_cost = _grow(
+            self._n, it, self._best, self._best_cost = legacy_grow(
                 self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal,
                 self._n, self._root, u, free.blocked, free.origin.x, free.origin.y,
                 free.resolution, free.free_cells(), self._goal, cfg.goal_tolerance,
