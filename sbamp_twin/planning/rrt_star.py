@@ -10,9 +10,11 @@ parent pointers from the node nearest the car up to the old root are reversed), 
 new grid blocks are pruned with their subtrees, and the returned path is shortcut *inside* the
 tree (the shortcut is a rewire), so for a fixed grid, start and goal the best cost never rises.
 
-The hot loop is compiled with numba; the uniforms it consumes are drawn beforehand from the
-caller's ``np.random.Generator`` in blocks, so a run with an iteration budget is reproducible
-bit for bit, and splitting a budget over several cycles draws the same stream.
+The hot loop is compiled with numba, and so is the upkeep between its calls (``tree_kernels``:
+pruning, re-rooting, goal nodes, shortcut); the uniforms the loop consumes are drawn
+beforehand from the caller's ``np.random.Generator`` in blocks, so a run with an iteration
+budget is reproducible bit for bit, and splitting a budget over several cycles draws the
+same stream.
 """
 
 from __future__ import annotations
@@ -246,12 +248,6 @@ class RRTStar:
         self._xy[0] = root_xy
         self._n, self._root = 1, 0
 
-    def _tree(self) -> tuple[np.ndarray, ...]:
-        return self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal
-
-    def _scratch(self) -> tuple[np.ndarray, ...]:
-        return self._keep, self._reach, self._remap, self._stack
-
     def _prepare(self, root_xy: FloatArray, goal: FloatArray, free: CollisionMap) -> None:
         """Prune what the new grid blocks, re-root at the car (connected to the nearest node
         if the segment is clear, then its neighbourhood rewired), find the nodes that reach
@@ -263,18 +259,20 @@ class RRTStar:
             # A 1-D norm: numpy's (BLAS) rounding, which the kernel's would not match.
             at_root = bool(np.linalg.norm(self._xy[self._root] - root_xy) < 1e-9)
             ok, self._n, self._root, self._best = tree_kernels.prune_and_reroot(
-                *self._tree(), self._n, self._root, self._best, free is not self._map,
-                at_root, float(root_xy[0]), float(root_xy[1]), self.config.eta, free.blocked,
-                free.origin.x, free.origin.y, free.resolution, *self._scratch(),
-                self._near_d)  # growth scratch, free between cycles
+                self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal,
+                self._n, self._root, self._best, free is not self._map, at_root,
+                float(root_xy[0]), float(root_xy[1]), self.config.eta, free.blocked,
+                free.origin.x, free.origin.y, free.resolution, self._keep, self._reach,
+                self._remap, self._stack, self._near_d)  # growth scratch, free between cycles
             if not ok:
                 self._init_tree(root_xy)
         self._map = free
         self._goal = goal.copy()
         self._n, self._root, self._best, self._best_cost = tree_kernels.goal_and_margin(
-            *self._tree(), self._n, self._root, float(goal[0]), float(goal[1]),
-            self.config.goal_tolerance, self.config.prune_margin_m, free.blocked,
-            free.origin.x, free.origin.y, free.resolution, *self._scratch())
+            self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal,
+            self._n, self._root, float(goal[0]), float(goal[1]), self.config.goal_tolerance,
+            self.config.prune_margin_m, free.blocked, free.origin.x, free.origin.y,
+            free.resolution, self._keep, self._reach, self._remap, self._stack)
 
     def _prune_to_margin(self, free: CollisionMap) -> None:
         """Drop the nodes that cannot come within ``prune_margin_m`` of the best path's cost.
@@ -290,9 +288,11 @@ class RRTStar:
 
     def _bound(self, free: CollisionMap, slack: float) -> bool:
         pruned, self._n, self._root, self._best, self._best_cost = tree_kernels.bound_by_cost(
-            *self._tree(), self._n, self._root, self._best, self._best_cost,
-            float(self._goal[0]), float(self._goal[1]), slack, self.config.goal_tolerance,
-            free.blocked, free.origin.x, free.origin.y, free.resolution, *self._scratch())
+            self._xy, self._parent, self._cost, self._child, self._sib, self._is_goal,
+            self._n, self._root, self._best, self._best_cost, float(self._goal[0]),
+            float(self._goal[1]), slack, self.config.goal_tolerance, free.blocked,
+            free.origin.x, free.origin.y, free.resolution, self._keep, self._reach,
+            self._remap, self._stack)
         return bool(pruned)
 
     def _bound_tree(self, free: CollisionMap) -> bool:
