@@ -55,6 +55,8 @@ ENTRY_POINTS: dict[str, str] = {
     "sbamp_twin.controllers.scan_check:scan_pass":
         "float32[1], float64, float64, float64, float64, bool[1], float64[1], float64[1], "
         "float64[1], float64",
+    "sbamp_twin.controllers.seds:_velocity_many":
+        "float64[2], float64, float64, float64[2], float64[2]",
     "sbamp_twin.controllers.seds:_velocity_one": "float64, float64, float64, float64, float64[2]",
     "sbamp_twin.planning.border_index:_clearance":
         "float64[2], float64[1], float64[1], int64[1], int64, int64, int64, const bool[2], "
@@ -73,6 +75,8 @@ ENTRY_POINTS: dict[str, str] = {
     "sbamp_twin.planning.grid_kernels:recount":
         "float32[2], float64, uint8[2], int32[2], int64[1], int64[1]",
     "sbamp_twin.planning.grid_kernels:snapshot": "int32[2], bool[2], uint8[2], bool",
+    "sbamp_twin.planning.grid_message:_run_starts": "float32[1], int64[1]",
+    "sbamp_twin.planning.grid_message:_spread": "int64[1], int8[1], bool[1], int8[1]",
     "sbamp_twin.planning.polyline_kernels:distance_to_polyline": "float64, float64, float64[2]",
     "sbamp_twin.planning.polyline_kernels:locate_on":
         "float64, float64, float64[2], float64[2], float64[1], float64[1], float64[1], float64, "

@@ -123,6 +123,7 @@ class SbampController:
         self._step = 0
         self._logged_for: SegmentDS | None = None
         self._logged_arrays: tuple[FloatArray, FloatArray] = (_NO_POINTS, _NO_POINTS)
+        self._field_offsets: FloatArray | None = None  # the field-logging grid around the car
 
     # -- planning side ---------------------------------------------------------------
     def prepare_plan(self, result: PlanResult) -> _PreparedPlan:
@@ -363,9 +364,11 @@ class SbampController:
         if self._ds is None:
             return np.zeros((0, 2)), np.zeros((0, 2))
         n, h = self.config.field_grid_n, self.config.field_half_extent_m
-        g = np.linspace(-h, h, n)
-        gx, gy = np.meshgrid(g, g)
-        pts = np.column_stack((gx.ravel(), gy.ravel())) + center
+        if self._field_offsets is None or len(self._field_offsets) != n * n:
+            g = np.linspace(-h, h, n)
+            gx, gy = np.meshgrid(g, g)
+            self._field_offsets = np.column_stack((gx.ravel(), gy.ravel()))
+        pts = self._field_offsets + center
         return pts, self._ds.velocity(pts)
 
     @property

@@ -75,6 +75,15 @@ def _velocity_one(x: float, y: float, ax: float, ay: float,
     return (m00 * ex + m01 * ey) * inv, (m10 * ex + m11 * ey) * inv
 
 
+@nb.njit(cache=True, nogil=True)
+def _velocity_many(pts: np.ndarray, ax: float, ay: float, comps: np.ndarray,
+                   out: np.ndarray) -> None:
+    """``_velocity_one`` at each row of ``pts`` (N, 2) into ``out`` (N, 2): the field the
+    viewer draws is the one the control step queries, bit for bit."""
+    for i in range(pts.shape[0]):
+        out[i, 0], out[i, 1] = _velocity_one(pts[i, 0], pts[i, 1], ax, ay, comps)
+
+
 @dataclass(frozen=True, eq=False)
 class SegmentDS:
     """A fitted mixture of K linear systems converging on ``attractor``.
@@ -143,10 +152,10 @@ class SegmentDS:
         x = np.asarray(x, dtype=np.float64)
         if x.ndim == 1:
             return self._velocity_one(float(x[0]), float(x[1]))
-        g = self.gamma(x)  # (N, K)
-        M = np.einsum("nk,kij->nij", g, self.A)
-        e = x - self.attractor
-        return np.einsum("nij,nj->ni", M, e)
+        pts = np.ascontiguousarray(x.reshape(-1, 2))
+        out = np.empty_like(pts)
+        _velocity_many(pts, self._ax, self._ay, self._comps, out)
+        return out.reshape(x.shape)
 
     def velocity_xy(self, x: float, y: float) -> tuple[float, float]:
         """f(xi) at one point as two floats (the control step's query: one compiled call)."""

@@ -23,6 +23,7 @@ from sbamp_twin.messages import OccupancyGrid, Pose2D, Scan
 from sbamp_twin.planning import grid_kernels
 from sbamp_twin.planning.collision_map import CollisionMap, inflate
 from sbamp_twin.planning.config import GridConfig
+from sbamp_twin.planning.grid_message import occupancy_percent
 from sbamp_twin.planning.raycast import disk_offsets, fuse_scan
 
 
@@ -204,9 +205,7 @@ class OccupancyGridMapper:
 
     def message(self, stamp: float) -> OccupancyGrid:
         """The grid as a ROS-style message: -1 unknown, else occupancy probability 0..100."""
-        p = 1.0 - 1.0 / (1.0 + np.exp(self._logodds.astype(np.float64)))
-        data = np.rint(100.0 * p).astype(np.int8)
-        data[~self._known] = -1
+        data = occupancy_percent(self._logodds, self._known)
         return OccupancyGrid(stamp, self.config.resolution, self.origin, data)
 
     def occupied(self) -> np.ndarray:

@@ -49,7 +49,12 @@ def test_single_point_and_batch_velocity_agree():
     X = np.random.default_rng(1).normal(size=(50, 2)) * 3
     batch = ds.velocity(X)
     single = np.array([ds.velocity(x) for x in X])
-    np.testing.assert_allclose(batch, single, atol=1e-12)
+    # the field the viewer draws (a batch) is the control step's, bit for bit
+    np.testing.assert_array_equal(batch, single)
+    # and both are the mixture f(xi) = sum_k gamma_k(xi) A_k (xi - x*)
+    mixture = np.einsum("nk,kij,nj->ni", ds.gamma(X), ds.A, X - ds.attractor)
+    np.testing.assert_allclose(batch, mixture, atol=1e-12)
+    assert ds.velocity(X.reshape(5, 10, 2)).shape == (5, 10, 2)
 
 
 def test_gamma_comes_from_position_marginal_and_sums_to_one():
