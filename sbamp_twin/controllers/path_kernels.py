@@ -53,6 +53,21 @@ def nearest_on_path(px: float, py: float, path: np.ndarray,
     return cum[jb] + ub * math.sqrt(l2b), jb == n_seg - 1 and rawb > 1.0
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _count_le(a: np.ndarray, x: float) -> int:
+    """How many of the sorted ``a`` are <= ``x`` (``searchsorted(a, x, side="right")``
+    for a non-NaN ``x``), by bisection."""
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if x >= a[mid]:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @nb.njit(cache=True, nogil=True)
 def point_at_arc(s: float, path: np.ndarray, cum: np.ndarray) -> tuple[float, float]:
     """The path point at arc length ``s`` (clamped to the path), linear along its segment."""
@@ -66,15 +81,7 @@ def point_at_arc(s: float, path: np.ndarray, cum: np.ndarray) -> tuple[float, fl
     if s != s:
         j = n - 1
     else:
-        lo = 0
-        hi = n
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if s >= cum[mid]:
-                lo = mid + 1
-            else:
-                hi = mid
-        j = lo - 1
+        j = _count_le(cum, s) - 1
     j = min(max(j, 0), n - 2)
     seg = cum[j + 1] - cum[j]
     u = 0.0 if seg <= 0 else (s - cum[j]) / seg
@@ -94,15 +101,7 @@ def interp_one(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
         return fp[n - 1]
     if x < xp[0]:
         return fp[0]
-    lo = 0
-    hi = n
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if x >= xp[mid]:
-            lo = mid + 1
-        else:
-            hi = mid
-    j = lo - 1
+    j = _count_le(xp, x) - 1
     if j == n - 1 or xp[j] == x:
         return fp[j]
     slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])

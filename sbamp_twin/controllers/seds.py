@@ -35,6 +35,16 @@ from sbamp_twin.messages import FloatArray
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _log_weight(x: float, y: float, comps: np.ndarray, k: int) -> float:
+    """Component k's log weight at (x, y): its log prior and normalisation minus half the
+    Mahalanobis term (``comps`` row layout: see ``SegmentDS.__post_init__``)."""
+    dx = x - comps[k, 0]
+    dy = y - comps[k, 1]
+    return comps[k, 5] - 0.5 * (comps[k, 2] * dx * dx + comps[k, 3] * dx * dy
+                                + comps[k, 4] * dy * dy)
+
+
 @nb.njit(cache=True, nogil=True)
 def _velocity_one(x: float, y: float, ax: float, ay: float,
                   comps: np.ndarray) -> tuple[float, float]:
@@ -47,10 +57,7 @@ def _velocity_one(x: float, y: float, ax: float, ay: float,
     k_n = comps.shape[0]
     top = 0.0
     for k in range(k_n):
-        dx = x - comps[k, 0]
-        dy = y - comps[k, 1]
-        lg = comps[k, 5] - 0.5 * (comps[k, 2] * dx * dx + comps[k, 3] * dx * dy
-                                  + comps[k, 4] * dy * dy)
+        lg = _log_weight(x, y, comps, k)
         if k == 0 or lg > top:
             top = lg
     m00 = 0.0
@@ -59,10 +66,7 @@ def _velocity_one(x: float, y: float, ax: float, ay: float,
     m11 = 0.0
     total = 0.0
     for k in range(k_n):
-        dx = x - comps[k, 0]
-        dy = y - comps[k, 1]
-        lg = comps[k, 5] - 0.5 * (comps[k, 2] * dx * dx + comps[k, 3] * dx * dy
-                                  + comps[k, 4] * dy * dy)
+        lg = _log_weight(x, y, comps, k)
         w = math.exp(lg - top)
         total += w
         m00 += w * comps[k, 6]

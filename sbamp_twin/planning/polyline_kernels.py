@@ -17,6 +17,21 @@ import numpy as np
 import sbamp_twin.kernel_cache  # noqa: F401  (before the kernels: a wheel ships them compiled)
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _foot(px: float, py: float, a: np.ndarray, seg: np.ndarray,
+          j: int) -> tuple[float, float, float]:
+    """(squared distance, parameter t in [0, 1], squared length) of the foot of (px, py)
+    on segment ``a[j] -> a[j] + seg[j]``."""
+    sx = seg[j, 0]
+    sy = seg[j, 1]
+    l2 = max(sx * sx + sy * sy, 1e-12)
+    t = ((px - a[j, 0]) * sx + (py - a[j, 1]) * sy) / l2
+    t = min(max(t, 0.0), 1.0)
+    ex = px - (a[j, 0] + t * sx)
+    ey = py - (a[j, 1] + t * sy)
+    return ex * ex + ey * ey, t, l2
+
+
 @nb.njit(cache=True, nogil=True)
 def project_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarray,
                idx: np.ndarray) -> tuple[float, float, int]:
@@ -30,15 +45,7 @@ def project_on(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.ndarr
     tb = 0.0
     l2b = 0.0
     for k in range(idx.shape[0]):
-        j = idx[k]
-        sx = seg[j, 0]
-        sy = seg[j, 1]
-        l2 = max(sx * sx + sy * sy, 1e-12)
-        t = ((px - a[j, 0]) * sx + (py - a[j, 1]) * sy) / l2
-        t = min(max(t, 0.0), 1.0)
-        ex = px - (a[j, 0] + t * sx)
-        ey = py - (a[j, 1] + t * sy)
-        d2 = ex * ex + ey * ey
+        d2, t, l2 = _foot(px, py, a, seg, idx[k])
         if d2 < best:
             best, kb, tb, l2b = d2, k, t, l2
     i = idx[kb]
@@ -71,15 +78,7 @@ def project_near(px: float, py: float, a: np.ndarray, seg: np.ndarray, s: np.nda
     tb = 0.0
     l2b = 0.0
     for k in range(count):
-        j = (lo + k) % n if closed else lo + k
-        sx = seg[j, 0]
-        sy = seg[j, 1]
-        l2 = max(sx * sx + sy * sy, 1e-12)
-        t = ((px - a[j, 0]) * sx + (py - a[j, 1]) * sy) / l2
-        t = min(max(t, 0.0), 1.0)
-        ex = px - (a[j, 0] + t * sx)
-        ey = py - (a[j, 1] + t * sy)
-        d2 = ex * ex + ey * ey
+        d2, t, l2 = _foot(px, py, a, seg, (lo + k) % n if closed else lo + k)
         if d2 < best:
             best, kb, tb, l2b = d2, k, t, l2
     i = (lo + kb) % n if closed else lo + kb
