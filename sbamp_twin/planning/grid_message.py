@@ -55,10 +55,3 @@ def occupancy_percent(logodds: np.ndarray, known: np.ndarray) -> np.ndarray:
     _spread(starts[:n], values, np.ascontiguousarray(known).reshape(-1), out)
     return out.reshape(logodds.shape)
 
-
-def occupancy_percent_reference(logodds: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """The full-grid numpy expression ``occupancy_percent`` equals (tests, benchmarks)."""
-    p = 1.0 - 1.0 / (1.0 + np.exp(logodds.astype(np.float64)))
-    data = np.rint(100.0 * p).astype(np.int8)
-    data[~known] = -1
-    return data

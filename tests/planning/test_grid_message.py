@@ -7,7 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sbamp_twin.planning.grid_message import occupancy_percent, occupancy_percent_reference
+from sbamp_twin.planning.grid_message import occupancy_percent
+
+
+def occupancy_percent_reference(logodds: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """The full-grid numpy expression ``occupancy_percent`` must equal."""
+    p = 1.0 - 1.0 / (1.0 + np.exp(logodds.astype(np.float64)))
+    data = np.rint(100.0 * p).astype(np.int8)
+    data[~known] = -1
+    return data
 
 
 def test_random_grids_of_runs_and_noise_give_the_expression_s_values():
