@@ -1,38 +1,39 @@
-"""What recording costs inside real runs: wall time against recorders off, MB per sim second,
+"""What recording costs inside real runs: time against recorders off, MB per sim second,
 and what each stream costs.
 
 Issue 14's budget: recording at <= 10% of a run's wall time and <= 0.15 MB per simulated
 second (recording.rrd + run.mcap) by default. Per track (the straightaway demo, the indoor
 loop, and an imported ring hallway of ~3,900 wall boxes, ``bench_sim.ring_map``) SBAMP runs
-with recorders off, Rerun only, MCAP only and both, interleaved in one process (the machine
-is shared: each ratio is the median over ``--repeats`` rounds of a run against the same
-round's run with recorders off). Timed: the tick loop (the recorders' close included) and
-opening the recorders, in wall time and in CPU time of all the process's threads (the
-Rerun SDK encodes in its own; CPU time is the steadier number on a loaded machine); the
-runtime's own work for recording (building the grid messages the recorders keep, sampling
-the DS field) is included; loading the map, the same either way, is not. The CPU split
-times those pieces inside one recorded run.
+with recorders off, Rerun only, MCAP only and both. Every run is a fresh process (a short
+warm-up run of the same configuration first: imports, numba caches, the Rerun SDK, the ROS
+typestore), so no run inherits another's threads, heap or caches; the four configurations
+are interleaved in rounds, the order reversed every other round, so that a drifting load
+hits all alike. Each ratio is a run against the same round's run with recorders off; the
+table prints the median and the spread (min..max) over the rounds. Timed: the tick loop
+(the recorders' close included) and opening the recorders, as wall time, CPU of all the
+process's threads (the Rerun SDK encodes in its own) and CPU of the main thread (the tick
+loop's: what recording adds to it is what a run waits for on a busy machine). The runtime's
+own work for recording (building the grid messages the recorders keep, sampling the DS
+field) is included; loading the map, the same either way, is not.
 
-The stream table replays the recorder calls of one recorded run (captured once, so the
-stack does not run again) into fresh recorders that receive only one stream at a time
-(begin, set_time and close always), and prints the CPU time inside the recorders and the bytes
-each stream adds to the files. ``recording_cost(scenario_path, duration)`` is the
-measurement of one track as a dict, for ``bench_stack``.
+The stream table (``recording_streams``) replays the recorder calls of one recorded run into
+fresh recorders that receive one stream at a time. ``recording_cost(scenario_path,
+duration)`` is the measurement of one track as a dict, for ``bench_stack``.
 
-    python benchmarks/bench_recording.py [--duration 20] [--repeats 5] [--tracks ...]
-                                         [--streams straightaway] [--full-rate]
+    python benchmarks/bench_recording.py [--duration 120] [--repeats 5] [--tracks ...]
+                                         [--streams indoor_loop] [--full-rate]
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import json
 import math
 import os
-import pickle
+import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -43,16 +44,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_sim import ring_map
-
-import sbamp_twin.runtime.sim_runner as sim_runner
-from sbamp_twin.metrics import without_wall_clock
-from sbamp_twin.recording.base import MultiRecorder, Recorder
-from sbamp_twin.scenario import Scenario, load_scenario
+from recording_streams import LoopClock, print_stream_costs, scenario_with
 
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET_WALL = 0.10  # issue 14: recording <= 10% of a run's wall time
 BUDGET_MB_PER_S = 0.15  # ... and <= 0.15 MB per simulated second
 RING_R = 40.0  # ring hallway centre radius (m): ~3,900 wall boxes
+# Sim seconds per run by default: long enough that the recorders' share is steady (a 20 s
+# run is ~1 s of wall time, which the shared machine's load swings by 10-20%); the 40 m
+# straightaway ends at ~36 s, so it runs its own length.
+DEFAULT_DURATION = {"straightaway": 36.0, "indoor_loop": 120.0, "ring": 120.0}
 
 
 def ring_scenario(directory: Path, r_mid: float = RING_R) -> Path:
@@ -76,333 +77,137 @@ TRACKS: dict[str, Callable[[Path], Path]] = {
     "indoor_loop": lambda d: ROOT / "scenarios" / "exp3_loop_disturbances.yaml",
     "ring": ring_scenario,
 }
-
-
-def _scenario(path: Path, duration: float, *, rerun: bool, mcap: bool,
-              full_rate: bool = False) -> Scenario:
-    sc = load_scenario(path)
-    record = {**sc.record.model_dump(), "rerun": rerun, "mcap": mcap, "full_rate": full_rate}
-    return sc.with_overrides(duration_s=duration, stop_at_end=False, record=record)
-
-
 CONFIGS = {"off": (False, False), "rerun": (True, False), "mcap": (False, True),
            "both": (True, True)}
+MEASURES = ("wall", "cpu", "main")  # wall time, CPU of all threads, CPU of the main thread
 
 
-class LoopClock:
-    """Adds up wall and CPU seconds (all threads of this process) spent opening recorders
-    and in ``SimRun.run`` (the tick loop, the recorders' close included): loading the
-    track and the world, the same with or without recorders, stays out. CPU time is the
-    steadier measure on a shared machine (other processes' load hardly changes it)."""
+def one_run(scenario_path: Path, duration: float, config: str, full_rate: bool = False,
+            warm_up_s: float = 1.0) -> dict[str, Any]:
+    """One timed run in this process (after a ``warm_up_s`` run of the same configuration):
+    {wall, cpu, main (s), rrd_mb, mcap_mb, metrics (wall-clock keys aside)}."""
+    import sbamp_twin.runtime.sim_runner as sim_runner
+    from sbamp_twin.metrics import without_wall_clock
 
-    def __init__(self) -> None:
-        self.wall = self.cpu = 0.0
-        self._patched: list[tuple[Any, str, Any]] = []
-
-    def _timed(self, fn: Callable[..., Any]) -> Callable[..., Any]:
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            w0, c0 = time.perf_counter(), time.process_time()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                self.wall += time.perf_counter() - w0
-                self.cpu += time.process_time() - c0
-        return timed
-
-    def __enter__(self) -> LoopClock:
-        for owner, name in ((sim_runner, "open_recorders"), (sim_runner.SimRun, "run")):
-            original = getattr(owner, name)
-            self._patched.append((owner, name, original))
-            setattr(owner, name, self._timed(original))
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for owner, name, original in self._patched:
-            setattr(owner, name, original)
+    rerun, mcap = CONFIGS[config]
+    with tempfile.TemporaryDirectory() as d:
+        if warm_up_s > 0:
+            warm = scenario_with(scenario_path, warm_up_s, rerun=rerun, mcap=mcap,
+                                 full_rate=full_rate)
+            sim_runner.run_scenario(warm, Path(d) / "warm", record=None)
+        sc = scenario_with(scenario_path, duration, rerun=rerun, mcap=mcap, full_rate=full_rate)
+        gc.collect()
+        with LoopClock() as clock:
+            res = sim_runner.run_scenario(sc, Path(d) / "run", record=None)
+        sizes = {k: ((Path(d) / "run" / f).stat().st_size / 1e6
+                     if (Path(d) / "run" / f).exists() else 0.0)
+                 for k, f in (("rrd_mb", "recording.rrd"), ("mcap_mb", "run.mcap"))}
+    return {"wall": clock.wall, "cpu": clock.cpu, "main": clock.main, **sizes,
+            "metrics": without_wall_clock(res.metrics)}
 
 
-def recording_cost(scenario_path: str | Path, duration: float = 20.0, *, repeats: int = 5,
-                   full_rate: bool = False) -> dict[str, float]:
+def run_in_child(scenario_path: Path, duration: float, config: str,
+                 full_rate: bool = False) -> dict[str, Any]:
+    """``one_run`` in a fresh Python process (this file with ``--child``)."""
+    job = {"scenario": str(scenario_path), "duration": duration, "config": config,
+           "full_rate": full_rate}
+    out = subprocess.run([sys.executable, __file__, "--child", json.dumps(job)],
+                         capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"{config} run of {scenario_path} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def recording_cost(scenario_path: str | Path, duration: float = 120.0, *, repeats: int = 5,
+                   full_rate: bool = False,
+                   configs: tuple[str, ...] = tuple(CONFIGS)) -> dict[str, float]:
     """One scenario run ``duration`` s with recorders off / Rerun / MCAP / both, in
-    ``repeats`` rounds of one run each (see ``LoopClock`` for what is timed), the order
-    reversed every other round so that a drifting load hits all alike.
+    ``repeats`` interleaved rounds of one fresh process per run (see the module doc).
 
-    Returns per configuration (off, rerun, mcap, both) the best wall and CPU seconds
-    (``off_wall_s``, ``off_cpu_s``, ...), how much more each recorded run took than off
-    (``both_wall``, ``both_cpu``, ...: 0.1 = 10% more; the median over rounds of the ratio
-    to the same round's run with recorders off), MB per simulated second (``rrd_mb_per_s``,
-    ``mcap_mb_per_s``, ``mb_per_s``) and ``metrics_equal`` (1.0 when every recorded run's
-    metrics, wall-clock keys aside, equal the unrecorded run's)."""
-    times: dict[str, list[tuple[float, float]]] = {k: [] for k in CONFIGS}
-    sizes = {"rrd": 0.0, "mcap": 0.0}
-    metrics: dict[str, dict[str, Any]] = {}
+    Returns per configuration (off, rerun, mcap, both) the least wall, all-thread CPU and
+    main-thread CPU seconds (``off_wall_s``, ``off_cpu_s``, ``off_main_s``, ...), and per
+    recorded configuration and measure how much more it took than off in the same round
+    (0.1 = 10% more): the median (``both_wall``, ``both_cpu``, ``both_main``, ...) and the
+    least and most over rounds (``both_wall_min``, ``both_wall_max``, ...); MB per
+    simulated second (``rrd_mb_per_s``, ``mcap_mb_per_s``, ``mb_per_s``) of the "both"
+    runs, and ``metrics_equal`` (1.0 when every run's metrics, wall-clock keys aside,
+    equal the first unrecorded run's)."""
+    configs = tuple(c for c in CONFIGS if c in configs or c == "off")
+    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in configs}
     for i in range(repeats):
-        for label in list(CONFIGS)[:: 1 if i % 2 == 0 else -1]:
-            rerun, mcap = CONFIGS[label]
-            sc = _scenario(Path(scenario_path), duration, rerun=rerun, mcap=mcap,
-                           full_rate=full_rate)
-            with tempfile.TemporaryDirectory() as d:
-                gc.collect()
-                with LoopClock() as clock:
-                    res = sim_runner.run_scenario(sc, Path(d), record=None)
-                times[label].append((clock.wall, clock.cpu))
-                if label == "both":
-                    sizes = {k: (Path(d) / f).stat().st_size / 1e6
-                             for k, f in (("rrd", "recording.rrd"), ("mcap", "run.mcap"))}
-            metrics[label] = without_wall_clock(res.metrics)
-    sim_s = float(metrics["off"].get("duration_s", duration))
-    out: dict[str, float] = {}
-    off = np.asarray(times["off"])
-    for k, rows in times.items():
-        a = np.asarray(rows)
-        out[f"{k}_wall_s"], out[f"{k}_cpu_s"] = a.min(axis=0).tolist()
-        if k != "off":
-            out[f"{k}_wall"], out[f"{k}_cpu"] = (np.median(a / off, axis=0) - 1.0).tolist()
-    out["sim_s"] = sim_s
-    out["rrd_mb_per_s"] = sizes["rrd"] / sim_s
-    out["mcap_mb_per_s"] = sizes["mcap"] / sim_s
-    out["mb_per_s"] = (sizes["rrd"] + sizes["mcap"]) / sim_s
-    out["metrics_equal"] = float(all(m == metrics["off"] for m in metrics.values()))
+        for label in configs[:: 1 if i % 2 == 0 else -1]:
+            runs[label].append(run_in_child(Path(scenario_path), duration, label, full_rate))
+    reference = runs["off"][0]["metrics"]
+    sim_s = float(reference.get("duration_s", duration))
+    out: dict[str, float] = {"sim_s": sim_s}
+    off = {m: np.array([r[m] for r in runs["off"]]) for m in MEASURES}
+    for label, rows in runs.items():
+        for m in MEASURES:
+            a = np.array([r[m] for r in rows])
+            out[f"{label}_{m}_s"] = float(a.min())
+            if label != "off":
+                ratio = a / off[m] - 1.0
+                out[f"{label}_{m}"] = float(np.median(ratio))
+                out[f"{label}_{m}_min"], out[f"{label}_{m}_max"] = float(ratio.min()), float(
+                    ratio.max())
+    sized = runs["both"] if "both" in runs else []
+    rrd = float(np.median([r["rrd_mb"] for r in sized])) if sized else 0.0
+    mcap = float(np.median([r["mcap_mb"] for r in sized])) if sized else 0.0
+    out["rrd_mb_per_s"], out["mcap_mb_per_s"] = rrd / sim_s, mcap / sim_s
+    out["mb_per_s"] = (rrd + mcap) / sim_s
+    out["metrics_equal"] = float(all(r["metrics"] == reference
+                                     for rows in runs.values() for r in rows))
     return out
 
 
-def recording_cpu_split(scenario_path: str | Path, duration: float = 20.0) -> dict[str, float]:
-    """CPU seconds of one run with both recorders, split into what only recording costs:
-    inside the recorders (``recorders``), building the grid messages they keep
-    (``grid_messages``, the mapper's ``message``) and sampling the DS field for them
-    (``ds_field``, the controller's ``sample_field``); ``loop`` is the whole tick loop."""
-    from sbamp_twin.controllers.sbamp import SbampController
-
-    spent = {"recorders": 0.0, "grid_messages": 0.0, "ds_field": 0.0}
-
-    def timed(key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        def wrapper(*args: Any, **kwargs: Any) -> Any:
-            c0 = time.process_time()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                spent[key] += time.process_time() - c0
-        return wrapper
-
-    class TimedRecorder:
-        """Time inside the recorder, less the grid builds it asks for (counted apart)."""
-
-        def __init__(self, inner: Recorder) -> None:
-            self.inner = inner
-
-        def __getattr__(self, name: str) -> Any:
-            method = getattr(self.inner, name)
-
-            def call(*args: Any) -> None:
-                if name == "log_grid_from":
-                    args = (timed("grid_messages", args[0]),)
-                c0, built = time.process_time(), spent["grid_messages"]
-                try:
-                    method(*args)
-                finally:
-                    spent["recorders"] += (time.process_time() - c0
-                                           - (spent["grid_messages"] - built))
-            return call
-
-    original_field = SbampController.sample_field
-    original_open = sim_runner.open_recorders
-    SbampController.sample_field = timed("ds_field", original_field)  # type: ignore
-    sim_runner.open_recorders = lambda *a, **k: TimedRecorder(  # type: ignore
-        timed("recorders", original_open)(*a, **k))
-    try:
-        sc = _scenario(Path(scenario_path), duration, rerun=True, mcap=True)
-        with tempfile.TemporaryDirectory() as d, LoopClock() as clock:
-            gc.collect()
-            sim_runner.run_scenario(sc, Path(d), record=None)
-    finally:
-        SbampController.sample_field = original_field  # type: ignore
-        sim_runner.open_recorders = original_open
-    return {**spent, "loop": clock.cpu}
-
-
-# ---------------------------------------------------------------------- streams
-
-
-class Capture:
-    """A recorder that keeps every call (arguments pickled: later calls cannot alter them)."""
-
-    def __init__(self) -> None:
-        self.calls: list[tuple[str, bytes]] = []
-        self.t = 0.0
-
-    def set_time(self, t: float, step: int) -> None:
-        self.t = t
-        self.calls.append(("set_time", pickle.dumps((t, step), protocol=5)))
-
-    def log_grid_from(self, make: Callable[[float], Any]) -> None:
-        # every grid offered, built now (a replay hands each back through a lambda)
-        self.calls.append(("log_grid_from", pickle.dumps((make(self.t),), protocol=5)))
-
-    def __getattr__(self, name: str) -> Callable[..., None]:
-        if name.startswith("__"):
-            raise AttributeError(name)
-
-        def keep(*args: object) -> None:
-            self.calls.append((name, pickle.dumps(args, protocol=5)))
-
-        return keep
-
-
-def capture_calls(scenario_path: Path, duration: float) -> list[tuple[str, tuple]]:
-    sc = _scenario(scenario_path, duration, rerun=True, mcap=True)
-    cap = Capture()
-    original = sim_runner.open_recorders
-    sim_runner.open_recorders = lambda *a, **k: cap  # type: ignore[assignment]
-    try:
-        with tempfile.TemporaryDirectory() as d:
-            sim_runner.run_scenario(sc, Path(d), record=None)
-    finally:
-        sim_runner.open_recorders = original
-    return [(name, pickle.loads(args)) for name, args in cap.calls]
-
-
-def _no_tree(plan: Any) -> Any:
-    import dataclasses
-    return dataclasses.replace(plan, tree_edges=np.zeros((0, 2, 2)))
-
-
-def _no_field(args: tuple) -> tuple:
-    import dataclasses
-    cmd, state = args
-    return cmd, dataclasses.replace(state, field_points=np.zeros((0, 2)),
-                                    field_vectors=np.zeros((0, 2)))
-
-
-# stream -> (methods passed through, argument filter or None)
-STREAMS: dict[str, tuple[tuple[str, ...], Callable[[tuple], tuple] | None]] = {
-    "scans": (("log_scan",), None),
-    "grids": (("log_grid_from", "log_grid"), None),
-    "plans (path, goal, stats)": (("log_plan",), lambda a: (_no_tree(a[0]),)),
-    "RRT* trees": (("log_plan",), None),  # minus the row above
-    "commands": (("log_command",), _no_field),
-    "DS fields": (("log_command",), None),  # minus the row above
-    "odometry / tf": (("log_odometry",), None),
-    "truth, trail": (("log_truth",), None),
-    "scalars": (("log_scalars",), None),
-    "waypoints, events": (("log_waypoint", "log_event", "log_obstacles"), None),
-}
-DIFFERENCE = {"RRT* trees": "plans (path, goal, stats)", "DS fields": "commands"}
-ALWAYS = ("begin", "set_time", "close")
-
-
-def replay(calls: list[tuple[str, tuple]], make: Callable[[Path], Recorder],
-           methods: tuple[str, ...] | None, change: Callable[[tuple], tuple] | None
-           ) -> tuple[float, float, float]:
-    """(CPU seconds inside the recorder, MB rrd, MB mcap) for ``calls`` filtered to
-    ``methods`` (None: all)."""
-    keep = [(n, change(a) if change and n in (methods or ()) else a) for n, a in calls
-            if methods is None or n in ALWAYS or n in methods]
-    keep = [(n, (lambda _stamp, g=a[0]: g,) if n == "log_grid_from" else a) for n, a in keep]
-    with tempfile.TemporaryDirectory() as d:
-        gc.collect()
-        t0 = time.process_time()  # all threads: the rerun SDK encodes in its own
-        rec = make(Path(d))
-        for name, args in keep:
-            getattr(rec, name)(*args)
-        rec.close()
-        dt = time.process_time() - t0
-        mb = [(Path(d) / f).stat().st_size / 1e6 if (Path(d) / f).exists() else 0.0
-              for f in ("recording.rrd", "run.mcap")]
-    return dt, mb[0], mb[1]
-
-
-def recorder_factories(full_rate: bool = False) -> dict[str, Callable[[Path], Recorder]]:
-    from sbamp_twin.recording.mcap import McapRecorder
-    from sbamp_twin.recording.rerun import RerunRecorder
-    return {
-        "rerun": lambda d: RerunRecorder(d / "recording.rrd", full_rate=full_rate),
-        "mcap": lambda d: McapRecorder(d / "run.mcap", full_rate=full_rate),
-        "both": lambda d: MultiRecorder([RerunRecorder(d / "recording.rrd", full_rate=full_rate),
-                                         McapRecorder(d / "run.mcap", full_rate=full_rate)]),
-    }
-
-
-def stream_costs(scenario_path: Path, duration: float, repeats: int = 2,
-                 full_rate: bool = False) -> dict[str, dict[str, float]]:
-    """{stream: {rerun_s, mcap_s, rrd_mb, mcap_mb}} from replays of one run's calls; the
-    "empty" row (begin and close only) is subtracted from every stream, "all" is the run."""
-    calls = capture_calls(scenario_path, duration)
-    makers = recorder_factories(full_rate)
-    rows: dict[str, dict[str, float]] = {}
-    plan = {"empty": ((), None), **STREAMS, "all": (None, None)}
-    for name, (methods, change) in plan.items():
-        row: dict[str, float] = {}
-        for which in ("rerun", "mcap"):
-            best = (math.inf, 0.0, 0.0)
-            for _ in range(repeats):
-                r = replay(calls, makers[which], methods, change)
-                best = min(best, r)
-            row[f"{which}_s"] = best[0]
-            row["rrd_mb" if which == "rerun" else "mcap_mb"] = best[1 if which == "rerun" else 2]
-        rows[name] = row
-    empty = rows.pop("empty")
-    for name in list(rows):
-        rows[name] = {k: v - empty[k] for k, v in rows[name].items()}
-    for name, base in DIFFERENCE.items():
-        rows[name] = {k: v - rows[base][k] for k, v in rows[name].items()}
-    return rows
+def _spread(r: dict[str, float], key: str) -> str:
+    """``+4.1% (+2.0..+6.3)``: median (least..most) over rounds."""
+    return f"{r[key]:+.1%} ({r[key + '_min']:+.1%}..{r[key + '_max']:+.1%})"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=20.0, help="sim seconds per run")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="sim seconds per run (default: straightaway 36, indoor loop and "
+                         "ring 120)")
     ap.add_argument("--repeats", type=int, default=5,
-                    help="rounds (ratios: median over rounds; times: best)")
+                    help="interleaved rounds (ratios: median and spread over rounds)")
     ap.add_argument("--tracks", nargs="*", default=list(TRACKS), choices=list(TRACKS))
-    ap.add_argument("--streams", nargs="*", default=["straightaway"], choices=list(TRACKS),
+    ap.add_argument("--configs", nargs="*", default=list(CONFIGS)[1:],
+                    choices=list(CONFIGS)[1:], help="recorded configurations to time")
+    ap.add_argument("--streams", nargs="*", default=["indoor_loop"], choices=list(TRACKS),
                     help="tracks whose per-stream costs are printed")
     ap.add_argument("--full-rate", action="store_true", help="record every sample")
+    ap.add_argument("--child", help=argparse.SUPPRESS)  # one run, as JSON (run_in_child)
     args = ap.parse_args()
+    if args.child:
+        job = json.loads(args.child)
+        print(json.dumps(one_run(Path(job["scenario"]), job["duration"], job["config"],
+                                 job["full_rate"])))
+        return
     print(f"load average {os.getloadavg()[0]:.1f} (2 cores, shared); "
           f"{'full rate' if args.full_rate else 'default rates'}")
+    duration = {k: args.duration or v for k, v in DEFAULT_DURATION.items()}
     with tempfile.TemporaryDirectory() as tmp:
         paths = {name: TRACKS[name](Path(tmp)) for name in set(args.tracks) | set(args.streams)}
-        # warm-up: imports, numba caches, the rerun SDK, the ROS typestore
-        warm = _scenario(paths[(args.tracks or args.streams)[0]], 1.0, rerun=True, mcap=True)
-        sim_runner.run_scenario(warm, Path(tmp) / "warm", record=None)
-        print(f"\n{args.duration:.0f} s of sim per run, {args.repeats} interleaved rounds; "
-              f"budget: <= {BUDGET_WALL:.0%} more time, <= {BUDGET_MB_PER_S} MB per sim s")
-        print("more wall time / more CPU time than recorders off in the same round (median; "
-              "the tick loop and opening the recorders)")
-        print(f"{'track':<14}{'off s':>7}{'rerun':>14}{'mcap':>14}{'both':>14}"
-              f"{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}{'metrics':>9}")
+        if args.tracks:
+            print(f"\n{args.repeats} interleaved rounds, one fresh process per run; budget: "
+                  f"<= {BUDGET_WALL:.0%} more wall time, <= {BUDGET_MB_PER_S} MB per sim s")
+            print("more time than recorders off in the same round, median (least..most) over "
+                  "rounds; the tick loop and opening the recorders")
         for name in args.tracks:
-            r = recording_cost(paths[name], args.duration, repeats=args.repeats,
-                               full_rate=args.full_rate)
-            cells = "".join(f"{r[k + '_wall']:7.1%}{r[k + '_cpu']:7.1%}"
-                            for k in ("rerun", "mcap", "both"))
-            print(f"{name:<14}{r['off_wall_s']:7.2f}{cells}{r['rrd_mb_per_s']:10.3f}"
-                  f"{r['mcap_mb_per_s']:11.3f}{r['mb_per_s']:10.3f}"
-                  f"{'same' if r['metrics_equal'] else 'DIFFER':>9}")
+            r = recording_cost(paths[name], duration[name], repeats=args.repeats,
+                               full_rate=args.full_rate, configs=tuple(args.configs))
+            print(f"\n{name}: {r['sim_s']:.0f} s of sim; recorders off: {r['off_wall_s']:.2f} s "
+                  f"wall, {r['off_main_s']:.2f} s main-thread CPU (best run); "
+                  f"{r['rrd_mb_per_s']:.3f} + {r['mcap_mb_per_s']:.3f} = "
+                  f"{r['mb_per_s']:.3f} MB per sim s; metrics "
+                  f"{'same' if r['metrics_equal'] else 'DIFFER'}")
+            print(f"  {'':<7}{'wall':>26}{'CPU, all threads':>26}{'CPU, main thread':>26}")
+            for k in args.configs:
+                print(f"  {k:<7}" + "".join(f"{_spread(r, f'{k}_{m}'):>26}" for m in MEASURES))
         for name in args.streams:
-            split = recording_cpu_split(paths[name], args.duration)
-            loop = split.pop("loop")
-            print(f"\nCPU of recording, {name} (one run with both recorders; tick loop "
-                  f"{loop:.2f} s CPU): "
-                  + ", ".join(f"{k.replace('_', ' ')} {v:.3f} s ({v / loop:.1%})"
-                              for k, v in split.items()))
-            rows = stream_costs(paths[name], args.duration, repeats=args.repeats,
-                                full_rate=args.full_rate)
-            total = rows["all"]
-            print(f"\nper stream, {name} ({args.duration:.0f} s; replayed calls, CPU time inside "
-                  "the recorder, bytes added to the file; per sim second)")
-            print(f"{'stream':<28}{'rerun ms':>9}{'mcap ms':>9}{'rrd kB':>9}{'mcap kB':>9}")
-            for stream, row in rows.items():
-                if stream == "all":
-                    continue
-                print(f"{stream:<28}{row['rerun_s'] * 1e3 / args.duration:9.2f}"
-                      f"{row['mcap_s'] * 1e3 / args.duration:9.2f}"
-                      f"{row['rrd_mb'] * 1e3 / args.duration:9.1f}"
-                      f"{row['mcap_mb'] * 1e3 / args.duration:9.1f}")
-            print(f"{'all together':<28}{total['rerun_s'] * 1e3 / args.duration:9.2f}"
-                  f"{total['mcap_s'] * 1e3 / args.duration:9.2f}"
-                  f"{total['rrd_mb'] * 1e3 / args.duration:9.1f}"
-                  f"{total['mcap_mb'] * 1e3 / args.duration:9.1f}")
+            print_stream_costs(name, duration[name], args.repeats, args.full_rate, paths[name])
 
 
 if __name__ == "__main__":

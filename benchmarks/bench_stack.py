@@ -39,6 +39,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from bench_recording import BUDGET_MB_PER_S, BUDGET_WALL, recording_cost
+from bench_recording import DEFAULT_DURATION as RECORDING_DURATION
 from bench_recording import TRACKS as RECORDING_TRACKS
 from bench_sim import generated_maps, print_lidar_vs_gym, print_step_costs
 from race_map import race_map
@@ -266,17 +267,22 @@ def main() -> None:
     for arm in ("sbamp", "rrt_pure_pursuit"):
         rtf = stack_rtf(args.scenario, arm, args.duration, False, args.repeat)
         print(f"{arm + ', recorders off':<42}{rtf:>18.1f}{rtf / base:>17.2f}")
-    print(f"\nrecording (both recorders, default rates), {args.duration:.0f} s per run: more "
-          f"wall time than recorders off in the same round (median of {max(args.repeat, 3)}), "
-          f"MB per simulated second (goals <= {BUDGET_WALL:.0%}, <= {BUDGET_MB_PER_S} MB/s):")
-    print(f"{'scenario':<14}{'off s':>7}{'both':>8}{'rrd MB/s':>10}{'mcap MB/s':>11}"
-          f"{'sum MB/s':>10}{'metrics':>9}")
+    rec_repeats = max(args.repeat, 3)
+    print(f"\nrecording (both recorders, default rates; bench_recording.py: one fresh process "
+          f"per run, {rec_repeats} interleaved rounds): more wall time and main-thread CPU than "
+          f"recorders off in the same round, median (least..most), and MB per simulated second "
+          f"(goals <= {BUDGET_WALL:.0%}, <= {BUDGET_MB_PER_S} MB/s):")
+    print(f"{'scenario':<14}{'sim s':>6}{'off s':>7}{'both, wall':>26}{'main thread':>26}"
+          f"{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}{'metrics':>9}")
     with tempfile.TemporaryDirectory() as tmp:
         for name, make in RECORDING_TRACKS.items():
-            r = recording_cost(make(Path(tmp)), args.duration, repeats=max(args.repeat, 3))
-            print(f"{name:<14}{r['off_wall_s']:7.2f}{r['both_wall']:8.1%}"
-                  f"{r['rrd_mb_per_s']:10.3f}{r['mcap_mb_per_s']:11.3f}{r['mb_per_s']:10.3f}"
-                  f"{'same' if r['metrics_equal'] else 'DIFFER':>9}")
+            sim_s = max(args.duration, RECORDING_DURATION[name])
+            r = recording_cost(make(Path(tmp)), sim_s, repeats=rec_repeats, configs=("both",))
+            spread = [f"{r[k]:+.1%} ({r[k + '_min']:+.1%}..{r[k + '_max']:+.1%})"
+                      for k in ("both_wall", "both_main")]
+            print(f"{name:<14}{r['sim_s']:6.0f}{r['off_wall_s']:7.2f}{spread[0]:>26}"
+                  f"{spread[1]:>26}{r['rrd_mb_per_s']:10.3f}{r['mcap_mb_per_s']:11.3f}"
+                  f"{r['mb_per_s']:10.3f}{'same' if r['metrics_equal'] else 'DIFFER':>9}")
     if args.profile:
         print("\nwhere the time of an SBAMP run goes (cProfile, cumulative):")
         profile(args.scenario, args.duration, args.profile)
