@@ -124,20 +124,21 @@ class MultiRecorder:
         if name != "begin" and name != "set_time" and not name.startswith("log_"):
             raise AttributeError(name)
         # a recorder whose class says it ignores this call (MCAP: ground truth) is skipped
-        methods = [getattr(r, name) for r in self.recorders
-                   if name not in getattr(type(r), "IGNORED_CALLS", ())]
-        if not methods:
+        recorders = [r for r in self.recorders
+                     if name not in getattr(type(r), "IGNORED_CALLS", ())]
+        methods = [getattr(r, name) for r in recorders]
+        fan_out: Callable[..., None]
+        if name == "set_time" and len(recorders) >= 2 and all(
+                getattr(type(r), "PLAIN_SET_TIME", False) for r in recorders):
+            fan_out = _clock_setter(recorders)
+        elif not methods:
 
             def fan_out(*args: Any) -> None:
                 return None
         elif len(methods) == 1:
             fan_out = methods[0]
         elif len(methods) == 2:  # the usual pair (Rerun and MCAP): no loop per event
-            first, second = methods
-
-            def fan_out(*args: Any) -> None:
-                first(*args)
-                second(*args)
+            fan_out = _pair(name, *methods)
         else:
 
             def fan_out(*args: Any) -> None:
@@ -170,6 +171,53 @@ class MultiRecorder:
         if errors:
             raise errors[0]
 
+
+def _pair(name: str, first: Callable[..., None], second: Callable[..., None]
+          ) -> Callable[..., None]:
+    """``first(...); second(...)`` as one function; the runtime's high-rate calls with
+    their arguments spelled out (no argument tuple packed and unpacked per call)."""
+    arity = _HOT_ARITY.get(name)
+    if arity == 1:
+
+        def one(a: Any) -> None:
+            first(a)
+            second(a)
+        return one
+    if arity == 2:
+
+        def two(a: Any, b: Any) -> None:
+            first(a, b)
+            second(a, b)
+        return two
+
+    def fan_out(*args: Any) -> None:
+        first(*args)
+        second(*args)
+    return fan_out
+
+
+_HOT_ARITY = {"log_odometry": 1, "log_command": 2, "log_scan": 2, "log_scalars": 1}
+
+
+def _clock_setter(recorders: list[Any]) -> Callable[[float, int], None]:
+    """``set_time`` for recorders whose class sets ``PLAIN_SET_TIME = True``: a promise that
+    its ``set_time(t, step)`` is exactly ``self._t = t; self._step = step``, so one function
+    writes them all (it runs at every tick of the loop: one call, not one per recorder)."""
+    if len(recorders) == 2:  # Rerun and MCAP
+        a, b = recorders
+
+        def pair(t: float, step: int) -> None:
+            a._t = t
+            a._step = step
+            b._t = t
+            b._step = step
+        return pair
+
+    def every(t: float, step: int) -> None:
+        for r in recorders:
+            r._t = t
+            r._step = step
+    return every
 
 class StagedRecorder:
     """A recorder writing its files under temporary names, moved to their final names by

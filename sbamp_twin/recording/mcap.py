@@ -174,6 +174,7 @@ class McapRecorder:
     # calls that record nothing here (MultiRecorder skips them): no topic on the car
     IGNORED_CALLS = frozenset({"log_truth", "log_obstacles", "log_scalars"})
     FLUSH_BYTES = 8 << 20
+    PLAIN_SET_TIME = True  # set_time only stores t and step (see MultiRecorder)
 
     def __init__(
         self,
@@ -234,6 +235,7 @@ class McapRecorder:
         self._n_buffered = 0
         self._pending_bytes = 0
         self._t = 0.0
+        self._step = 0
         self._lidar_x = F1TENTH.lidar_x
         self._lidar_z = F1TENTH.lidar_z
         self._n_scans = 0
@@ -386,7 +388,9 @@ class McapRecorder:
         self._put("/tf_static", cv.tf_message_to_ros(self.types, [laser]))
 
     def set_time(self, t: float, step: int) -> None:
+        # exactly these two assignments (PLAIN_SET_TIME): MultiRecorder may do them itself
         self._t = t
+        self._step = step
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         """Ground truth has no topic on the car; /tf comes from odometry as it would there."""

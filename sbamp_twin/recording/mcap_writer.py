@@ -26,6 +26,7 @@ import struct
 import zlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
+from operator import itemgetter
 from typing import IO
 
 import lz4.frame
@@ -218,26 +219,19 @@ class McapBatchWriter:
         # The records in log-time order: a variable payload after its header slice; the
         # fixed-size ones cut from one (n, 31 + size) array per block (header and payload
         # side by side), so a high-rate message costs one bytes slice.
-        raw = hdr.tobytes()
         k = len(payloads)
-        records: list[bytes] = [b""] * n
         h = hdr.view(np.uint8).reshape(n, _MSG_HEADER_SIZE)
+        records: list[bytes] = [h[i].tobytes() + payloads[i] for i in range(k)]
         j = k
         for _, _, rows in blocks:
             m = len(rows)
             if m:
                 width = _MSG_HEADER_SIZE + rows.shape[1]
                 block = np.concatenate((h[j : j + m], rows), axis=1).tobytes()
-                records[j : j + m] = [block[i : i + width] for i in range(0, m * width, width)]
+                records += [block[i : i + width] for i in range(0, m * width, width)]
             j += m
-        out: list[bytes] = []
-        for i in order.tolist():
-            if i < k:
-                out.append(raw[i * _MSG_HEADER_SIZE : (i + 1) * _MSG_HEADER_SIZE])
-                out.append(payloads[i])
-            else:
-                out.append(records[i])
-        buf = b"".join(out)
+        # the records in log-time order, gathered in C (no Python loop per message)
+        buf = b"".join(itemgetter(*order.tolist())(records)) if n > 1 else records[0]
         total = len(buf)
         t_sorted = t_all[order]
         self._chunk_parts.append(buf)

@@ -95,8 +95,10 @@ def _command_rows(cmd: list[tuple[float, ...]],
     a[:, :5] = cmd
     for col, k, j in ((5, 4, 0), (9, 2, 1)):
         rows = [i for i, d in enumerate(ds) if d[j] is not None]
-        if rows:
-            a[rows, col : col + k] = np.asarray([ds[i][j] for i in rows]).reshape(-1, k)
+        if len(rows) == len(ds):  # the usual case: every command has its reference
+            a[:, col : col + k] = np.concatenate([d[j] for d in ds]).reshape(-1, k)
+        elif rows:
+            a[rows, col : col + k] = np.concatenate([ds[i][j] for i in rows]).reshape(-1, k)
     return a
 
 
@@ -117,6 +119,7 @@ class RerunRecorder:
     # scans and trees bound the memory held meanwhile.
     FLUSH_ROWS = 16384
     FLUSH_BYTES = 32 << 20
+    PLAIN_SET_TIME = True  # set_time only stores t and step (see MultiRecorder)
     # Least sim time (s) between two recorded samples of a stream, unless ``full_rate``.
     VIEW_PERIODS: ClassVar[dict[str, float]] = {
         "scan": 0.25, "tree": 1.0, "truth": 0.02, "odom": 0.02, "cmd": 0.02,
@@ -202,8 +205,8 @@ class RerunRecorder:
         if self.closed:
             return
         with interrupt_deferred():
-            self.rec.set_time("sim_time", duration=self._t)
-            self.rec.set_time("step", sequence=self._step)
+            self.rec.set_time("sim_time", duration=float(self._t))
+            self.rec.set_time("step", sequence=int(self._step))
             self.rec.log(entity, archetype, static=static)
 
     def flush(self) -> None:
@@ -297,8 +300,9 @@ class RerunRecorder:
                 log_scene(self.rec, scene)
 
     def set_time(self, t: float, step: int) -> None:
-        self._t = float(t)
-        self._step = int(step)
+        # exactly these two assignments (PLAIN_SET_TIME): MultiRecorder may do them itself
+        self._t = t
+        self._step = step
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         # 100 Hz: the thinning test inline (no call), a tuple appended
@@ -473,14 +477,16 @@ class RerunRecorder:
         self._n_events += 1
 
     def log_scalars(self, values: dict[str, float]) -> None:
-        names = self._scalar_names
+        names, scalars, t, step = self._scalar_names, self._scalars, self._t, self._step
         for key, value in values.items():
             entity = names.get(key)
             if entity is None:
                 parts = (rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
                 entity = names[key] = "series/scalars/" + "/".join(parts)
-            self._scalar(entity, float(value))
-        self._count()
+            scalars[entity].append((t, step, float(value)))
+        self._rows += len(values)
+        if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
+            self.flush()
 
     @property
     def car_pose(self) -> tuple[float, float, float] | None:

@@ -65,10 +65,10 @@ def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarra
         hit = np.isfinite(r) & (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
     pos = np.empty((int(hit.sum()), 3), dtype=np.float32)
     ux = (cb * ct - sb * st).astype(np.float32)
-    pos[:, 0] = (rows[:, 2:3].astype(np.float32) + r * ux)[hit]
+    # each coordinate rounded while contiguous (a strided (N, 2) view is ~4x slower)
+    pos[:, 0] = quantized((rows[:, 2:3].astype(np.float32) + r * ux)[hit])
     uy = (sb * ct + cb * st).astype(np.float32)
-    pos[:, 1] = (rows[:, 3:4].astype(np.float32) + r * uy)[hit]
-    quantized(pos[:, :2])
+    pos[:, 1] = quantized((rows[:, 3:4].astype(np.float32) + r * uy)[hit])
     pos[:, 2] = Z_POINTS
     cols = rr.Points3D.columns(positions=pos).partition(hit.sum(axis=1).tolist())
     send_rows(rec, "map/scan", rows, cols)

@@ -37,6 +37,7 @@ class Trail:
         self._sent: list[int] = []  # end index last queued, per piece
         self._rows: list[Row] = []
         self._styled = 0  # pieces whose static style is logged
+        self._settled = 0  # pieces before this one are final and queued
         self._last: tuple[float, float, float] | None = None  # t, x, y
         self._n = 0
 
@@ -66,11 +67,14 @@ class Trail:
     def queue(self, t: float, step: int) -> int:
         """Queue a row for every piece grown since it was last queued; returns how many."""
         n = 0
-        for i, (s, e) in enumerate(self.pieces):
+        # only the last piece grows: the earlier ones were queued whole the last time
+        for i in range(self._settled, len(self.pieces)):
+            s, e = self.pieces[i]
             if e - s >= 2 and e != self._sent[i]:
                 self._rows.append((t, step, i, s, e))
                 self._sent[i] = e
                 n += 1
+        self._settled = max(0, len(self.pieces) - 1)
         return n
 
     def send(self, rec: rr.RecordingStream) -> None:

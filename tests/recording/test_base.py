@@ -38,3 +38,50 @@ def test_calls_fan_out_in_order_and_close_reaches_everyone() -> None:
     assert a.closed and b.closed
     with pytest.raises(AttributeError):
         multi.not_a_method  # noqa: B018
+
+
+class PlainClock(Counting):
+    PLAIN_SET_TIME = True
+
+    def set_time(self, t: float, step: int) -> None:
+        self._t = t
+        self._step = step
+
+
+def test_recorders_with_a_plain_clock_get_the_time_from_one_call() -> None:
+    a, b = PlainClock(), PlainClock()
+    multi = MultiRecorder([a, b])
+    multi.set_time(2.5, 25)
+    assert (a._t, a._step, b._t, b._step) == (2.5, 25, 2.5, 25)
+    mixed = MultiRecorder([PlainClock(), c := Counting()])  # one without: each is called
+    mixed.set_time(1.0, 10)
+    assert c.calls == [("set_time", 1.0, 10)]
+
+
+@pytest.mark.parametrize("kind", ["rerun", "mcap"])
+def test_the_recorders_set_time_only_stores_the_time(tmp_path, kind: str) -> None:
+    """The promise behind PLAIN_SET_TIME: MultiRecorder may assign _t and _step itself."""
+    from sbamp_twin.recording.mcap import McapRecorder
+    from sbamp_twin.recording.rerun import RerunRecorder
+
+    rec = RerunRecorder(tmp_path) if kind == "rerun" else McapRecorder(tmp_path)
+    assert type(rec).PLAIN_SET_TIME
+    before = dict(vars(rec))
+    rec.set_time(3.25, 3250)
+    after = dict(vars(rec))
+    changed = {k for k in after if after[k] is not before.get(k)}
+    assert changed == {"_t", "_step"} and (rec._t, rec._step) == (3.25, 3250)
+    rec.close()
+
+
+def test_odometry_and_commands_reach_both_recorders_in_order() -> None:
+    a, b = Counting(), Counting()
+    seen: list[tuple] = []
+    a.log_odometry = lambda odom: seen.append(("a", odom))  # type: ignore[method-assign]
+    b.log_odometry = lambda odom: seen.append(("b", odom))  # type: ignore[method-assign]
+    a.log_command = lambda c, s: seen.append(("a", c, s))  # type: ignore[method-assign]
+    b.log_command = lambda c, s: seen.append(("b", c, s))  # type: ignore[method-assign]
+    multi = MultiRecorder([a, b])
+    multi.log_odometry("odom")
+    multi.log_command("cmd", "state")
+    assert seen == [("a", "odom"), ("b", "odom"), ("a", "cmd", "state"), ("b", "cmd", "state")]

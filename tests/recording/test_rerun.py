@@ -307,3 +307,24 @@ def test_default_rates_thin_to_the_viewer_rates_and_keep_the_sample_after_an_eve
     ks = sorted(round(t * 1e-9 * 15) for t in times)
     assert ks == [0, 4, 8, 12, 15, 19, 23, 27]  # every 0.25 s, and the one at the event
     assert 15 in ks
+
+
+def test_every_trail_piece_is_queued_whole() -> None:
+    """Only the newest piece grows, so queueing looks only at it; no piece is left short."""
+    from sbamp_twin.recording.rerun_trail import Trail
+
+    trail = Trail()
+    trail.PIECE = 5
+    rng = np.random.default_rng(3)
+    x = y = 0.0
+    for k in range(2000):
+        x += 0.01
+        if rng.random() < 0.004:
+            y += 2.0  # a teleport: a new piece
+        trail.add(0.01 * k, x, y, 1.0)
+        if rng.random() < 0.02:
+            trail.queue(0.01 * k, k)
+    trail.queue(20.0, 2000)
+    assert len(trail.pieces) > 10
+    for (s, e), sent in zip(trail.pieces, trail._sent, strict=True):
+        assert sent == (e if e - s >= 2 else 0)
