@@ -81,6 +81,7 @@ def recording_cpu_split(scenario_path: Path, duration: float) -> dict[str, float
     from sbamp_twin.controllers.sbamp import SbampController
 
     spent = {"recorders": 0.0, "grid_messages": 0.0, "ds_field": 0.0}
+    calls = {"recorders": 0}
     clock = time.thread_time
 
     def timed(key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -101,7 +102,7 @@ def recording_cpu_split(scenario_path: Path, duration: float) -> dict[str, float
         def __getattr__(self, name: str) -> Any:
             method = getattr(self.inner, name)
 
-            def call(*args: Any) -> None:
+            def call(*args: Any) -> None:  # cached on the instance below: built once per name
                 if name == "log_grid_from":
                     args = (timed("grid_messages", args[0]),)
                 c0, built = clock(), spent["grid_messages"]
@@ -109,6 +110,8 @@ def recording_cpu_split(scenario_path: Path, duration: float) -> dict[str, float
                     method(*args)
                 finally:
                     spent["recorders"] += clock() - c0 - (spent["grid_messages"] - built)
+                    calls["recorders"] += 1
+            setattr(self, name, call)
             return call
 
     original_field = SbampController.sample_field
@@ -124,7 +127,22 @@ def recording_cpu_split(scenario_path: Path, duration: float) -> dict[str, float
     finally:
         SbampController.sample_field = original_field  # type: ignore
         sim_runner.open_recorders = original_open
+    # what reading the clock adds to each timed call, measured here and taken off
+    spent["recorders"] -= calls["recorders"] * clock_bias(clock)
     return {**spent, "loop": loop.main, "loop_all": loop.cpu}
+
+
+def clock_bias(clock: Callable[[], float], n: int = 50_000) -> float:
+    """Seconds that ``c0 = clock(); f(); clock() - c0`` reports for an ``f`` doing nothing."""
+    def nothing() -> None:
+        return None
+
+    total = 0.0
+    for _ in range(n):
+        c0 = clock()
+        nothing()
+        total += clock() - c0
+    return total / n
 
 
 class Capture:
