@@ -31,3 +31,12 @@ def ros_messages() -> None:
     from sbamp_twin.ros.build_msgs import ensure_ros_messages
 
     ensure_ros_messages()
+
+
+@pytest.fixture(scope="session")
+def built_wheel(tmp_path_factory: pytest.TempPathFactory):
+    """One wheel of this checkout for the install tests (building it compiles every kernel:
+    ~30 s on two cores, so the session builds it once)."""
+    from tests.source_copy import build_wheel
+
+    return build_wheel(tmp_path_factory.mktemp("wheel"))

@@ -4,7 +4,6 @@ NUMBA_CACHE_DIR it seeds from it."""
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -15,7 +14,7 @@ import pytest
 from numba.core import caching
 
 from sbamp_twin import kernel_cache
-from tests.source_copy import source_copy
+from tests.source_copy import BuiltWheel, clean_env, source_copy
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,41 +47,28 @@ def test_the_seeder_comes_first_among_numba_cache_locators() -> None:
     assert kernel_cache.ShippedCacheSeeder not in kernel_cache.ShippedCacheSeeder.stock
 
 
-def _clean_env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "SBAMP_TWIN_MODELS", "VIRTUAL_ENV", "NUMBA_CACHE_DIR")}
-    env.update(MUJOCO_GL="egl", PYOPENGL_PLATFORM="egl", **extra)
-    return env
-
-
 def _compiled(log: str) -> list[str]:
     """Kernels a run compiled (NUMBA_DEBUG_CACHE prints where it saves each one)."""
     return sorted(set(re.findall(r"index saved to .*/([\w.]+)-\d+\.py\d+\.nbi", log)))
 
 
 @pytest.mark.slow
-def test_a_first_run_after_installing_the_wheel_compiles_no_kernel(tmp_path: Path) -> None:
-    src = source_copy(tmp_path / "src")
-    dist = tmp_path / "dist"
-    build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
-         "-v", "-w", str(dist), str(src)],
-        env=_clean_env(), capture_output=True, text=True, timeout=600)
-    assert build.returncode == 0, build.stderr[-2000:]
-    assert "numba kernels not precompiled" not in build.stderr, build.stderr[-2000:]
-    (wheel,) = dist.glob("sbamp_twin-*.whl")
+def test_a_first_run_after_installing_the_wheel_compiles_no_kernel(
+        tmp_path: Path, built_wheel: BuiltWheel) -> None:
+    assert "numba kernels not precompiled" not in built_wheel.log, built_wheel.log[-2000:]
+    wheel = built_wheel.path
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
                     str(venv)], check=True, timeout=60)
     subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"),
                     "install", "-q", "--no-deps", "--no-index", str(wheel)],
-                   check=True, env=_clean_env(), capture_output=True, timeout=120)
+                   check=True, env=clean_env(), capture_output=True, timeout=120)
     cli = str(venv / "bin" / "sbamp-twin")
 
     def first_run(scenario: str, arm: str, **env: str) -> str:
         run = subprocess.run(
             [cli, "run", scenario, "--arm", arm, "--duration", "1", "--no-record", "--out",
-             str(tmp_path / "out")], cwd=tmp_path, env=_clean_env(NUMBA_DEBUG_CACHE="1", **env),
+             str(tmp_path / "out")], cwd=tmp_path, env=clean_env(NUMBA_DEBUG_CACHE="1", **env),
             capture_output=True, text=True, timeout=300)
         assert run.returncode == 0, run.stderr[-2000:]
         return run.stdout + run.stderr
@@ -114,14 +100,14 @@ def test_a_first_run_after_an_editable_install_compiles_no_kernel(tmp_path: Path
     install = subprocess.run(
         [sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install",
          "-v", "--no-deps", "--no-build-isolation", "--no-index", "-e", str(src)],
-        env=_clean_env(), capture_output=True, text=True, timeout=600)
+        env=clean_env(), capture_output=True, text=True, timeout=600)
     assert install.returncode == 0, install.stderr[-2000:]
     assert "numba kernels not precompiled" not in install.stderr, install.stderr[-2000:]
     assert any((src / "sbamp_twin").rglob("rrt_star._grow-*.nbi")), "nothing compiled at install"
     run = subprocess.run(
         [str(venv / "bin" / "sbamp-twin"), "run", "straightaway", "--duration", "1",
          "--no-record", "--out", str(tmp_path / "out")], cwd=tmp_path,
-        env=_clean_env(NUMBA_DEBUG_CACHE="1"), capture_output=True, text=True, timeout=300)
+        env=clean_env(NUMBA_DEBUG_CACHE="1"), capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     log = run.stdout + run.stderr
     assert not _compiled(log), f"the first run compiled {_compiled(log)}"

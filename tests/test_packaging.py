@@ -4,7 +4,6 @@ scenario from a directory that has nothing to do with the repository."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -14,7 +13,7 @@ from pathlib import Path
 import pytest
 from setuptools import find_packages
 
-from tests.source_copy import source_copy
+from tests.source_copy import BuiltWheel, clean_env
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,22 +53,10 @@ def test_every_scenario_file_is_shipped_as_package_data() -> None:
     assert not unshipped, f"scenario files the wheel would leave out: {unshipped}"
 
 
-def _clean_env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "SBAMP_TWIN_MODELS", "VIRTUAL_ENV")}
-    env.update(MUJOCO_GL="egl", PYOPENGL_PLATFORM="egl", **extra)
-    return env
-
-
 @pytest.mark.slow
-def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(tmp_path: Path) -> None:
-    src = source_copy(tmp_path / "src")
-    dist = tmp_path / "dist"
-    # Offline: the environment's setuptools builds it (and compiles the numba kernels into it).
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "--no-index", "-q", "-w", str(dist), str(src)],
-                   check=True, env=_clean_env(), capture_output=True, timeout=600)
-    (wheel,) = dist.glob("sbamp_twin-*.whl")
+def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(
+        tmp_path: Path, built_wheel: BuiltWheel) -> None:
+    wheel = built_wheel.path  # built offline by the environment's setuptools
 
     venv = tmp_path / "venv"
     # The system site-packages provide the dependencies (nothing is downloaded); the venv
@@ -79,13 +66,13 @@ def test_wheel_installs_in_a_fresh_venv_and_runs_a_scenario_from_anywhere(tmp_pa
     python = venv / "bin" / "python"
     subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q",
                     "--no-deps", "--no-index", str(wheel)],
-                   check=True, env=_clean_env(), capture_output=True, timeout=120)
+                   check=True, env=clean_env(), capture_output=True, timeout=120)
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     own = elsewhere / "my_scenario.yaml"  # a user's own copy loads as well
     shutil.copy2(ROOT / "scenarios" / "straightaway.yaml", own)
-    env = _clean_env()
+    env = clean_env()
     where = subprocess.run(
         [str(python), "-c", "import sbamp_twin.sim.tracks as t, sbamp_twin.sim.world as w, "
          "sbamp_twin.sim.car_profile as c, sbamp_twin.builtin_scenarios as b, sbamp_twin; "

@@ -68,7 +68,9 @@ def ray_cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         yield address
     finally:
         try:
-            os.killpg(head.pid, signal.SIGTERM)
+            # SIGINT: `ray start --block` stops its processes at once (~1 s); on SIGTERM
+            # it waits ~30 s for them
+            os.killpg(head.pid, signal.SIGINT)
             head.wait(timeout=30)
         except (ProcessLookupError, subprocess.TimeoutExpired):
             os.killpg(head.pid, signal.SIGKILL)
