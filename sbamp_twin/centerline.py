@@ -13,6 +13,7 @@ from pathlib import Path as FsPath
 import numpy as np
 from numpy.typing import NDArray
 
+from sbamp_twin.centerline_csv import read_centerline_csv
 from sbamp_twin.errors import TrackError
 from sbamp_twin.messages import FloatArray
 from sbamp_twin.planning.polyline_kernels import project_near, project_on
@@ -60,29 +61,23 @@ class Centerline:
     # -- construction -------------------------------------------------------------------
     @classmethod
     def from_csv(cls, path: str | FsPath, closed: bool | None = None) -> Centerline:
-        """Read a f1tenth_racetracks centerline CSV.
+        """Read a centerline CSV (f1tenth_racetracks' layout, or another tool's: see
+        ``centerline_csv``).
 
-        ``closed=None`` infers a loop when the last point lies within 1.5x the median
-        point spacing of the first (the racetracks files do not repeat the first point).
+        ``closed=None`` infers a loop when the file repeats its first point at the end, or
+        when the last point lies within 1.5x the median point spacing of the first (the
+        racetracks files do not repeat the first point).
         """
         path = FsPath(path)
         if not path.is_file():
             raise TrackError(f"centerline file not found: {path}")
-        try:
-            data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
-        except ValueError as exc:
-            raise TrackError(
-                f"{path}: not a centerline CSV (x_m, y_m, w_tr_right_m, w_tr_left_m): {exc}"
-            ) from None
-        if data.shape[1] < 2:
-            raise TrackError(f"{path}: expected at least 2 columns (x_m, y_m), got {data.shape[1]}")
-        pts = data[:, :2]
+        pts, w_r, w_l, repeated = read_centerline_csv(path)
         n = pts.shape[0]
-        w_r = data[:, 2] if data.shape[1] > 2 else np.full(n, 1.0)
-        w_l = data[:, 3] if data.shape[1] > 3 else w_r.copy()
+        if n < 2:
+            raise TrackError(f"{path}: a centerline needs at least 2 distinct points, got {n}")
         if closed is None:
-            spacing = np.median(np.linalg.norm(np.diff(pts, axis=0), axis=1)) if n > 1 else 0.0
-            closed = bool(n > 2 and np.linalg.norm(pts[-1] - pts[0]) <= 1.5 * spacing)
+            spacing = np.median(np.linalg.norm(np.diff(pts, axis=0), axis=1))
+            closed = repeated or bool(n > 2 and np.linalg.norm(pts[-1] - pts[0]) <= 1.5 * spacing)
         return cls(pts, w_r, w_l, closed)
 
     def to_csv(self, path: str | FsPath) -> None:

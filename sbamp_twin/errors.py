@@ -26,3 +26,13 @@ class MapImportError(UserInputError):
 
 class HardwareUnavailableError(UserInputError):
     """ROS 2 (rclpy) is not importable: the user must source a ROS 2 installation."""
+
+
+def yaml_problem(exc: Exception) -> str:
+    """A YAML parser error as one line: what is wrong and where ("mapping values are not
+    allowed here at line 2, column 12"); PyYAML's own text spans several lines."""
+    problem = getattr(exc, "problem", None) or getattr(exc, "context", None)
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    text = str(problem) if problem else " ".join(str(exc).split())
+    return f"{text}{where}"

@@ -48,7 +48,7 @@ from sbamp_twin.controllers.config import (
     SafetyConfig,
     SbampConfig,
 )
-from sbamp_twin.errors import ScenarioError
+from sbamp_twin.errors import ScenarioError, yaml_problem
 from sbamp_twin.hardware.config import HardwareConfig
 from sbamp_twin.messages import Arm, ObstacleShape
 from sbamp_twin.params import CarParams
@@ -434,9 +434,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start}); save the scenario "
                             "as UTF-8") from None
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ScenarioError(f"{path}: not valid YAML{where}") from None
+        raise ScenarioError(f"{path}: not valid YAML: {yaml_problem(exc)}") from None
     return _validate(data, str(path), path.resolve().parent)
 
 

@@ -28,7 +28,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from sbamp_twin.config_model import plain
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.errors import UserInputError, yaml_problem
 from sbamp_twin.params import F1TENTH, CarParams
 from sbamp_twin.sim.model_files import models_dir
 
@@ -252,7 +252,7 @@ def load_profile(name_or_path: str | Path) -> CarProfile:
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ProfileError(f"{path}: not valid YAML: {exc}") from None
+        raise ProfileError(f"{path}: not valid YAML: {yaml_problem(exc)}") from None
     if not isinstance(raw, dict):
         raise ProfileError(f"{path}: a car profile is a mapping of fields")
     try:

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from PIL import Image, UnidentifiedImageError
 from scipy import ndimage
 
-from sbamp_twin.errors import MapImportError, UserInputError
+from sbamp_twin.errors import MapImportError, UserInputError, yaml_problem
 from sbamp_twin.messages import FloatArray, OccupancyGrid, Pose2D
 from sbamp_twin.outputs import check_out_dir, write_text
 
@@ -132,11 +132,28 @@ def _field(doc: dict, key: str, yaml_path: Path) -> object:
     return doc[key]
 
 
+def _as_number(value: object) -> float | None:
+    """A finite number as map_server's yaml-cpp reads one, or None. yaml-cpp converts any
+    scalar that spells a number (``5e-2``, ``'0.05'``); PyYAML's YAML 1.1 leaves ``5e-2``
+    (no dot) a string, so strings are parsed here too."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, str):
+        try:
+            value = float(value.strip())
+        except ValueError:
+            return None
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
 def _number(doc: dict, key: str, yaml_path: Path) -> float:
     value = _field(doc, key, yaml_path)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    number = _as_number(value)
+    if number is None:
         raise MapImportError(f"{yaml_path}: field '{key}' must be a finite number, got {value!r}")
-    return float(value)
+    return number
 
 
 def read_map(yaml_path: str | Path) -> MapServerMap:
@@ -147,7 +164,7 @@ def read_map(yaml_path: str | Path) -> MapServerMap:
     try:
         doc = yaml.safe_load(yaml_path.read_text())
     except yaml.YAMLError as exc:
-        raise MapImportError(f"{yaml_path}: not valid YAML: {exc}") from None
+        raise MapImportError(f"{yaml_path}: not valid YAML: {yaml_problem(exc)}") from None
     if not isinstance(doc, dict):
         raise MapImportError(f"{yaml_path}: expected a mapping with image, resolution, origin...")
 
@@ -165,14 +182,16 @@ def read_map(yaml_path: str | Path) -> MapServerMap:
     if not lo <= resolution <= hi:
         raise MapImportError(f"{yaml_path}: field 'resolution' must be in {lo:g}..{hi:g} "
                              f"m/pixel, got {resolution:g}")
-    origin = _field(doc, "origin", yaml_path)
-    if (not isinstance(origin, list) or len(origin) != 3
-            or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                       and math.isfinite(v) for v in origin)):
-        raise MapImportError(f"{yaml_path}: field 'origin' must be [x, y, yaw], got {origin!r}")
+    raw_origin = _field(doc, "origin", yaml_path)
+    parsed = ([_as_number(v) for v in raw_origin] if isinstance(raw_origin, list)
+              and len(raw_origin) == 3 else [None])
+    origin = [v for v in parsed if v is not None]
+    if len(origin) != 3:
+        raise MapImportError(f"{yaml_path}: field 'origin' must be [x, y, yaw] (finite "
+                             f"numbers), got {raw_origin!r}")
     if max(abs(origin[0]), abs(origin[1])) > MAX_MAP_EXTENT_M:
         raise MapImportError(f"{yaml_path}: field 'origin' is more than "
-                             f"{MAX_MAP_EXTENT_M:g} m from 0, got {origin!r}")
+                             f"{MAX_MAP_EXTENT_M:g} m from 0, got {raw_origin!r}")
     occ_th = _number(doc, "occupied_thresh", yaml_path)
     free_th = _number(doc, "free_thresh", yaml_path)
     if not 0.0 <= free_th < occ_th <= 1.0:
@@ -181,8 +200,8 @@ def read_map(yaml_path: str | Path) -> MapServerMap:
             "must satisfy 0 <= free_thresh < occupied_thresh <= 1"
         )
     negate = _field(doc, "negate", yaml_path)
-    if isinstance(negate, bool) or negate in (0, 1):
-        negate = bool(negate)
+    if isinstance(negate, bool) or _as_number(negate) in (0.0, 1.0):
+        negate = bool(negate) if isinstance(negate, bool) else _as_number(negate) == 1.0
     else:
         raise MapImportError(f"{yaml_path}: field 'negate' must be 0 or 1, got {negate!r}")
     mode = str(doc.get("mode", "trinary")).strip().lower()

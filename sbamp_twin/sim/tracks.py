@@ -150,8 +150,9 @@ def _load_map_yaml(yaml_path: Path, centerline: str | Path | None) -> Track:
     # Imported lazily: map_import needs Pillow only for .png maps.
     if centerline is None:
         raise TrackError(
-            f"{yaml_path}: a map_server map has no centerline; pass centerline=PATH to a "
-            "CSV (x_m, y_m, w_tr_right_m, w_tr_left_m), e.g. from f1tenth_racetracks"
+            f"{yaml_path}: a map_server map has no centerline; give one with "
+            "`centerline: PATH` in the scenario (centerline=PATH from Python), a CSV of "
+            "x_m, y_m, w_tr_right_m, w_tr_left_m as f1tenth_racetracks has"
         )
     if not yaml_path.is_file():
         raise TrackError(f"map yaml not found: {yaml_path}")

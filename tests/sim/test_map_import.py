@@ -167,6 +167,34 @@ def test_missing_required_field_and_bad_yaml_raise(tmp_path):
     (tmp_path / "m.yaml").write_text("image: [unclosed\n")
     with pytest.raises(MapImportError, match="not valid YAML"):
         read_map(tmp_path / "m.yaml")
+    # a mis-indented map (PyYAML's own message spans three lines): one line, with where
+    (tmp_path / "m.yaml").write_text("image: m.pgm\n resolution: 0.05\n")
+    with pytest.raises(MapImportError) as err:
+        read_map(tmp_path / "m.yaml")
+    assert "\n" not in str(err.value) and "at line 2, column 12" in str(err.value)
+
+
+def test_numbers_are_read_as_map_server_reads_them(tmp_path):
+    """map_server's yaml-cpp reads any scalar that spells a number: ``5e-2`` (a string to
+    PyYAML's YAML 1.1, no dot), quoted numbers, a quoted negate."""
+    ref = read_map(make_map(tmp_path, room_image(6, 5))).occupancy
+    (tmp_path / "map.yaml").write_text(
+        "image: map.pgm\nresolution: 5e-2\norigin: ['-1.5', 2e0, 0]\nnegate: '0'\n"
+        "occupied_thresh: '0.65'\nfree_thresh: 1.96e-1\n")
+    m = read_map(tmp_path / "map.yaml")
+    assert m.resolution == 0.05 and (m.origin.x, m.origin.y) == (-1.5, 2.0)
+    assert not m.negate and m.free_thresh == 0.196 and m.occupied_thresh == 0.65
+    np.testing.assert_array_equal(m.occupancy, ref)
+    (tmp_path / "map.yaml").write_text(
+        "image: map.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: '1'\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    assert read_map(tmp_path / "map.yaml").negate
+    for bad in ("resolution: '5 cm'", "resolution: .inf", "resolution: true"):
+        (tmp_path / "map.yaml").write_text(
+            f"image: map.pgm\n{bad}\norigin: [0, 0, 0]\nnegate: 0\n"
+            "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+        with pytest.raises(MapImportError, match="'resolution' must be a finite number"):
+            read_map(tmp_path / "map.yaml")
 
 
 def test_unsupported_image_raises_map_import_error(tmp_path):
