@@ -229,7 +229,8 @@ def import_map(
 
 @app.command()
 def replay(
-    log: Annotated[Path, typer.Argument(help="A ROS 2 MCAP log with /scan and odometry.")],
+    log: Annotated[Path, typer.Argument(
+        help="A ROS 2 log with /scan and odometry: an .mcap file or a rosbag2 directory.")],
     scenario: Annotated[Path, typer.Option(help="The scenario whose stack to replay.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")],
     odom_topic: Annotated[str | None, typer.Option(
@@ -245,8 +246,11 @@ def replay(
     # lazy: the MCAP reader and the whole stack (numba's kernels)
     from sbamp_twin.runtime.replay import replay_log
 
+    notes: list[str] = []
     res = replay_log(log, load_scenario(scenario), out, odom_topic=odom_topic,
-                     scan_topic=scan_topic)
+                     scan_topic=scan_topic, notes=notes)
+    for note in notes:
+        console.print(f"[yellow]warning:[/] {note}", highlight=False)
     console.print(f"[green]replayed[/] {res['commands']} commands -> {out / 'commands.csv'}",
                   highlight=False)
 
@@ -254,7 +258,8 @@ def replay(
 @app.command()
 def calibrate(
     log: Annotated[Path | None, typer.Argument(
-        help="A ROS 2 MCAP of a drive: /drive commands and odometry (/odom or /pf/pose/odom).",
+        help="A ROS 2 log of a drive (an .mcap file or a rosbag2 directory): /drive "
+             "commands and odometry (/odom or /pf/pose/odom).",
         show_default=False)] = None,
     out: Annotated[Path, typer.Option("--out", "-o", help="The car profile YAML to write.")]
         = Path("car.yaml"),
@@ -303,8 +308,9 @@ def calibrate(
     )
 
     start = load_profile(base)
-    data = read_drive_log(log, odom_topic)
-    for hint in excitation_hint(data):
+    notes: list[str] = []
+    data = read_drive_log(log, odom_topic, notes)
+    for hint in [*notes, *excitation_hint(data)]:
         console.print(f"[yellow]warning:[/] {hint}", highlight=False)
     with console.status(f"fitting {len(data.t)} odometry samples"):
         fit = fit_profile(data, start, name=out.stem, source=log.name)

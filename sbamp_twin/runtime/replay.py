@@ -19,6 +19,7 @@ from rosbags.highlevel import AnyReader
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
+from sbamp_twin.ros.bag_log import log_source, message_times
 from sbamp_twin.ros.convert import (
     odometry_from_ros,
     ros2_typestore,
@@ -36,12 +37,17 @@ ODOM_TOPICS = ("/odom", "/pf/pose/odom", "/ego_racecar/odom")
 
 
 def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
-                    odom_topic: str | None = None) -> list[tuple[float, int, Any]]:
+                    odom_topic: str | None = None,
+                    notes: list[str] | None = None) -> list[tuple[float, int, Any]]:
     """(stamp, order, message) for every scan (order 1) and odometry (order 0) message,
-    sorted by header stamp, odometry first within a stamp (as the simulator feeds them)."""
-    if not log.is_file():
-        raise UserInputError(f"log not found: {log}")
-    events: list[tuple[float, int, Any]] = []
+    sorted by header stamp, odometry first within a stamp (as the simulator feeds them).
+
+    ``log`` is an .mcap file or a rosbag2 directory. Messages whose header stamps are unset
+    or on another clock are timed by when the log received them (``bag_log``); what was
+    re-timed is appended to ``notes``."""
+    log = log_source(log)
+    scans: list[tuple[float, float, Any]] = []  # (header stamp, receive time, message)
+    odoms: list[tuple[float, float, Any]] = []
     try:
         with AnyReader([log], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
@@ -61,19 +67,26 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
                     raise UserInputError(f"{log}: topic {c.topic} carries {c.msgtype}, "
                                          f"not {wanted[c.topic]}")
             conns = [c for c in reader.connections if c.topic in (scan_topic, odom)]
-            for conn, _, raw in reader.messages(connections=conns):
+            for conn, log_ns, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 if conn.topic == scan_topic:
-                    events.append((_stamp(msg), 1, scan_from_ros(msg)))
+                    scans.append((_stamp(msg), log_ns * 1e-9, scan_from_ros(msg)))
                 else:
-                    events.append((_stamp(msg), 0, odometry_from_ros(msg)))
+                    odoms.append((_stamp(msg), log_ns * 1e-9, odometry_from_ros(msg)))
     except UserInputError:
         raise
     except Exception as exc:  # rosbags raises several types for unreadable files
         raise UserInputError(f"{log}: cannot read as a ROS 2 MCAP log ({exc})") from None
-    for order, topic in ((1, scan_topic), (0, odom)):
-        if not any(e[1] == order for e in events):
+    for rows, topic in ((scans, scan_topic), (odoms, odom)):
+        if not rows:
             raise UserInputError(f"{log}: topic {topic} has no messages")
+    times, changes = message_times({
+        topic: (np.array([r[0] for r in rows]), np.array([r[1] for r in rows]))
+        for rows, topic in ((scans, scan_topic), (odoms, odom))})
+    if notes is not None:
+        notes.extend(c.describe() for c in changes)
+    events = [(float(t), 1, r[2]) for t, r in zip(times[scan_topic], scans, strict=True)]
+    events += [(float(t), 0, r[2]) for t, r in zip(times[odom], odoms, strict=True)]
     events.sort(key=lambda e: (e[0], e[1]))
     return events
 
@@ -83,11 +96,13 @@ def _stamp(msg: Any) -> float:
 
 
 def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
-               odom_topic: str | None = None, scan_topic: str = SCAN_TOPIC) -> dict[str, Any]:
-    """Replay ``log`` through the scenario's stack; writes ``out_dir``/commands.csv and
-    metrics.json (checked, loaded and computed before anything is written)."""
+               odom_topic: str | None = None, scan_topic: str = SCAN_TOPIC,
+               notes: list[str] | None = None) -> dict[str, Any]:
+    """Replay ``log`` (an .mcap file or a rosbag2 directory) through the scenario's stack;
+    writes ``out_dir``/commands.csv and metrics.json (checked, loaded and computed before
+    anything is written). What had to be re-timed is appended to ``notes``."""
     out_dir = check_out_dir(out_dir)
-    events = read_sensor_log(log, scan_topic=scan_topic, odom_topic=odom_topic)
+    events = read_sensor_log(log, scan_topic=scan_topic, odom_topic=odom_topic, notes=notes)
     track = load_track(scenario.track, centerline=scenario.centerline)
     stack = Stack(scenario.stack_config(), track.centerline,
                   bounds=track.bounds, seed=named_seeds(scenario.seed)["stack"])

@@ -29,6 +29,7 @@ from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.params import CarParams
+from sbamp_twin.ros.bag_log import log_source, message_times
 from sbamp_twin.ros.convert import ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
@@ -66,11 +67,16 @@ class Fit:
     samples: int
 
 
-def read_drive_log(path: Path, odom_topic: str | None = None) -> DriveLog:
-    if not path.is_file():
-        raise UserInputError(f"log not found: {path}")
+def read_drive_log(path: Path, odom_topic: str | None = None,
+                   notes: list[str] | None = None) -> DriveLog:
+    """The drive commands and odometry of a log (an .mcap file or a rosbag2 directory).
+    Messages whose header stamps are unset (drive commands often are) or on another clock
+    are timed by when the log received them (``bag_log``); what was re-timed is appended
+    to ``notes``."""
+    path = log_source(path)
     cmds: list[tuple[float, float, float]] = []
     odom: list[tuple[float, float, float, float, float, float, float]] = []
+    received: dict[str, list[float]] = {DRIVE_TOPIC: [], "odom": []}
     try:
         with AnyReader([path], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
@@ -80,22 +86,32 @@ def read_drive_log(path: Path, odom_topic: str | None = None) -> DriveLog:
                     f"{path}: calibration needs {DRIVE_TOPIC} and an odometry topic "
                     f"({', '.join(ODOM_TOPICS)}); it has {', '.join(sorted(topics)) or 'none'}")
             conns = [c for c in reader.connections if c.topic in (DRIVE_TOPIC, otopic)]
-            for conn, _, raw in reader.messages(connections=conns):
+            for conn, log_ns, raw in reader.messages(connections=conns):
                 # A rosbags message class of the connection's type (drive or odometry).
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
                 if conn.topic == DRIVE_TOPIC:
                     cmds.append((stamp, float(msg.drive.speed), float(msg.drive.steering_angle)))
+                    received[DRIVE_TOPIC].append(log_ns * 1e-9)
                 else:
                     q, tw = msg.pose.pose.orientation, msg.twist.twist
                     yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y),
                                      1.0 - 2.0 * (q.y * q.y + q.z * q.z))
                     odom.append((stamp, msg.pose.pose.position.x, msg.pose.pose.position.y,
                                  yaw, tw.linear.x, tw.linear.y, tw.angular.z))
+                    received["odom"].append(log_ns * 1e-9)
     except UserInputError:
         raise
     except Exception as exc:  # rosbags raises several types for unreadable files
         raise UserInputError(f"{path}: not a readable ROS 2 log: {exc}") from None
+    if cmds and odom:
+        times, changes = message_times({
+            DRIVE_TOPIC: (np.array([c[0] for c in cmds]), np.array(received[DRIVE_TOPIC])),
+            otopic: (np.array([o[0] for o in odom]), np.array(received["odom"]))})
+        cmds = [(float(t), *c[1:]) for t, c in zip(times[DRIVE_TOPIC], cmds, strict=True)]
+        odom = [(float(t), *o[1:]) for t, o in zip(times[otopic], odom, strict=True)]
+        if notes is not None:
+            notes.extend(c.describe() for c in changes)
     if len(cmds) < 10 or len(odom) < 50:
         raise UserInputError(f"{path}: too short to calibrate ({len(cmds)} drive commands, "
                              f"{len(odom)} odometry messages)")

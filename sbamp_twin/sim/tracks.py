@@ -115,7 +115,7 @@ def _load_xml(xml_path: Path, centerline: str | Path | None, map_yaml: Path | No
     if not csv.is_file():
         raise TrackError(
             f"no centerline for {xml_path}: expected {csv} (x_m, y_m, w_tr_right_m, "
-            "w_tr_left_m) or pass centerline=PATH"
+            "w_tr_left_m), or `centerline: PATH` in the scenario (centerline=PATH from Python)"
         )
     line = Centerline.from_csv(csv)
     try:

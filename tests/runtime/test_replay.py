@@ -68,3 +68,70 @@ def test_replay_cli_missing_log_is_one_line_exit_2(tmp_path: Path) -> None:
          "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def _as_car_bag(mcap: Path, bag: Path, *, scan_stamped: bool) -> None:
+    """Rewrite a run's MCAP as a car's `ros2 bag record` directory: other frame ids, QoS
+    metadata, an unrelated topic, everything received on the wall clock (scans 30 ms after
+    their stamps, odometry 2 ms: the log's order differs from the stamps' order), and, if
+    not ``scan_stamped``, a lidar driver that leaves the header stamp unset."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.metadata import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    from sbamp_twin.ros.convert import ros2_typestore
+
+    ts = ros2_typestore()
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    never = QosTime(2147483647, 4294967295)
+    sensor_qos = [Qos(QosHistory.KEEP_LAST, 5, QosReliability.BEST_EFFORT,
+                      QosDurability.VOLATILE, never, never, QosLiveliness.AUTOMATIC, never,
+                      False)]
+    wall = 1_700_000_000 * 10**9 - 946_684_800 * 10**9
+    with AnyReader([mcap], default_typestore=ts) as reader, \
+            Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        out = {c.topic: w.add_connection(c.topic, c.msgtype, typestore=ts,
+                                         offered_qos_profiles=sensor_qos)
+               for c in reader.connections if c.topic in ("/scan", "/odom", "/drive")}
+        rosout = w.add_connection("/diagnostics_agg", "std_msgs/msg/String", typestore=ts)
+        conns = [c for c in reader.connections if c.topic in out]
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            late = {"/scan": 30_000_000, "/odom": 2_000_000}.get(conn.topic, 1_000_000)
+            if conn.topic == "/scan":
+                msg.header.frame_id = "laser_frame"
+                if not scan_stamped:
+                    msg.header.stamp = Time(sec=0, nanosec=0)
+                    late = 2_000_000  # received as promptly as odometry
+            elif conn.topic == "/odom":
+                msg.header.frame_id, msg.child_frame_id = "map", "base_footprint"
+            w.write(out[conn.topic], t_ns + wall + late, ts.serialize_cdr(msg, conn.msgtype))
+            if conn.topic == "/odom":
+                note = ts.types["std_msgs/msg/String"](data="ok")
+                w.write(rosout, t_ns + wall, ts.serialize_cdr(note, note.__msgtype__))
+
+
+@pytest.mark.slow
+def test_replay_of_a_car_bag_directory_gives_the_runs_commands(tmp_path: Path) -> None:
+    sc = load_scenario(ROOT / "scenarios" / "exp2_large_rotation.yaml").with_overrides(
+        duration_s=3.0, record={"rerun": False, "mcap": True, "every_n": 1})
+    run_scenario(sc, tmp_path / "run")
+    own = replay_log(tmp_path / "run", sc, tmp_path / "own")  # a run directory works too
+    expected = np.loadtxt(tmp_path / "own" / "commands.csv", delimiter=",", skiprows=1)
+    for stamped in (True, False):
+        bag = tmp_path / f"rosbag2_{stamped}"
+        _as_car_bag(tmp_path / "run" / "run.mcap", bag, scan_stamped=stamped)
+        notes: list[str] = []
+        res = replay_log(bag, sc, tmp_path / f"replay_{stamped}", notes=notes)
+        got = np.loadtxt(tmp_path / f"replay_{stamped}" / "commands.csv", delimiter=",",
+                         skiprows=1)
+        assert res["commands"] == own["commands"] > 100
+        np.testing.assert_allclose(got[:, 1:], expected[:, 1:], atol=1e-6)
+        assert bool(notes) != stamped and all(n.startswith("/scan:") for n in notes)

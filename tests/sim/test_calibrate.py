@@ -6,7 +6,9 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
@@ -62,3 +64,73 @@ def test_excitation_csv_lists_the_manoeuvre(tmp_path: Path):
     assert _cli("calibrate", "--excitation-csv", str(path)).returncode == 0
     rows = path.read_text().splitlines()
     assert rows[0] == "t,speed,steering_angle" and len(rows) > 10
+
+
+def _write_car_bag(path: Path, *, drive_stamped: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A rosbag2 directory as a car's `ros2 bag record` writes it: odometry stamped on the
+    sim clock (from 0), everything received on the wall clock 4 ms later, an IMU topic
+    the fit does not read, and /drive from a teleop node that may not stamp its header."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from sbamp_twin.ros.convert import ros2_typestore
+
+    ts = ros2_typestore()
+    T = ts.types
+    wall = 1_700_000_000 * 10**9 + 4_000_000
+    odom_t = np.arange(0, 3_000_000_000, 10_000_000)  # 100 Hz, ns
+    drive_t = np.arange(5_000_000, 3_000_000_000, 50_000_000)  # 20 Hz
+
+    def header(ns: int, frame: str) -> Any:  # a rosbags message
+        return T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=int(ns // 10**9),
+                                                   nanosec=int(ns % 10**9)), frame_id=frame)
+
+    vec = T["geometry_msgs/msg/Vector3"]
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        odom_c = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
+        drive_c = w.add_connection("/drive", "ackermann_msgs/msg/AckermannDriveStamped",
+                                   typestore=ts)
+        imu_c = w.add_connection("/imu/data", "sensor_msgs/msg/Imu", typestore=ts)
+        for k, ns in enumerate(odom_t):
+            pose = T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=0.01 * k, y=0.0, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+            twist = T["geometry_msgs/msg/Twist"](linear=vec(x=1.0, y=0.0, z=0.0),
+                                                 angular=vec(x=0.0, y=0.0, z=0.0))
+            msg = T["nav_msgs/msg/Odometry"](
+                header=header(ns, "odom"), child_frame_id="base_footprint",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
+                                                               covariance=np.zeros(36)),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist,
+                                                                 covariance=np.zeros(36)))
+            w.write(odom_c, int(wall + ns), ts.serialize_cdr(msg, msg.__msgtype__))
+            imu = T["sensor_msgs/msg/Imu"](
+                header=header(ns, "imu"), orientation=pose.orientation,
+                orientation_covariance=np.zeros(9), angular_velocity=vec(x=0.0, y=0.0, z=0.0),
+                angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=vec(x=0.0, y=0.0, z=9.81),
+                linear_acceleration_covariance=np.zeros(9))
+            w.write(imu_c, int(wall + ns), ts.serialize_cdr(imu, imu.__msgtype__))
+        for ns in drive_t:
+            msg = T["ackermann_msgs/msg/AckermannDriveStamped"](
+                header=header(ns if drive_stamped else 0, ""),
+                drive=T["ackermann_msgs/msg/AckermannDrive"](
+                    steering_angle=0.1, steering_angle_velocity=0.0, speed=1.0,
+                    acceleration=0.0, jerk=0.0))
+            w.write(drive_c, int(wall + ns), ts.serialize_cdr(msg, msg.__msgtype__))
+    return odom_t * 1e-9, drive_t * 1e-9
+
+
+@pytest.mark.parametrize("drive_stamped", [True, False])
+def test_a_car_bag_directory_with_unstamped_drive_commands_reads_on_one_clock(
+        tmp_path: Path, drive_stamped: bool) -> None:
+    from sbamp_twin.sim.calibrate import read_drive_log
+
+    bag = tmp_path / "rosbag2_car"
+    odom_t, drive_t = _write_car_bag(bag, drive_stamped=drive_stamped)
+    notes: list[str] = []
+    log = read_drive_log(bag, notes=notes)
+    np.testing.assert_allclose(log.t, odom_t, atol=1e-9)
+    # the commands are where they were sent, on odometry's clock (not all at t = 0)
+    np.testing.assert_allclose(log.cmd_t, drive_t, atol=1e-6)
+    assert bool(notes) != drive_stamped and all("/drive" in n for n in notes)

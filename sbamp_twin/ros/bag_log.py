@@ -1,0 +1,114 @@
+"""Reading other people's ROS 2 logs: where the log is, and which clock its messages are on.
+
+``ros2 bag record`` writes a directory (``metadata.yaml`` plus ``.mcap`` or ``.db3``
+files); a single ``.mcap`` file is a log too. rosbags reads both.
+
+Each message carries two times: its header stamp (when the sensor or node says it was
+made) and its log time (when the recorder received it). Header stamps are the better
+clock, but on real cars they are not always set: drive commands from teleop or a
+controller are often published with a zero stamp, some drivers never stamp, and a clock
+can jump. ``message_times`` keeps the header stamps wherever they agree with the log's
+receive times (up to a constant offset per topic: a transport delay, or a sim-time bag
+recorded on the wall clock) and maps the others onto the best-stamped topic's clock
+through their receive times, so every topic of a log shares one clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.messages import FloatArray
+
+# Header and receive time of a topic may differ by a steady offset; a message whose own
+# offset strays further than this from its topic's is re-timed (an unset stamp, a clock
+# jump), and a topic whose offset differs this much from the reference topic's is on
+# another clock. Transport and driver latency on a car are tens of milliseconds.
+CLOCK_TOLERANCE_S = 1.0
+
+
+def log_source(path: Path) -> Path:
+    """The log to open: an MCAP file, a rosbag2 directory, or a directory holding one .mcap
+    (a run directory); checked, with one-line errors."""
+    path = Path(path).expanduser()
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return path
+        mcaps = sorted(path.glob("*.mcap"))
+        if len(mcaps) == 1:  # e.g. a run directory of sbamp-twin (run.mcap)
+            return mcaps[0]
+        raise UserInputError(f"{path}: a directory, but not a ROS 2 bag (no metadata.yaml) "
+                             f"and {'no' if not mcaps else len(mcaps)} .mcap files in it; give "
+                             "the bag's directory or an .mcap file")
+    if not path.is_file():
+        raise UserInputError(f"log not found: {path}")
+    return path
+
+
+@dataclass(frozen=True)
+class Retimed:
+    """What ``message_times`` changed on one topic."""
+
+    topic: str
+    messages: int  # re-timed from their receive time
+    total: int
+    whole_topic: bool  # the topic's header stamps are on another clock (or unset)
+
+    def describe(self) -> str:
+        if self.whole_topic:
+            return (f"{self.topic}: header stamps are unset or on another clock than the "
+                    "other topics; its messages are timed by when the log received them")
+        return (f"{self.topic}: {self.messages} of {self.total} messages have header stamps "
+                "that disagree with when they were received (unset or a clock jump); those "
+                "are timed by their receive time")
+
+
+def _offsets(header: FloatArray, received: FloatArray) -> tuple[float, float]:
+    """(median, median absolute deviation) of receive time - header stamp."""
+    off = received - header
+    med = float(np.median(off))
+    return med, float(np.median(np.abs(off - med)))
+
+
+def message_times(topics: dict[str, tuple[FloatArray, FloatArray]]
+                  ) -> tuple[dict[str, FloatArray], list[Retimed]]:
+    """One clock for every topic of a log.
+
+    ``topics`` maps a topic to (header stamps, receive times) of its messages, in seconds.
+    Returns the times to use per topic (header stamps where they hold, else receive times
+    moved onto the reference topic's header clock) and what was re-timed. The reference is
+    the topic whose stamps track its receive times most steadily."""
+    if not topics:
+        return {}, []
+    stats = {t: _offsets(np.asarray(h, np.float64), np.asarray(r, np.float64))
+             for t, (h, r) in topics.items() if len(h)}
+    if not stats:
+        return {t: np.asarray(h, np.float64) for t, (h, _) in topics.items()}, []
+    ref = min(stats, key=lambda t: (stats[t][1], t))
+    ref_offset = stats[ref][0]
+    out: dict[str, FloatArray] = {}
+    changes: list[Retimed] = []
+    for topic, (header, received) in topics.items():
+        h = np.asarray(header, np.float64)
+        r = np.asarray(received, np.float64)
+        if not len(h):
+            out[topic] = h
+            continue
+        offset, _ = stats[topic]
+        if abs(offset - ref_offset) > CLOCK_TOLERANCE_S:
+            out[topic] = r - ref_offset
+            changes.append(Retimed(topic, len(h), len(h), whole_topic=True))
+            continue
+        bad = np.abs((r - h) - offset) > CLOCK_TOLERANCE_S
+        times = h.copy()
+        if bad.any():
+            times[bad] = r[bad] - ref_offset
+            changes.append(Retimed(topic, int(bad.sum()), len(h), whole_topic=False))
+        out[topic] = times
+    return out, changes
+
+
+__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "log_source", "message_times"]

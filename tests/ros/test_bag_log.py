@@ -1,0 +1,75 @@
+"""Other people's logs: bag directories, and header stamps that are unset or on another clock."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sbamp_twin.errors import UserInputError
+from sbamp_twin.ros.bag_log import log_source, message_times
+
+
+def test_steady_offsets_keep_the_header_stamps() -> None:
+    # a car log: scans received 20-30 ms after their stamps, odometry 5 ms
+    t = np.arange(0.0, 10.0, 0.01) + 1.7e9
+    scan = t[::7]
+    times, changes = message_times({
+        "/scan": (scan, scan + 0.02 + 0.01 * np.sin(scan)),
+        "/odom": (t, t + 0.005)})
+    assert changes == []
+    np.testing.assert_array_equal(times["/scan"], scan)
+    np.testing.assert_array_equal(times["/odom"], t)
+
+
+def test_a_sim_time_bag_recorded_on_the_wall_clock_keeps_its_stamps() -> None:
+    t = np.arange(0.0, 5.0, 0.01)  # use_sim_time: stamps from 0, received at wall time
+    times, changes = message_times({"/scan": (t[::5], t[::5] + 1.7e9),
+                                    "/odom": (t, t + 1.7e9 + 0.001)})
+    assert changes == []
+    np.testing.assert_array_equal(times["/odom"], t)
+
+
+def test_unset_stamps_are_timed_by_receipt_on_the_reference_clock() -> None:
+    t = np.arange(0.0, 8.0, 0.01)
+    odom_rx = t + 1.7e9 + 0.004  # odometry on sim time, received on the wall clock
+    drive_rx = np.arange(0.5, 7.5, 0.05) + 1.7e9 + 0.004
+    times, changes = message_times({"/odom": (t, odom_rx),
+                                    "/drive": (np.zeros(len(drive_rx)), drive_rx)})
+    np.testing.assert_allclose(times["/drive"], drive_rx - 1.7e9 - 0.004, atol=1e-6)
+    np.testing.assert_array_equal(times["/odom"], t)
+    assert [(c.topic, c.whole_topic, c.messages) for c in changes] == [
+        ("/drive", True, len(drive_rx))]
+    assert "/drive" in changes[0].describe() and "\n" not in changes[0].describe()
+
+
+def test_a_few_stray_stamps_are_retimed_and_the_rest_kept() -> None:
+    t = np.arange(0.0, 6.0, 1 / 15) + 1.7e9
+    stamps = t.copy()
+    stamps[[0, 40]] = [0.0, t[40] + 30.0]  # unset, then a clock jump
+    times, changes = message_times({"/scan": (stamps, t + 0.03),
+                                    "/odom": (t[::2], t[::2] + 0.01)})
+    expected = t.copy()
+    expected[[0, 40]] = t[[0, 40]] + 0.03 - 0.01  # receipt on odometry's clock
+    np.testing.assert_allclose(times["/scan"], expected, atol=1e-6)
+    assert [(c.topic, c.whole_topic, c.messages) for c in changes] == [("/scan", False, 2)]
+
+
+def test_log_source_takes_files_bag_directories_and_run_directories(tmp_path: Path) -> None:
+    with pytest.raises(UserInputError, match="log not found"):
+        log_source(tmp_path / "none.mcap")
+    with pytest.raises(UserInputError, match=r"not a ROS 2 bag .*no \.mcap files"):
+        log_source(tmp_path)
+    bag = tmp_path / "rosbag2_2026_12_15"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    (bag / "rosbag2_2026_12_15_0.mcap").write_bytes(b"")
+    assert log_source(bag) == bag
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.mcap").write_bytes(b"")
+    assert log_source(run) == run / "run.mcap"
+    (run / "other.mcap").write_bytes(b"")
+    with pytest.raises(UserInputError, match=r"2 \.mcap files"):
+        log_source(run)
