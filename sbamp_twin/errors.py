@@ -24,6 +24,11 @@ class MapImportError(UserInputError):
     """A ROS map_server map (yaml + image) that cannot be imported."""
 
 
+class SimulationUnstableError(UserInputError):
+    """The physics met NaN or huge values (MuJoCo resets the state): the run is void. A
+    scenario's own numbers (a violent push, a car profile out of range) cause it."""
+
+
 class HardwareUnavailableError(UserInputError):
     """ROS 2 (rclpy) is not importable: the user must source a ROS 2 installation."""
 

@@ -307,6 +307,40 @@ class Scenario(_Model):
         return str(Path(base) / path)
 
     @model_validator(mode="after")
+    def _obstacle_names_in_order(self) -> Scenario:
+        # Disturbances fire in the order of ``at`` (list order among equal times; a
+        # deferred one holds back those after it), so the names each one needs are known
+        # now, not at the moment the run would stop on them.
+        present: set[str] = set()
+        order = sorted(range(len(self.disturbances)), key=lambda i: self.disturbances[i].at)
+        for i in order:
+            d = self.disturbances[i]
+            where = f"field 'disturbances.{i}.name': {d.kind} '{getattr(d, 'name', '')}'"
+            if isinstance(d, SpawnObstacle):
+                if d.name in present:
+                    raise ValueError(f"{where} at {d.at:g} s: an obstacle of that name exists "
+                                     "already then (remove it first, or use another name)")
+                largest = self.world.max_obstacle_half_extent
+                if max(d.size[:1] if d.shape == "cylinder" else d.size) > largest:
+                    raise ValueError(
+                        f"field 'disturbances.{i}.size': {tuple(d.size)} m is larger than "
+                        f"world.max_obstacle_half_extent ({largest:g} m; raise it for larger "
+                        "obstacles)")
+                if len(present) >= self.world.obstacle_slots:
+                    raise ValueError(
+                        f"{where} at {d.at:g} s: all {self.world.obstacle_slots} obstacle slots "
+                        "are in use then (remove one first, or raise world.obstacle_slots)")
+                present.add(d.name)
+            elif isinstance(d, MoveObstacle | RemoveObstacle):
+                if d.name not in present:
+                    known = ", ".join(sorted(present)) or "none"
+                    raise ValueError(f"{where} at {d.at:g} s: no obstacle of that name exists "
+                                     f"then (obstacles then: {known}; spawn_obstacle makes one)")
+                if isinstance(d, RemoveObstacle):
+                    present.discard(d.name)
+        return self
+
+    @model_validator(mode="after")
     def _control_faster_than_planner(self) -> Scenario:
         if 1.0 / self.rates.control_hz >= self.rates.planner_period_s:
             raise ValueError("rates: the control period must be shorter than planner_period_s")

@@ -53,6 +53,33 @@ def test_defaults_fill_in_a_minimal_file(tmp_path: Path) -> None:
         (GOOD + "disturbances:\n  - kind: teleport\n    at: 1.0\n    dz: 3\n",
          "disturbances.0.dz", "unknown field"),
         (GOOD + "disturbances:\n  - kind: levitate\n    at: 1.0\n", "disturbances.0", "kind"),
+        # fault fields are as strict as every other number: no booleans, no quoted numbers
+        (GOOD + "disturbances:\n  - {kind: weak_motor, at: 1, duration_s: true, strength: 0.5}\n",
+         "disturbances.0.duration_s", "valid number"),
+        (GOOD + "disturbances:\n  - {kind: lidar_blackout, at: '1', duration_s: 1}\n",
+         "disturbances.0.at", "valid number"),
+        (GOOD + "disturbances:\n  - {kind: fault_campaign, count: 3, translation_m: [true, 1]}\n",
+         "disturbances.0.translation_m.0", "valid number"),
+        # obstacle names are followed in the order the disturbances fire
+        (GOOD + "disturbances:\n"
+         "  - {kind: move_obstacle, at: 1, name: ghost, pose: {x: 1, y: 0}}\n",
+         "disturbances.0.name", "no obstacle of that name exists then"),
+        (GOOD + "disturbances:\n"
+         "  - {kind: remove_obstacle, at: 2.5, name: b}\n"
+         "  - {kind: spawn_obstacle, at: 2.0, name: b, pose: {x: 1, y: 0}}\n"
+         "  - {kind: remove_obstacle, at: 3.0, name: b}\n",
+         "disturbances.2.name", "remove_obstacle 'b' at 3 s: no obstacle"),
+        (GOOD + "disturbances:\n"
+         "  - {kind: spawn_obstacle, at: 1, name: a, pose: {x: 1, y: 0}}\n"
+         "  - {kind: spawn_obstacle, at: 1, name: a, pose: {x: 2, y: 0}}\n",
+         "disturbances.1.name", "exists already"),
+        (GOOD + "world: {obstacle_slots: 1}\ndisturbances:\n"
+         "  - {kind: spawn_obstacle, at: 1, name: a, pose: {x: 1, y: 0}}\n"
+         "  - {kind: spawn_obstacle, at: 2, name: b, pose: {x: 2, y: 0}}\n",
+         "disturbances.1.name", "all 1 obstacle slots are in use"),
+        (GOOD + "disturbances:\n"
+         "  - {kind: spawn_obstacle, at: 1, name: a, size: [2.5, 0.1], pose: {x: 1, y: 0}}\n",
+         "disturbances.0.size", "world.max_obstacle_half_extent"),
     ],
 )
 def test_malformed_fields_are_named(tmp_path: Path, text: str, field: str, reason: str) -> None:
@@ -61,7 +88,7 @@ def test_malformed_fields_are_named(tmp_path: Path, text: str, field: str, reaso
         load_scenario(path)
     message = str(info.value)
     assert str(path) in message
-    assert f"'{field}" in message
+    assert f"'{field}'" in message
     assert reason in message
     assert "\n" not in message
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field, replace
 from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
 
 from sbamp_twin.messages import DriveCommand, Odometry, Pose2D, Scan, wrap_angle
 
@@ -43,7 +43,7 @@ Trigger = Literal["time", "before_planning_cycle"]
 
 
 class _Fault(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
     at: float = Field(ge=0, le=3600)
     trigger: Trigger = "time"
@@ -171,7 +171,7 @@ class FaultCampaign(BaseModel):
     items from ``at`` on, ``min_spacing_s``..``max_spacing_s`` apart, cycling through
     ``kinds``; the parameters of each are drawn from the ranges in ``draw_fault``."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
     kind: Literal["fault_campaign"]
     at: float = Field(5.0, ge=0, le=3600)
@@ -179,9 +179,10 @@ class FaultCampaign(BaseModel):
     count: int = Field(ge=1, le=1000)
     min_spacing_s: float = Field(6.0, gt=0, le=600)
     max_spacing_s: float = Field(9.0, gt=0, le=600)
-    kinds: tuple[CampaignKind, ...] = (*POSE_KINDS, *FAULT_KINDS)
-    translation_m: tuple[float, float] = (0.3, 0.7)
-    rotation_rad: tuple[float, float] = (0.4, 1.2)
+    # YAML gives lists: tuples accept them (the rest is strict, as the scenario's models)
+    kinds: Annotated[tuple[CampaignKind, ...], Strict(False)] = (*POSE_KINDS, *FAULT_KINDS)
+    translation_m: Annotated[tuple[float, float], Strict(False)] = (0.3, 0.7)
+    rotation_rad: Annotated[tuple[float, float], Strict(False)] = (0.4, 1.2)
 
     @model_validator(mode="after")
     def _ranges(self) -> FaultCampaign:
@@ -206,33 +207,33 @@ def draw_fault(kind: str, at: float, rng: np.random.Generator) -> Fault:
     u = rng.uniform
     dur = float(u(0.3, 2.0))
     if kind == "lidar_blackout":
-        return LidarBlackout(kind=kind, at=at, duration_s=dur)
+        return LidarBlackout(kind="lidar_blackout", at=at, duration_s=dur)
     if kind == "lidar_freeze":
-        return LidarFreeze(kind=kind, at=at, duration_s=dur)
+        return LidarFreeze(kind="lidar_freeze", at=at, duration_s=dur)
     if kind == "beam_dropout":
-        value = "nan" if rng.random() < 0.5 else "-inf"
-        return BeamDropout(kind=kind, at=at, duration_s=dur, fraction=float(u(0.05, 0.6)),
-                           value=value)
+        value: Literal["nan", "-inf"] = "nan" if rng.random() < 0.5 else "-inf"
+        return BeamDropout(kind="beam_dropout", at=at, duration_s=dur,
+                           fraction=float(u(0.05, 0.6)), value=value)
     if kind == "scan_defect":
         defect = DEFECTS[int(rng.integers(len(DEFECTS)))]
-        return ScanDefect(kind=kind, at=at, duration_s=dur, defect=defect)
+        return ScanDefect(kind="scan_defect", at=at, duration_s=dur, defect=defect)
     if kind == "odometry_dropout":
-        return OdometryDropout(kind=kind, at=at, duration_s=dur)
+        return OdometryDropout(kind="odometry_dropout", at=at, duration_s=dur)
     if kind == "pose_jump":
         r, a = float(u(0.1, 0.5)), float(u(-math.pi, math.pi))
-        return PoseJump(kind=kind, at=at, duration_s=dur, dx=r * math.cos(a),
+        return PoseJump(kind="pose_jump", at=at, duration_s=dur, dx=r * math.cos(a),
                         dy=r * math.sin(a), dtheta=float(u(-0.3, 0.3)))
     if kind == "planner_stall":
-        return PlannerStall(kind=kind, at=at, duration_s=float(u(0.5, 3.0)),
+        return PlannerStall(kind="planner_stall", at=at, duration_s=float(u(0.5, 3.0)),
                             delay_s=float(u(0.3, 1.5)))
     if kind == "lost_drive":
-        return LostDrive(kind=kind, at=at, duration_s=float(u(0.1, 1.0)))
+        return LostDrive(kind="lost_drive", at=at, duration_s=float(u(0.1, 1.0)))
     if kind == "steering_bias":
         sign = 1.0 if rng.random() < 0.5 else -1.0
-        return SteeringBias(kind=kind, at=at, duration_s=float(u(1.0, 4.0)),
+        return SteeringBias(kind="steering_bias", at=at, duration_s=float(u(1.0, 4.0)),
                             bias_rad=sign * float(u(0.02, 0.1)))
     if kind == "weak_motor":
-        return WeakMotor(kind=kind, at=at, duration_s=float(u(2.0, 6.0)),
+        return WeakMotor(kind="weak_motor", at=at, duration_s=float(u(2.0, 6.0)),
                          strength=float(u(0.3, 0.8)))
     raise ValueError(f"unknown fault kind {kind!r}")
 

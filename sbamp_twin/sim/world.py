@@ -23,7 +23,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from sbamp_twin.errors import TrackError, UserInputError
+from sbamp_twin.errors import SimulationUnstableError, TrackError, UserInputError
 from sbamp_twin.messages import DriveCommand, Obstacle, Pose2D, Twist2D, wrap_angle
 from sbamp_twin.params import CarParams
 from sbamp_twin.sim import step_loop as sl
@@ -151,6 +151,11 @@ class World:
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
         self._xfrc = self.data.xfrc_applied
+        # MuJoCo resets the state when it meets NaN or huge values (the run goes on from
+        # the initial pose); these counters say it did (checked once per step call)
+        self._instability = [self.data.warning[int(w)] for w in (
+            mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_BADQACC)]
         self._hit_adr = [int(m.sensor_adr[name(mujoco.mjtObj.mjOBJ_SENSOR, s)])
                          for s in ("chassis_contacts", "chassis_floor_contacts")]
         # the compiled step loop's state (sim/step_loop.py): set points, collision episode
@@ -296,6 +301,13 @@ class World:
             if left:
                 self._refresh_slots()
         self._steps += n
+        if any(w.number for w in self._instability):
+            raise SimulationUnstableError(
+                f"the physics became unstable before t={self._steps * self.model.opt.timestep:.3f}"
+                " s (NaN or huge "
+                "accelerations: MuJoCo reset the car, so the rest of the run would be void); "
+                "a disturbance too violent for the car (a push's impulse or "
+                "angular_impulse?) or car profile values out of range")
 
     def reset(self, pose: Pose2D) -> None:
         """Put the car at rest at ``pose`` (time, counters and servos reset; obstacles stay)."""

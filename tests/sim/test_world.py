@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sbamp_twin.errors import TrackError, UserInputError
+from sbamp_twin.errors import SimulationUnstableError, TrackError, UserInputError
 from sbamp_twin.messages import DriveCommand, Pose2D
 from sbamp_twin.params import F1TENTH
 from sbamp_twin.sim.world import CAR_XML, World, WorldConfig
@@ -292,3 +292,16 @@ def test_car_params_override_limits_and_must_match_the_model_geometry(open_floor
     assert world.setpoints[1] == pytest.approx(0.2)
     with pytest.raises(UserInputError, match="wheelbase"):
         World(open_floor_xml, car=F1TENTH.replace(wheelbase=0.4))
+
+
+def test_an_unstable_simulation_stops_the_run_instead_of_restarting_the_car(
+        open_floor_xml: Path):
+    # An angular impulse of 100 N m s (the push's range) spins the 3.7 kg car at ~2,000
+    # rad/s: MuJoCo meets huge accelerations and resets the state to the initial pose.
+    world = World(open_floor_xml, start=Pose2D(1.0, 0.0, 0.0))
+    world.step(100)
+    world.push((0.0, 0.0), angular_impulse=100.0)
+    with pytest.raises(SimulationUnstableError, match=r"unstable before t=0\.1\d\d s"):
+        world.step(50)
+    world.reset(Pose2D(1.0, 0.0, 0.0))  # a reset world runs again
+    world.step(10)
