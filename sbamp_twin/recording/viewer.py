@@ -6,6 +6,7 @@ the packaged layout next to the run's MCAP and says how to import it.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -33,6 +34,13 @@ def open_viewer(run_dir: Path) -> int:
     """Open the Rerun viewer on ``run_dir/recording.rrd`` (or on an .rrd path); returns the
     viewer's exit code."""
     rrd = _run_file(run_dir, RRD_NAME, ".rrd", "record: {rerun: true}")
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        # the native viewer would fail with a page of window-system errors
+        raise UserInputError(
+            f"no display to open the viewer on (DISPLAY and WAYLAND_DISPLAY are unset): run "
+            f"`rerun {rrd} --web-viewer` and open the address it prints in a browser "
+            "(forward its port over ssh), or copy the file to a machine with a display")
     exe = shutil.which("rerun")
     cmd = [exe, str(rrd)] if exe else [sys.executable, "-m", "rerun", str(rrd)]
     return subprocess.call(cmd)
