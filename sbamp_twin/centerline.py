@@ -7,6 +7,7 @@ the car all share this one reader (projection runs in a compiled kernel, loaded 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
@@ -17,6 +18,9 @@ from sbamp_twin.centerline_csv import read_centerline_csv
 from sbamp_twin.errors import TrackError
 from sbamp_twin.messages import FloatArray
 from sbamp_twin.planning.polyline_kernels import project_near, project_on
+
+# (points (N, 2), unit left normals (N, 2)) -> free width to the right and to the left (N,)
+WidthsFn = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
 
 @dataclass(frozen=True)
@@ -60,25 +64,35 @@ class Centerline:
 
     # -- construction -------------------------------------------------------------------
     @classmethod
-    def from_csv(cls, path: str | FsPath, closed: bool | None = None) -> Centerline:
+    def from_csv(cls, path: str | FsPath, closed: bool | None = None,
+                 measure_widths: WidthsFn | None = None) -> Centerline:
         """Read a centerline CSV (f1tenth_racetracks' layout, or another tool's: see
         ``centerline_csv``).
 
         ``closed=None`` infers a loop when the file repeats its first point at the end, or
         when the last point lies within 1.5x the median point spacing of the first (the
-        racetracks files do not repeat the first point).
+        racetracks files do not repeat the first point). A file without width columns
+        gets its widths from ``measure_widths(points, left_normals) -> (right, left)``
+        when given (the track's walls), else 1 m either side.
         """
         path = FsPath(path)
         if not path.is_file():
             raise TrackError(f"centerline file not found: {path}")
-        pts, w_r, w_l, repeated = read_centerline_csv(path)
+        rows = read_centerline_csv(path)
+        pts = rows.points
         n = pts.shape[0]
         if n < 2:
             raise TrackError(f"{path}: a centerline needs at least 2 distinct points, got {n}")
         if closed is None:
             spacing = np.median(np.linalg.norm(np.diff(pts, axis=0), axis=1))
-            closed = repeated or bool(n > 2 and np.linalg.norm(pts[-1] - pts[0]) <= 1.5 * spacing)
-        return cls(pts, w_r, w_l, closed)
+            closed = rows.repeated or bool(
+                n > 2 and np.linalg.norm(pts[-1] - pts[0]) <= 1.5 * spacing)
+        line = cls(pts, rows.w_right, rows.w_left, closed)
+        if rows.has_widths or measure_widths is None:
+            return line
+        heading = line.headings()
+        w_r, w_l = measure_widths(pts, np.column_stack((-np.sin(heading), np.cos(heading))))
+        return cls(pts, np.asarray(w_r, np.float64), np.asarray(w_l, np.float64), closed)
 
     def to_csv(self, path: str | FsPath) -> None:
         rows = np.column_stack((self.points, self.w_right, self.w_left))

@@ -9,13 +9,15 @@ of them; anything it cannot read is one line naming the file, the line and the r
 
 Columns are found by name when a header names them (``x``/``x_m``, ``y``/``y_m``, and
 ``w_tr_right_m``/``w_right``... for the widths); without names, by position:
-x, y, right width, left width.
+x, y, right width, left width. A file without widths (a race line, logged waypoints) says
+so (``has_widths``): the track then measures them from its walls.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -62,9 +64,19 @@ def _number(text: str, path: Path, line: int, what: str) -> float:
                          f"(a centerline CSV has {LAYOUT})") from None
 
 
-def read_centerline_csv(path: Path) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
-    """(points (N, 2), right widths (N,), left widths (N,), first point repeated at the
-    end) from a centerline CSV; consecutive repeated points are dropped."""
+@dataclass(frozen=True)
+class CenterlineRows:
+    """What a centerline CSV holds (consecutive repeated points dropped)."""
+
+    points: FloatArray  # (N, 2)
+    w_right: FloatArray  # (N,), DEFAULT_HALF_WIDTH_M where the file has no widths
+    w_left: FloatArray  # (N,)
+    repeated: bool  # the first point is repeated at the end (a loop)
+    has_widths: bool  # the file gives the widths (else they are the default)
+
+
+def read_centerline_csv(path: Path) -> CenterlineRows:
+    """The rows of a centerline CSV, checked (one-line errors naming the line)."""
     try:
         text = path.read_bytes().decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -126,7 +138,8 @@ def read_centerline_csv(path: Path) -> tuple[FloatArray, FloatArray, FloatArray,
     repeated = bool(len(out) > 2 and np.all(out[-1, :2] == out[0, :2]))
     if repeated:
         out = out[:-1]
-    return out[:, :2].copy(), out[:, 2].copy(), out[:, 3].copy(), repeated
+    return CenterlineRows(out[:, :2].copy(), out[:, 2].copy(), out[:, 3].copy(), repeated,
+                          has_widths=r_col is not None)
 
 
 def _numeric(text: str) -> bool:
@@ -137,4 +150,4 @@ def _numeric(text: str) -> bool:
     return True
 
 
-__all__ = ["DEFAULT_HALF_WIDTH_M", "read_centerline_csv"]
+__all__ = ["DEFAULT_HALF_WIDTH_M", "CenterlineRows", "read_centerline_csv"]

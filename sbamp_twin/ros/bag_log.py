@@ -48,6 +48,17 @@ def log_source(path: Path) -> Path:
     return path
 
 
+def unreadable_log(path: Path, exc: Exception) -> UserInputError:
+    """The one-line error for a log rosbags cannot read, with what to do about the
+    commonest case: an MCAP whose recorder was killed before it wrote the file's end."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    hint = ""
+    if "magic" in text.lower() and path.suffix == ".mcap":
+        hint = ("; the file has no end (a recording that was killed?): `mcap recover "
+                f"{path.name} -o recovered.mcap` (the mcap CLI) writes a readable copy")
+    return UserInputError(f"{path}: cannot read as a ROS 2 log ({text}){hint}")
+
+
 @dataclass(frozen=True)
 class Retimed:
     """What ``message_times`` changed on one topic."""
@@ -111,4 +122,4 @@ def message_times(topics: dict[str, tuple[FloatArray, FloatArray]]
     return out, changes
 
 
-__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "log_source", "message_times"]
+__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "log_source", "message_times", "unreadable_log"]

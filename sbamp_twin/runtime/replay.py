@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
-from sbamp_twin.ros.bag_log import log_source, message_times
+from sbamp_twin.ros.bag_log import log_source, message_times, unreadable_log
 from sbamp_twin.ros.convert import (
     odometry_from_ros,
     ros2_typestore,
@@ -76,7 +76,7 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
     except UserInputError:
         raise
     except Exception as exc:  # rosbags raises several types for unreadable files
-        raise UserInputError(f"{log}: cannot read as a ROS 2 MCAP log ({exc})") from None
+        raise unreadable_log(log, exc) from None
     for rows, topic in ((scans, scan_topic), (odoms, odom)):
         if not rows:
             raise UserInputError(f"{log}: topic {topic} has no messages")

@@ -29,7 +29,7 @@ from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.params import CarParams
-from sbamp_twin.ros.bag_log import log_source, message_times
+from sbamp_twin.ros.bag_log import log_source, message_times, unreadable_log
 from sbamp_twin.ros.convert import ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
@@ -103,7 +103,7 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
     except UserInputError:
         raise
     except Exception as exc:  # rosbags raises several types for unreadable files
-        raise UserInputError(f"{path}: not a readable ROS 2 log: {exc}") from None
+        raise unreadable_log(path, exc) from None
     if cmds and odom:
         times, changes = message_times({
             DRIVE_TOPIC: (np.array([c[0] for c in cmds]), np.array(received[DRIVE_TOPIC])),

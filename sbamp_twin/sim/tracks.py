@@ -117,12 +117,14 @@ def _load_xml(xml_path: Path, centerline: str | Path | None, map_yaml: Path | No
             f"no centerline for {xml_path}: expected {csv} (x_m, y_m, w_tr_right_m, "
             "w_tr_left_m), or `centerline: PATH` in the scenario (centerline=PATH from Python)"
         )
-    line = Centerline.from_csv(csv)
     try:
         warn_if_slow(xml_path, xml_path.read_bytes().count(b"<geom"))  # cheap: no parsing
     except OSError:
         pass  # MuJoCo's load reports it
     walls = walls_from_xml(xml_path)
+    # a centerline without widths (a race line, logged waypoints) is measured on the walls
+    line = Centerline.from_csv(csv, measure_widths=partial(free_widths, walls) if walls
+                               else None)
     bounds = walls_bounds(walls, fallback=line)
     warn_if_slow(xml_path, len(walls), bounds)
     heading = float(line.headings()[0])
@@ -270,6 +272,40 @@ def distance_to_walls(xy: FloatArray, walls: Sequence[Obstacle]) -> FloatArray:
             dist = np.linalg.norm(out, axis=1)
         best = np.minimum(best, dist)
     return best
+
+
+MAX_MEASURED_WIDTH_M = 5.0  # free width measured from the walls: at most this (open space)
+WIDTH_RASTER_MAX_CELLS = 4_000_000  # the walls' raster for it: 5 cm, coarser on big maps
+
+
+def free_widths(walls: Sequence[Obstacle], points: FloatArray, normals: FloatArray
+                ) -> tuple[FloatArray, FloatArray]:
+    """The free width to the right and to the left of each point: how far one can go along
+    the unit left normal (negated for the right) before a wall or the walls' extent, on a
+    raster of the walls, at most ``MAX_MEASURED_WIDTH_M`` (0 for a point inside a wall)."""
+    bounds = walls_bounds(walls)
+    xmin, ymin, xmax, ymax = bounds
+    res = max(0.05, math.sqrt((xmax - xmin) * (ymax - ymin) / WIDTH_RASTER_MAX_CELLS))
+    occupied = rasterize(walls, resolution=res, bounds=bounds).data > 0
+    rows_n, cols_n = occupied.shape
+    steps = np.arange(math.ceil(MAX_MEASURED_WIDTH_M / res) + 1) * res  # (K,) along a normal
+    widths = []
+    for side in (-1.0, 1.0):  # right, then left
+        out = np.empty(len(points))
+        for i in range(0, len(points), 2000):  # (chunk, K, 2) samples at a time
+            q = (points[i:i + 2000, None, :]
+                 + side * normals[i:i + 2000, None, :] * steps[None, :, None])
+            col = np.floor((q[..., 0] - xmin) / res).astype(np.int64)
+            row = np.floor((q[..., 1] - ymin) / res).astype(np.int64)
+            inside = (col >= 0) & (col < cols_n) & (row >= 0) & (row < rows_n)
+            hit = ~inside | occupied[np.where(inside, row, 0), np.where(inside, col, 0)]
+            first = np.where(hit.any(axis=1), hit.argmax(axis=1), len(steps))
+            # the wall begins between the last free sample and the first hit
+            out[i:i + 2000] = np.where(first < len(steps),
+                                       np.maximum(steps[np.minimum(first, len(steps) - 1)]
+                                                  - 0.5 * res, 0.0), MAX_MEASURED_WIDTH_M)
+        widths.append(np.minimum(out, MAX_MEASURED_WIDTH_M))
+    return widths[0], widths[1]
 
 
 # -- rasterization ----------------------------------------------------------------------

@@ -73,3 +73,26 @@ def test_log_source_takes_files_bag_directories_and_run_directories(tmp_path: Pa
     (run / "other.mcap").write_bytes(b"")
     with pytest.raises(UserInputError, match=r"2 \.mcap files"):
         log_source(run)
+
+
+def test_a_killed_recording_says_how_to_recover_it(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from sbamp_twin.ros.convert import ros2_typestore
+    from sbamp_twin.runtime.replay import read_sensor_log
+    from sbamp_twin.sim.calibrate import read_drive_log
+
+    ts = ros2_typestore()
+    with Writer(tmp_path / "bag", version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+        for k in range(200):
+            msg = ts.types["std_msgs/msg/String"](data=f"message {k}")
+            w.write(conn, k * 10**7, ts.serialize_cdr(msg, msg.__msgtype__))
+    whole = (tmp_path / "bag" / "bag.mcap").read_bytes()
+    cut = tmp_path / "killed.mcap"
+    cut.write_bytes(whole[: len(whole) * 2 // 3])  # no footer, as after a SIGKILL
+    for read in (read_sensor_log, read_drive_log):
+        with pytest.raises(UserInputError) as err:
+            read(cut)
+        message = str(err.value)
+        assert "killed.mcap" in message and "mcap recover" in message and "\n" not in message

@@ -370,3 +370,21 @@ def test_a_world_slow_to_set_up_is_said_once_per_process_with_its_size(
     # up in about a second, so it says nothing; 50,000 boxes take longer to compile alone.
     assert map_import.setup_estimate_s(4_000, 75.0 * 75.0) < 2.0
     assert map_import.setup_estimate_s(50_000, 0.0) > 5.0
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_a_centerline_without_widths_gets_them_from_the_walls(tmp_path: Path,
+                                                              direction: float) -> None:
+    # a line 0.3 m left of the 2 m corridor's axis (walls' inner faces at y = +-1)
+    xs = np.arange(0.5, 4.51, 0.1)[::int(direction)]
+    csv = tmp_path / "line.csv"
+    csv.write_text("x,y\n" + "".join(f"{x:.2f},0.3\n" for x in xs))
+    line = load_track(tracks_dir() / "corridor_5x2.xml", centerline=csv).centerline
+    north, south = (line.w_left, line.w_right) if direction > 0 else (line.w_right, line.w_left)
+    np.testing.assert_allclose(north, 0.7, atol=0.05)
+    np.testing.assert_allclose(south, 1.3, atol=0.05)
+    # widths the file gives are kept as written
+    csv.write_text("x,y,w_tr_right_m,w_tr_left_m\n" + "".join(f"{x:.2f},0.3,0.4,0.5\n"
+                                                             for x in xs))
+    line = load_track(tracks_dir() / "corridor_5x2.xml", centerline=csv).centerline
+    assert np.all(line.w_right == 0.4) and np.all(line.w_left == 0.5)
