@@ -21,6 +21,7 @@ any long-running command (``run``, ``sweep``, the ROS bridge, ``--hardware``)::
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -102,7 +103,9 @@ def interrupt_deferred() -> Iterator[None]:
     action. Nested blocks forward to the outermost. A no-op off the main thread (signals
     are delivered to the main thread anyway).
     """
-    if not _on_main_thread():
+    if not _on_main_thread() or sys.is_finalizing():
+        # (at interpreter exit, e.g. an environment's episode closed by the garbage
+        # collector, there is nothing left to interrupt and handlers cannot be restored)
         yield
         return
     pending: list[tuple[int, FrameType | None]] = []
@@ -123,7 +126,10 @@ def interrupt_deferred() -> Iterator[None]:
         yield
     finally:
         for signum, handler in previous.items():
-            signal.signal(signum, handler)
+            try:
+                signal.signal(signum, handler)
+            except (ValueError, TypeError):  # the interpreter is shutting down
+                pass
         if pending:
             signum, frame = pending[0]
             handler = previous[signum]

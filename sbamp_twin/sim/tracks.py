@@ -29,19 +29,12 @@ from sbamp_twin.messages import FloatArray, Obstacle, ObstacleShape, OccupancyGr
 from sbamp_twin.sim import map_import
 from sbamp_twin.sim.model_files import models_dir as models_dir  # re-exported
 from sbamp_twin.sim.model_files import tracks_dir
+from sbamp_twin.sim.mujoco_warnings import install_warning_handler
 
 log = logging.getLogger(__name__)
 
 
-def _mujoco_warning(message: str) -> None:
-    log.warning("MuJoCo: %s", " ".join(message.split()))
-
-
-# MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory (a
-# file outside any --out) and prints to stdout; route its warnings to logging instead,
-# unless the embedding program installed a handler of its own.
-if mujoco.get_mju_user_warning() is None:
-    mujoco.set_mju_user_warning(_mujoco_warning)
+install_warning_handler()  # MuJoCo warnings to logging, not MUJOCO_LOG.TXT
 
 BUILTIN_TRACKS = ("corridor_5x2", "straightaway", "indoor_loop")
 WALL_GROUP = 0  # geom group of walls and run-time obstacles (what the lidar sees)

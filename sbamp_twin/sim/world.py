@@ -30,6 +30,7 @@ from sbamp_twin.sim import step_loop as sl
 from sbamp_twin.sim.car_profile import CarProfile, load_profile
 from sbamp_twin.sim.config import WorldConfig
 from sbamp_twin.sim.model_files import models_dir
+from sbamp_twin.sim.mujoco_warnings import install_warning_handler
 from sbamp_twin.sim.obstacles import LIDAR_GROUP, ObstaclePool, add_obstacle_slots
 from sbamp_twin.sim.vehicle import VehicleModel, apply_profile
 from sbamp_twin.sim.wall_culling import (
@@ -39,6 +40,8 @@ from sbamp_twin.sim.wall_culling import (
     box_walls,
     track_spec_without,
 )
+
+install_warning_handler()  # MuJoCo warnings to logging, not MUJOCO_LOG.TXT
 
 # The car beside the tracks: $SBAMP_TWIN_MODELS, the package's data or the checkout's.
 CAR_XML = models_dir() / "roboracer.xml"

@@ -90,3 +90,24 @@ def test_safety_layer_is_on_by_default_and_switchable() -> None:
     collisions, metrics = _drive_into_the_wall(safety=False)
     assert collisions == 1  # terminate_on_collision ended it at the wall
     assert metrics["collisions"] == 1 and metrics["duration_s"] < 4.0
+
+
+def test_a_script_that_never_closes_its_env_exits_without_a_traceback(tmp_path) -> None:
+    # the episode left open is closed by the garbage collector at interpreter exit, when
+    # signal handlers can no longer be restored
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = tmp_path / "train.py"
+    script.write_text(
+        "import gymnasium\nimport sbamp_twin.envs\n"
+        "env = gymnasium.make('sbamp_twin.envs:SbampTwin-v0')\nenv.reset(seed=0)\n"
+        "for _ in range(3):\n    env.step(env.action_space.sample())\nprint('stepped')\n")
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root), "MUJOCO_GL": "egl"}
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.strip() == "stepped", proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr

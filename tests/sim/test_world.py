@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
@@ -295,7 +296,7 @@ def test_car_params_override_limits_and_must_match_the_model_geometry(open_floor
 
 
 def test_an_unstable_simulation_stops_the_run_instead_of_restarting_the_car(
-        open_floor_xml: Path):
+        open_floor_xml: Path, caplog: pytest.LogCaptureFixture):
     # An angular impulse of 100 N m s (the push's range) spins the 3.7 kg car at ~2,000
     # rad/s: MuJoCo meets huge accelerations and resets the state to the initial pose.
     world = World(open_floor_xml, start=Pose2D(1.0, 0.0, 0.0))
@@ -303,5 +304,36 @@ def test_an_unstable_simulation_stops_the_run_instead_of_restarting_the_car(
     world.push((0.0, 0.0), angular_impulse=100.0)
     with pytest.raises(SimulationUnstableError, match=r"unstable before t=0\.1\d\d s"):
         world.step(50)
+    # ... and MuJoCo's own warning is not printed beside that error (one line for the user)
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
     world.reset(Pose2D(1.0, 0.0, 0.0))  # a reset world runs again
     world.step(10)
+
+
+def test_world_alone_logs_mujoco_warnings_instead_of_writing_mujoco_log_txt(tmp_path: Path):
+    # st.World without the CLI or a track loader: MuJoCo's default handler would write
+    # MUJOCO_LOG.TXT into the working directory and print to stdout
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import logging, sys\n"
+        "logging.basicConfig(level=logging.WARNING, stream=sys.stderr)\n"
+        "import mujoco\n"
+        "from sbamp_twin.sim.world import World\n"
+        "assert mujoco.get_mju_user_warning() is not None\n"
+        "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><freejoint/>"
+        "<geom size=\".1\"/></body></worldbody></mujoco>')\n"
+        "d = mujoco.MjData(m)\n"
+        "d.qvel[:] = 1e30  # a warning: huge velocity (MuJoCo resets the state)\n"
+        "mujoco.mj_step(m, d)\n"
+        "assert d.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number == 1\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(root), "MUJOCO_GL": "egl"})
+    assert proc.returncode == 0, proc.stderr
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert "WARNING" not in proc.stdout
