@@ -44,7 +44,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_sim import ring_map
-from recording_streams import LoopClock, print_stream_costs, scenario_with
+from recording_streams import LoopClock, print_stream_costs, recording_cpu_split, scenario_with
 
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET_WALL = 0.10  # issue 14: recording <= 10% of a run's wall time
@@ -108,7 +108,8 @@ def one_run(scenario_path: Path, duration: float, config: str, full_rate: bool =
 
 def run_in_child(scenario_path: Path, duration: float, config: str,
                  full_rate: bool = False) -> dict[str, Any]:
-    """``one_run`` in a fresh Python process (this file with ``--child``)."""
+    """``one_run`` in a fresh Python process (this file with ``--child``); config "split":
+    ``recording_cpu_split`` of a run with both recorders instead."""
     job = {"scenario": str(scenario_path), "duration": duration, "config": config,
            "full_rate": full_rate}
     out = subprocess.run([sys.executable, __file__, "--child", json.dumps(job)],
@@ -160,6 +161,21 @@ def recording_cost(scenario_path: str | Path, duration: float = 120.0, *, repeat
     return out
 
 
+def in_run_share(scenario_path: Path, duration: float, repeats: int) -> str:
+    """What the recorders' own code takes of the main thread inside recorded runs (each in a
+    fresh process, timed call by call: steady on a loaded machine, as both sides of the
+    ratio slow down alike), median (least..most) of ``max(2, repeats // 2)`` runs."""
+    runs = [run_in_child(scenario_path, duration, "split")
+            for _ in range(max(2, repeats // 2))]
+    share = np.array([r["recorders"] / r["loop"] for r in runs])
+    ms = np.array([r["recorders"] for r in runs]) * 1e3 / duration
+    extra = np.array([r["grid_messages"] + r["ds_field"] for r in runs]) * 1e3 / duration
+    return (f"in recorded runs, the recorders' own calls: {np.median(ms):.2f} ms main-thread "
+            f"CPU per sim s = {np.median(share):.1%} ({share.min():.1%}..{share.max():.1%}) of "
+            f"the tick loop's, + {np.median(extra):.2f} ms per sim s building grid messages "
+            "and DS fields for them")
+
+
 def _spread(r: dict[str, float], key: str) -> str:
     """``+4.1% (+2.0..+6.3)``: median (least..most) over rounds."""
     return f"{r[key]:+.1%} ({r[key + '_min']:+.1%}..{r[key + '_max']:+.1%})"
@@ -182,8 +198,12 @@ def main() -> None:
     args = ap.parse_args()
     if args.child:
         job = json.loads(args.child)
-        print(json.dumps(one_run(Path(job["scenario"]), job["duration"], job["config"],
-                                 job["full_rate"])))
+        path = Path(job["scenario"])
+        if job["config"] == "split":
+            recording_cpu_split(path, 1.0)  # warm-up
+            print(json.dumps(recording_cpu_split(path, job["duration"])))
+        else:
+            print(json.dumps(one_run(path, job["duration"], job["config"], job["full_rate"])))
         return
     print(f"load average {os.getloadavg()[0]:.1f} (2 cores, shared); "
           f"{'full rate' if args.full_rate else 'default rates'}")
@@ -206,6 +226,7 @@ def main() -> None:
             print(f"  {'':<7}{'wall':>26}{'CPU, all threads':>26}{'CPU, main thread':>26}")
             for k in args.configs:
                 print(f"  {k:<7}" + "".join(f"{_spread(r, f'{k}_{m}'):>26}" for m in MEASURES))
+            print("  " + in_run_share(paths[name], duration[name], args.repeats))
         for name in args.streams:
             print_stream_costs(name, duration[name], args.repeats, args.full_rate, paths[name])
 

@@ -92,7 +92,7 @@ def _command_rows(cmd: list[tuple[float, ...]],
     """Buffered commands as rows: t, step, speed, steer, V, segment (4), attractor (2);
     NaN where a command had no DS reference."""
     a = np.full((len(cmd), 11), np.nan)
-    a[:, :5] = cmd
+    a[:, :5] = np.array(cmd, dtype=np.float64)  # (assigning the tuples directly: 2x slower)
     for col, k, j in ((5, 4, 0), (9, 2, 1)):
         rows = [i for i, d in enumerate(ds) if d[j] is not None]
         if len(rows) == len(ds):  # the usual case: every command has its reference
@@ -183,7 +183,7 @@ class RerunRecorder:
         self._n_events = 0
         self._bytes = 0
         self._rows = 0
-        self._last_pose: tuple[float, float, float] | None = None
+        self._last_pose: Pose2D | None = None
         self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * 0.58
         self._n_scans = self._n_grids = self._n_fields = 0
         self._last_grid: OccupancyGrid | None = None
@@ -307,7 +307,7 @@ class RerunRecorder:
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
         # 100 Hz: the thinning test inline (no call), a tuple appended
         t, x, y, theta = self._t, pose.x, pose.y, pose.theta
-        self._last_pose = (x, y, theta)
+        self._last_pose = pose
         self.trail.add(t, x, y, speed)
         if t + 1e-9 < self._kept_truth + self._p_truth:
             return
@@ -462,7 +462,7 @@ class RerunRecorder:
         self._kept = dict.fromkeys(self._kept, -math.inf)  # show the aftermath at once
         self._kept_truth = self._kept_odom = self._kept_cmd = -math.inf
         self._last_grid_t = -math.inf  # the next grid offered is taken
-        car = self._last_pose or (0.0, 0.0, 0.0)
+        car = self.car_pose or (0.0, 0.0, 0.0)
         self._log("events", rr.TextLog(f"[{kind}] {text}", level="WARN", color=color))
         self._log(
             f"map/events/{self._n_events:03d}",
@@ -491,7 +491,8 @@ class RerunRecorder:
     @property
     def car_pose(self) -> tuple[float, float, float] | None:
         """The last true pose logged (x, y, theta), if any."""
-        return self._last_pose
+        p = self._last_pose
+        return None if p is None else (p.x, p.y, p.theta)
 
     def final_blueprint(self) -> rrb.Blueprint | None:
         """A layout to send at close in place of ``begin``'s (None: keep that one); e.g. the
