@@ -128,8 +128,7 @@ class MultiRecorder:
                      if name not in getattr(type(r), "IGNORED_CALLS", ())]
         methods = [getattr(r, name) for r in recorders]
         fan_out: Callable[..., None]
-        if name == "set_time" and len(recorders) >= 2 and all(
-                getattr(type(r), "PLAIN_SET_TIME", False) for r in recorders):
+        if name == "set_time" and len(recorders) >= 2 and all(map(_plain_clock, recorders)):
             fan_out = _clock_setter(recorders)
         elif not methods:
 
@@ -197,6 +196,17 @@ def _pair(name: str, first: Callable[..., None], second: Callable[..., None]
 
 
 _HOT_ARITY = {"log_odometry": 1, "log_command": 2, "log_scan": 2, "log_scalars": 1}
+
+
+def _plain_clock(recorder: Any) -> bool:
+    """Does ``recorder.set_time`` only store ``_t`` and ``_step``? (the class defining it says
+    ``PLAIN_SET_TIME = True``; a subclass or an instance replacing it is called as usual)"""
+    if "set_time" in getattr(recorder, "__dict__", {}):
+        return False
+    for klass in type(recorder).__mro__:
+        if "set_time" in vars(klass):
+            return bool(vars(klass).get("PLAIN_SET_TIME", False))
+    return False
 
 
 def _clock_setter(recorders: list[Any]) -> Callable[[float, int], None]:

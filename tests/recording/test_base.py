@@ -57,6 +57,15 @@ def test_recorders_with_a_plain_clock_get_the_time_from_one_call() -> None:
     mixed.set_time(1.0, 10)
     assert c.calls == [("set_time", 1.0, 10)]
 
+    class Overriding(PlainClock):  # inherits the flag, not the plain set_time
+        def set_time(self, t: float, step: int) -> None:
+            self.calls.append(("set_time", t, step))
+
+    d, e = Overriding(), PlainClock()
+    e.set_time = lambda t, step: e.calls.append(("patched", t))  # type: ignore[method-assign]
+    MultiRecorder([d, e]).set_time(4.0, 40)
+    assert d.calls == [("set_time", 4.0, 40)] and e.calls == [("patched", 4.0)]
+
 
 @pytest.mark.parametrize("kind", ["rerun", "mcap"])
 def test_the_recorders_set_time_only_stores_the_time(tmp_path, kind: str) -> None:
