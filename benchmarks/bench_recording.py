@@ -14,7 +14,10 @@ table prints the median and the spread (min..max) over the rounds. Timed: the ti
 process's threads (the Rerun SDK encodes in its own) and CPU of the main thread (the tick
 loop's: what recording adds to it is what a run waits for on a busy machine). The runtime's
 own work for recording (building the grid messages the recorders keep, sampling the DS
-field) is included; loading the map, the same either way, is not.
+field) is included; loading the map, the same either way, is not. A last line per track
+times the recorders' own calls inside recorded runs (fresh processes, call by call, the
+clock's own cost taken off): a share of the same run's tick loop, so it stays steady when
+other processes slow the machine down, where the wall-time ratios swing by tens of percent.
 
 The stream table (``recording_streams``) replays the recorder calls of one recorded run into
 fresh recorders that receive one stream at a time. ``recording_cost(scenario_path,

@@ -273,6 +273,7 @@ def stream_costs(scenario_path: Path, duration: float, repeats: int = 3,
 
 def print_stream_costs(name: str, duration: float, repeats: int, full_rate: bool,
                        path: Path) -> None:
+    recording_cpu_split(path, 1.0)  # warm-up: the recorders' lazy imports, first calls
     split = recording_cpu_split(path, duration)
     loop, loop_all = split.pop("loop"), split.pop("loop_all")
     print(f"\nmain-thread CPU of recording, {name} (one run with both recorders, {duration:.0f} s; "
