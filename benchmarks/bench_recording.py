@@ -164,19 +164,27 @@ def recording_cost(scenario_path: str | Path, duration: float = 120.0, *, repeat
     return out
 
 
-def in_run_share(scenario_path: Path, duration: float, repeats: int) -> str:
+def in_run_share(scenario_path: Path, duration: float, repeats: int) -> dict[str, float]:
     """What the recorders' own code takes of the main thread inside recorded runs (each in a
     fresh process, timed call by call: steady on a loaded machine, as both sides of the
-    ratio slow down alike), median (least..most) of ``max(2, repeats // 2)`` runs."""
+    ratio slow down alike) over ``max(2, repeats // 2)`` runs: ``share`` (median),
+    ``share_min``, ``share_max`` (of the tick loop's main-thread CPU), ``ms_per_s`` (main-
+    thread CPU per sim s) and ``extra_ms_per_s`` (building grid messages and DS fields)."""
     runs = [run_in_child(scenario_path, duration, "split")
             for _ in range(max(2, repeats // 2))]
     share = np.array([r["recorders"] / r["loop"] for r in runs])
     ms = np.array([r["recorders"] for r in runs]) * 1e3 / duration
     extra = np.array([r["grid_messages"] + r["ds_field"] for r in runs]) * 1e3 / duration
-    return (f"in recorded runs, the recorders' own calls: {np.median(ms):.2f} ms main-thread "
-            f"CPU per sim s = {np.median(share):.1%} ({share.min():.1%}..{share.max():.1%}) of "
-            f"the tick loop's, + {np.median(extra):.2f} ms per sim s building grid messages "
-            "and DS fields for them")
+    return {"share": float(np.median(share)), "share_min": float(share.min()),
+            "share_max": float(share.max()), "ms_per_s": float(np.median(ms)),
+            "extra_ms_per_s": float(np.median(extra))}
+
+
+def describe_share(s: dict[str, float]) -> str:
+    return (f"in recorded runs, the recorders' own calls: {s['ms_per_s']:.2f} ms main-thread "
+            f"CPU per sim s = {s['share']:.1%} ({s['share_min']:.1%}..{s['share_max']:.1%}) "
+            f"of the tick loop's, + {s['extra_ms_per_s']:.2f} ms per sim s building grid "
+            "messages and DS fields for them")
 
 
 def _spread(r: dict[str, float], key: str) -> str:
@@ -229,7 +237,7 @@ def main() -> None:
             print(f"  {'':<7}{'wall':>26}{'CPU, all threads':>26}{'CPU, main thread':>26}")
             for k in args.configs:
                 print(f"  {k:<7}" + "".join(f"{_spread(r, f'{k}_{m}'):>26}" for m in MEASURES))
-            print("  " + in_run_share(paths[name], duration[name], args.repeats))
+            print("  " + describe_share(in_run_share(paths[name], duration[name], args.repeats)))
         for name in args.streams:
             print_stream_costs(name, duration[name], args.repeats, args.full_rate, paths[name])
 

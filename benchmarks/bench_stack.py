@@ -38,7 +38,7 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from bench_recording import BUDGET_MB_PER_S, BUDGET_WALL, recording_cost
+from bench_recording import BUDGET_MB_PER_S, BUDGET_WALL, in_run_share, recording_cost
 from bench_recording import DEFAULT_DURATION as RECORDING_DURATION
 from bench_recording import TRACKS as RECORDING_TRACKS
 from bench_sim import generated_maps, print_lidar_vs_gym, print_step_costs
@@ -270,18 +270,22 @@ def main() -> None:
     rec_repeats = max(args.repeat, 3)
     print(f"\nrecording (both recorders, default rates; bench_recording.py: one fresh process "
           f"per run, {rec_repeats} interleaved rounds): more wall time and main-thread CPU than "
-          f"recorders off in the same round, median (least..most), and MB per simulated second "
-          f"(goals <= {BUDGET_WALL:.0%}, <= {BUDGET_MB_PER_S} MB/s):")
+          f"recorders off in the same round, median (least..most); the recorders' own calls "
+          f"as a share of a recorded run's main thread (steady under load); MB per simulated "
+          f"second (goals <= {BUDGET_WALL:.0%}, <= {BUDGET_MB_PER_S} MB/s):")
     print(f"{'scenario':<14}{'sim s':>6}{'off s':>7}{'both, wall':>26}{'main thread':>26}"
-          f"{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}{'metrics':>9}")
+          f"{'own calls':>11}{'rrd MB/s':>10}{'mcap MB/s':>11}{'sum MB/s':>10}{'metrics':>9}")
     with tempfile.TemporaryDirectory() as tmp:
         for name, make in RECORDING_TRACKS.items():
             sim_s = max(args.duration, RECORDING_DURATION[name])
-            r = recording_cost(make(Path(tmp)), sim_s, repeats=rec_repeats, configs=("both",))
+            path = make(Path(tmp))
+            r = recording_cost(path, sim_s, repeats=rec_repeats, configs=("both",))
+            own = in_run_share(path, sim_s, rec_repeats)
             spread = [f"{r[k]:+.1%} ({r[k + '_min']:+.1%}..{r[k + '_max']:+.1%})"
                       for k in ("both_wall", "both_main")]
             print(f"{name:<14}{r['sim_s']:6.0f}{r['off_wall_s']:7.2f}{spread[0]:>26}"
-                  f"{spread[1]:>26}{r['rrd_mb_per_s']:10.3f}{r['mcap_mb_per_s']:11.3f}"
+                  f"{spread[1]:>26}{own['share']:11.1%}{r['rrd_mb_per_s']:10.3f}"
+                  f"{r['mcap_mb_per_s']:11.3f}"
                   f"{r['mb_per_s']:10.3f}{'same' if r['metrics_equal'] else 'DIFFER':>9}")
     if args.profile:
         print("\nwhere the time of an SBAMP run goes (cProfile, cumulative):")
