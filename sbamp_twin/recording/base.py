@@ -66,7 +66,7 @@ GRID_CELLS_PER_S = 60_000
 
 # Least sim time between two DS fields in recording.rrd (unless ``full_rate``): the field
 # changes with each plan (4 Hz), so 5 Hz shows every fitted field; the runtime samples it
-# no more often than this (a sample costs ~0.15 ms of the controller's time).
+# no more often than this (a sample of the 49-point grid is one compiled call, a few us).
 FIELD_PERIOD_S = 0.2
 
 
