@@ -106,7 +106,7 @@ def read_centerline_csv(path: Path) -> CenterlineRows:
         raise TrackError(f"{path}: no data rows (a centerline CSV has {LAYOUT})")
     x_col, y_col, r_col, l_col = columns if columns is not None else (0, 1, 2, 3)
     width = len(rows[0][1])
-    need = max(c for c in (x_col, y_col) if c is not None) + 1
+    need = max(x_col, y_col) + 1
     if width < need:
         raise TrackError(f"{path}: line {rows[0][0]}: {width} field(s), a centerline needs "
                          f"x and y ({LAYOUT})")

@@ -229,6 +229,7 @@ def _clock_setter(recorders: list[Any]) -> Callable[[float, int], None]:
             r._step = step
     return every
 
+
 class StagedRecorder:
     """A recorder writing its files under temporary names, moved to their final names by
     ``close()``; ``discard()`` closes it and deletes them instead (the run failed, so the

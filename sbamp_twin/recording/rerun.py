@@ -196,8 +196,8 @@ class RerunRecorder:
 
     # ------------------------------------------------------------------ plumbing
 
-    def _count(self) -> None:
-        self._rows += 1
+    def _count(self, rows: int = 1) -> None:
+        self._rows += rows
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
 
@@ -484,9 +484,7 @@ class RerunRecorder:
                 parts = (rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
                 entity = names[key] = "series/scalars/" + "/".join(parts)
             scalars[entity].append((t, step, float(value)))
-        self._rows += len(values)
-        if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
-            self.flush()
+        self._count(len(values))
 
     @property
     def car_pose(self) -> tuple[float, float, float] | None:
