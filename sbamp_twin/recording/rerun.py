@@ -3,9 +3,9 @@
 Placement follows Rerun's documented conventions (see ``rerun_convert``): everything is in
 the ``map`` frame, x right / y up; the layout is ``rerun_layout``, the look ``rerun_style``.
 
-Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) are buffered
-as columns and sent with ``send_columns`` in batches (one Arrow conversion per batch, not
-per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
+Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) and events are
+buffered (numbers in typed rows) and sent with ``send_columns`` in batches (one Arrow
+conversion per batch, not per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
 grids and DS fields; grids are offered by the runtime as ``log_grid_from`` and built only
 when one is due (at most once per ``grid_period_s`` of sim time, less often for maps of
 more than ``base.GRID_CELLS_PER_S`` cells, the map at the end at close); an unchanged grid
@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import math
 import re
+import time
+from array import array
 from collections import defaultdict
 from pathlib import Path
 from typing import ClassVar
@@ -62,8 +64,10 @@ from sbamp_twin.recording.rerun_convert import (
 from sbamp_twin.recording.rerun_layout import default_blueprint
 from sbamp_twin.recording.rerun_scene import log_scene
 from sbamp_twin.recording.rerun_send import (
+    EventRow,
     PlanRow,
     send_commands,
+    send_events,
     send_grids,
     send_plans,
     send_rows,
@@ -73,33 +77,38 @@ from sbamp_twin.recording.rerun_send import (
 from sbamp_twin.recording.rerun_style import (
     COLOR,
     FIELD_ARROW_OF_CAR_LENGTH,
-    RADIUS,
     Z_DS,
-    Z_MARKER,
     Z_POINTS,
     Z_TREE,
 )
 from sbamp_twin.recording.rerun_trail import Trail
 from sbamp_twin.recording.run_name import recording_name
 
+
+def _f64_array() -> array:
+    return array("d")
+
+
 _PLANNER_SERIES = tuple(
     f"series/planner/{k}" for k in ("latency_ms", "iterations", "tree_size", "solved", "cost")
 )
 
 
-def _command_rows(cmd: list[tuple[float, ...]],
-                  ds: list[tuple[np.ndarray | None, np.ndarray | None]]) -> np.ndarray:
-    """Buffered commands as rows: t, step, speed, steer, V, segment (4), attractor (2);
-    NaN where a command had no DS reference."""
-    a = np.full((len(cmd), 11), np.nan)
-    a[:, :5] = np.array(cmd, dtype=np.float64)  # (assigning the tuples directly: 2x slower)
-    for col, k, j in ((5, 4, 0), (9, 2, 1)):
-        rows = [i for i, d in enumerate(ds) if d[j] is not None]
-        if len(rows) == len(ds):  # the usual case: every command has its reference
-            a[:, col : col + k] = np.concatenate([d[j] for d in ds]).reshape(-1, k)
-        elif rows:
-            a[rows, col : col + k] = np.concatenate([ds[i][j] for i in rows]).reshape(-1, k)
-    return a
+_NAN_BYTES = {k: np.full(k, np.nan).tobytes() for k in (2, 4)}
+
+
+def _f64_bytes(a: np.ndarray | None, k: int) -> bytes:
+    """``a``'s ``k`` values as float64 bytes in C order (NaN when there is none)."""
+    if a is None:
+        return _NAN_BYTES[k]
+    if a.dtype != np.float64 or a.size != k:
+        a = np.asarray(a, dtype=np.float64).reshape(k)
+    return a.tobytes()
+
+
+def _rows(buffer: array, width: int) -> np.ndarray:
+    """A typed intake buffer as an (N, width) float64 array (no copy)."""
+    return np.frombuffer(buffer, dtype=np.float64).reshape(-1, width)
 
 
 def _short_label(kind: str, text: str, t: float) -> str:
@@ -164,20 +173,22 @@ class RerunRecorder:
         self._start = (0.0, 0.0)
         self._t = 0.0
         self._step = 0
-        # Row buffers, one tuple per sample, turned into columns at flush time.
-        self._truth: list[tuple[float, ...]] = []  # t, step, x, y, theta, speed, steering
-        self._odom: list[tuple[float, ...]] = []  # t, step, x, y, vx
-        self._cmd: list[tuple[float, ...]] = []  # t, step, speed, steer, V
-        # the command's DS segment (2, 2) and attractor (2,) arrays (None: no reference)
-        self._cmd_ds: list[tuple[np.ndarray | None, np.ndarray | None]] = []
+        # Row buffers: typed (float64) rows, filled while the values are hot in the cache
+        # and read at flush time without a copy (a list of tuples took ~1 us per row to
+        # convert there: its floats are scattered over the heap by then).
+        self._truth = array("d")  # t, step, x, y, theta, speed, steering
+        self._odom = array("d")  # t, step, x, y, vx
+        # t, step, speed, steer, V, DS segment (4), attractor (2); NaN: no reference
+        self._cmd = array("d")
         # t, step, laser x, y, theta, angle_min, angle_increment, range_min, range_max
-        self._scan_rows: list[tuple[float, ...]] = []
+        self._scan_rows = array("d")
         self._scan_ranges: list[np.ndarray] = []
         self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []  # (K, 2) each
         self._scalar_names: dict[str, str] = {}
-        self._scalars: dict[str, list[tuple[float, int, float]]] = defaultdict(list)
+        self._scalars: defaultdict[str, array] = defaultdict(_f64_array)  # t, step, value
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
-        self._waypoints: list[tuple[float, ...]] = []  # t, step, x, y, ambiguous
+        self._waypoints = array("d")  # t, step, x, y, ambiguous
+        self._events: list[EventRow] = []
         self._plans: list[PlanRow] = []
         self.trail = Trail()  # the path driven, for the map
         self._n_events = 0
@@ -214,19 +225,21 @@ class RerunRecorder:
         if self.closed or not self._rows:
             return
         with interrupt_deferred():
-            truth, odom, cmd, cmd_ds = self._truth, self._odom, self._cmd, self._cmd_ds
+            truth, odom, cmd = self._truth, self._odom, self._cmd
             scans, ranges = self._scan_rows, self._scan_ranges
-            fields, scalars = self._fields, self._scalars
+            fields, scalars, events = self._fields, self._scalars, self._events
             grids, waypoints, plans = self._grids, self._waypoints, self._plans
-            self._truth, self._odom, self._cmd, self._cmd_ds = [], [], [], []
-            self._fields = []
-            self._scan_rows, self._scan_ranges = [], []
-            self._grids, self._waypoints, self._plans = [], [], []
-            self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
+            self._truth, self._odom, self._cmd = array("d"), array("d"), array("d")
+            self._fields, self._events = [], []
+            self._scan_rows, self._scan_ranges = array("d"), []
+            self._grids, self._waypoints, self._plans = [], array("d"), []
+            self._scalars, self._rows, self._bytes = defaultdict(_f64_array), 0, 0
+            if events:
+                send_events(self.rec, events)
             if grids:
                 send_grids(self.rec, grids)
             if waypoints:
-                a = np.asarray(waypoints, dtype=np.float64)
+                a = _rows(waypoints, 5)
                 positions = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
                 colors = np.where(
                     a[:, 4:5] > 0,
@@ -239,7 +252,7 @@ class RerunRecorder:
                 send_plans(self.rec, plans)
             self.trail.send(self.rec)
             if truth:
-                a = np.asarray(truth, dtype=np.float64)
+                a = _rows(truth, 7)
                 n = len(a)
                 half = 0.5 * a[:, 4]
                 quat = np.column_stack((np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)))
@@ -250,14 +263,14 @@ class RerunRecorder:
                 send_scalars(self.rec, "series/speed/actual", a, a[:, 5])
                 send_scalars(self.rec, "series/steering/actual", a, a[:, 6])
             if odom:
-                a = np.asarray(odom, dtype=np.float64)
+                a = _rows(odom, 5)
                 pos = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
                 send_rows(self.rec, "map/odom", a, rr.Points3D.columns(positions=pos))
                 send_scalars(self.rec, "series/speed/odom", a, a[:, 4])
             if cmd:
-                send_commands(self.rec, _command_rows(cmd, cmd_ds))
+                send_commands(self.rec, _rows(cmd, 11))
             if scans:
-                send_scans(self.rec, np.asarray(scans, dtype=np.float64), ranges)
+                send_scans(self.rec, _rows(scans, 9), ranges)
             if fields:
                 idx = np.array([(t, st) for t, st, _, _ in fields], dtype=np.float64)
                 origins = np.concatenate([np.reshape(o, (-1, 2)) for _, _, o, _ in fields])
@@ -269,12 +282,8 @@ class RerunRecorder:
                 ).partition([len(o) for _, _, o, _ in fields])
                 send_rows(self.rec, "map/ds/field", idx, cols)
             for entity, rows in scalars.items():
-                a = np.asarray(rows, dtype=np.float64)
+                a = _rows(rows, 3)
                 send_scalars(self.rec, entity, a, a[:, 2])
-
-    def _scalar(self, entity: str, value: float) -> None:
-        self._scalars[entity].append((self._t, self._step, value))
-        self._rows += 1
 
     def _due(self, stream: str) -> bool:
         """Keep this sample of ``stream``? (at most one per ``periods[stream]`` of sim time)"""
@@ -312,7 +321,7 @@ class RerunRecorder:
         if t + 1e-9 < self._kept_truth + self._p_truth:
             return
         self._kept_truth = t
-        self._truth.append((t, self._step, x, y, theta, speed, steering))
+        self._truth.extend((t, self._step, x, y, theta, speed, steering))
         self._rows += 1
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
@@ -322,7 +331,7 @@ class RerunRecorder:
         if t + 1e-9 < self._kept_odom + self._p_odom:
             return
         self._kept_odom = t
-        self._odom.append((t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
+        self._odom.extend((t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
         self._rows += 1
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
@@ -332,19 +341,8 @@ class RerunRecorder:
         if (self._n_scans - 1) % self.every_n or not self._due("scan"):
             return
         lp = laser_pose
-        self._scan_rows.append(
-            (
-                self._t,
-                self._step,
-                lp.x,
-                lp.y,
-                lp.theta,
-                scan.angle_min,
-                scan.angle_increment,
-                scan.range_min,
-                scan.range_max,
-            )
-        )
+        self._scan_rows.extend((self._t, self._step, lp.x, lp.y, lp.theta, scan.angle_min,
+                                scan.angle_increment, scan.range_min, scan.range_max))
         ranges = np.array(scan.ranges, dtype=np.float32)  # a copy
         self._scan_ranges.append(ranges)
         self._bytes += 3 * ranges.nbytes  # ~ the hits it becomes
@@ -401,9 +399,8 @@ class RerunRecorder:
         self._count()
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
-        self._waypoints.append(
-            (self._t, self._step, waypoint.x, waypoint.y, float(waypoint.ambiguous))
-        )
+        self._waypoints.extend(
+            (self._t, self._step, waypoint.x, waypoint.y, float(waypoint.ambiguous)))
         self._count()
 
     def log_plan(self, result: PlanResult) -> None:
@@ -425,7 +422,7 @@ class RerunRecorder:
             1e3 * result.compute_time_s, result.iterations, result.tree_size,
             float(result.solved), result.cost,
         ), strict=True):
-            scalars[entity].append((t, step, float(value)))
+            scalars[entity].extend((t, step, value))
         self._rows += 5
         self._count()
 
@@ -433,11 +430,10 @@ class RerunRecorder:
         t = self._t
         if t + 1e-9 >= self._kept_cmd + self._p_cmd:
             self._kept_cmd = t
-            self._cmd.append(
-                (t, self._step, command.speed, command.steering_angle, state.lyapunov)
-            )
-            # the state's own arrays (made per step by the controller): kept, not copied
-            self._cmd_ds.append((state.segment, state.attractor))
+            cmd = self._cmd
+            cmd.extend((t, self._step, command.speed, command.steering_angle, state.lyapunov))
+            cmd.frombytes(_f64_bytes(state.segment, 4))  # the (2, 2) segment, row-major
+            cmd.frombytes(_f64_bytes(state.attractor, 2))
         self._n_fields += 1
         if (
             len(state.field_points)
@@ -463,18 +459,13 @@ class RerunRecorder:
         self._kept_truth = self._kept_odom = self._kept_cmd = -math.inf
         self._last_grid_t = -math.inf  # the next grid offered is taken
         car = self.car_pose or (0.0, 0.0, 0.0)
-        self._log("events", rr.TextLog(f"[{kind}] {text}", level="WARN", color=color))
-        self._log(
-            f"map/events/{self._n_events:03d}",
-            rr.Points3D(
-                [[car[0], car[1], Z_MARKER]],
-                radii=RADIUS["marker"],
-                colors=color,
-                labels=_short_label(kind, text, self._t),
-                show_labels=True,
-            ),
-        )
+        # buffered, sent as columns at flush (with the wall-clock log_time a log call stamps)
+        self._events.append((
+            self._t, self._step, time.time_ns(), color, f"[{kind}] {text}",
+            f"map/events/{self._n_events:03d}", _short_label(kind, text, self._t),
+            car[0], car[1]))
         self._n_events += 1
+        self._count(2)
 
     def log_scalars(self, values: dict[str, float]) -> None:
         names, scalars, t, step = self._scalar_names, self._scalars, self._t, self._step
@@ -483,7 +474,7 @@ class RerunRecorder:
             if entity is None:
                 parts = (rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
                 entity = names[key] = "series/scalars/" + "/".join(parts)
-            scalars[entity].append((t, step, float(value)))
+            scalars[entity].extend((t, step, value))
         self._count(len(values))
 
     @property

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from sbamp_twin.messages import OccupancyGrid
@@ -20,7 +21,7 @@ from sbamp_twin.recording.rerun_convert import (
     ragged_strips,
     xyz,
 )
-from sbamp_twin.recording.rerun_style import Z_DS, Z_GRID, Z_PATH, Z_POINTS
+from sbamp_twin.recording.rerun_style import RADIUS, Z_DS, Z_GRID, Z_MARKER, Z_PATH, Z_POINTS
 
 
 def send_commands(rec: rr.RecordingStream, a: np.ndarray) -> None:
@@ -72,6 +73,45 @@ def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarra
     pos[:, 2] = Z_POINTS
     cols = rr.Points3D.columns(positions=pos).partition(hit.sum(axis=1).tolist())
     send_rows(rec, "map/scan", rows, cols)
+
+
+# One buffered event: (sim time, step, wall-clock ns, colour, events-table text, marker
+# entity, marker label, x, y).
+EventRow = tuple[float, int, int, tuple[int, int, int], str, str, str, float, float]
+
+
+class _Index:
+    """A time column as its Arrow array (rerun's ``TimeColumnLike``): sliceable, unlike
+    ``rr.TimeColumn``."""
+
+    def __init__(self, name: str, times: pa.Array) -> None:
+        self.name, self.times = name, times
+
+    def timeline_name(self) -> str:
+        return self.name
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.times
+
+
+def send_events(rec: rr.RecordingStream, events: list[EventRow]) -> None:
+    """The events table's rows (one column batch) and each event's own marker entity: what
+    ``rec.log`` of a ``TextLog`` and a ``Points3D`` at each event stores, ``log_time`` (the
+    wall clock when the event was logged) and ``set_time``'s rounding to ns included."""
+    t = np.array([e[0] for e in events], dtype=np.float64)
+    idx = [
+        _Index("log_time", pa.array(np.array([e[2] for e in events], dtype=np.int64),
+                                    pa.timestamp("ns"))),
+        _Index("sim_time", pa.array(np.round(1e9 * t).astype(np.int64), pa.duration("ns"))),
+        _Index("step", pa.array([e[1] for e in events], pa.int64())),
+    ]
+    rec.send_columns("events", indexes=idx, columns=rr.TextLog.columns(
+        text=[e[4] for e in events], level=["WARN"] * len(events), color=[e[3] for e in events]))
+    for i, e in enumerate(events):
+        cols = rr.Points3D.columns(positions=[[e[7], e[8], Z_MARKER]], radii=[RADIUS["marker"]],
+                                   colors=[e[3]], labels=[e[6]], show_labels=[True])
+        rec.send_columns(e[5], indexes=[_Index(x.name, x.times[i : i + 1]) for x in idx],
+                         columns=cols)
 
 
 def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
@@ -153,4 +193,13 @@ def send_scalars(
         send_rows(rec, entity, rows[ok], rr.Scalars.columns(scalars=values[ok]))
 
 
-__all__ = ["send_commands", "send_grids", "send_plans", "send_rows", "send_scalars", "send_scans"]
+__all__ = [
+    "EventRow",
+    "send_commands",
+    "send_events",
+    "send_grids",
+    "send_plans",
+    "send_rows",
+    "send_scalars",
+    "send_scans",
+]
