@@ -5,11 +5,12 @@ the ``map`` frame, x right / y up; the layout is ``rerun_layout``, the look ``re
 
 Cost: high-rate streams (truth, odometry, commands, DS field, scans, scalars) and events are
 buffered (numbers in typed rows) and sent with ``send_columns`` in batches (one Arrow
-conversion per batch, not per sample); static things are logged once with ``static=True``; ``every_n`` thins scans,
-grids and DS fields; grids are offered by the runtime as ``log_grid_from`` and built only
-when one is due (at most once per ``grid_period_s`` of sim time, less often for maps of
-more than ``base.GRID_CELLS_PER_S`` cells, the map at the end at close); an unchanged grid
-is not logged again. Columns are built by ``rerun_send``, the trail by ``rerun_trail``.
+conversion per batch, not per sample); static things are logged once with ``static=True``;
+``every_n`` thins scans, grids and DS fields; grids are offered by the runtime as
+``log_grid_from`` and built only when one is due (at most once per ``grid_period_s`` of sim
+time, less often for maps of more than ``base.GRID_CELLS_PER_S`` cells, the map at the end
+at close); an unchanged grid is not logged again. Columns are built by ``rerun_send``, the
+trail by ``rerun_trail``.
 
 Rates: by default the file holds what a person can see at replay speed, not every sample
 (``VIEW_PERIODS``: scans at 4 Hz, trees at 1 Hz, the 100 Hz truth / odometry and 60 Hz
@@ -66,6 +67,7 @@ from sbamp_twin.recording.rerun_scene import log_scene
 from sbamp_twin.recording.rerun_send import (
     EventRow,
     PlanRow,
+    partitioned,
     send_commands,
     send_events,
     send_grids,
@@ -73,6 +75,7 @@ from sbamp_twin.recording.rerun_send import (
     send_rows,
     send_scalars,
     send_scans,
+    time_columns,
 )
 from sbamp_twin.recording.rerun_style import (
     COLOR,
@@ -94,6 +97,7 @@ _PLANNER_SERIES = tuple(
 )
 
 
+_F64 = np.dtype(np.float64)
 _NAN_BYTES = {k: np.full(k, np.nan).tobytes() for k in (2, 4)}
 
 
@@ -257,16 +261,17 @@ class RerunRecorder:
                 half = 0.5 * a[:, 4]
                 quat = np.column_stack((np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)))
                 pos = np.column_stack((a[:, 2], a[:, 3], np.zeros(n)))
-                send_rows(self.rec,
-                    "map/car", a, rr.Transform3D.columns(translation=pos, quaternion=quat)
-                )
-                send_scalars(self.rec, "series/speed/actual", a, a[:, 5])
-                send_scalars(self.rec, "series/steering/actual", a, a[:, 6])
+                times = time_columns(a)
+                send_rows(self.rec, "map/car", a,
+                          rr.Transform3D.columns(translation=pos, quaternion=quat), times)
+                send_scalars(self.rec, "series/speed/actual", a, a[:, 5], times)
+                send_scalars(self.rec, "series/steering/actual", a, a[:, 6], times)
             if odom:
                 a = _rows(odom, 5)
                 pos = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
-                send_rows(self.rec, "map/odom", a, rr.Points3D.columns(positions=pos))
-                send_scalars(self.rec, "series/speed/odom", a, a[:, 4])
+                times = time_columns(a)
+                send_rows(self.rec, "map/odom", a, rr.Points3D.columns(positions=pos), times)
+                send_scalars(self.rec, "series/speed/odom", a, a[:, 4], times)
             if cmd:
                 send_commands(self.rec, _rows(cmd, 11))
             if scans:
@@ -277,10 +282,10 @@ class RerunRecorder:
                 vectors = scaled_fields(
                     [np.reshape(v, (-1, 2)) for _, _, _, v in fields], self._field_longest
                 )
-                cols = rr.Arrows3D.columns(
-                    origins=xyz(origins, Z_DS), vectors=xyz(vectors, 0.0)
-                ).partition([len(o) for _, _, o, _ in fields])
-                send_rows(self.rec, "map/ds/field", idx, cols)
+                arrows = partitioned(
+                    rr.Arrows3D.from_fields(origins=xyz(origins, Z_DS), vectors=xyz(vectors, 0.0)),
+                    [len(o) for _, _, o, _ in fields])
+                send_rows(self.rec, "map/ds/field", idx, arrows)
             for entity, rows in scalars.items():
                 a = _rows(rows, 3)
                 send_scalars(self.rec, entity, a, a[:, 2])
@@ -432,8 +437,15 @@ class RerunRecorder:
             self._kept_cmd = t
             cmd = self._cmd
             cmd.extend((t, self._step, command.speed, command.steering_angle, state.lyapunov))
-            cmd.frombytes(_f64_bytes(state.segment, 4))  # the (2, 2) segment, row-major
-            cmd.frombytes(_f64_bytes(state.attractor, 2))
+            seg, att = state.segment, state.attractor  # (2, 2) row-major, (2,)
+            if seg is not None and seg.dtype is _F64 and seg.size == 4:
+                cmd.frombytes(seg.tobytes())
+            else:
+                cmd.frombytes(_f64_bytes(seg, 4))
+            if att is not None and att.dtype is _F64 and att.size == 2:
+                cmd.frombytes(att.tobytes())
+            else:
+                cmd.frombytes(_f64_bytes(att, 2))
         self._n_fields += 1
         if (
             len(state.field_points)

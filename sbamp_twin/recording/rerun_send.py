@@ -7,10 +7,12 @@ positions are placed by ``rerun_convert``'s conventions (map frame, z by ``rerun
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import rerun as rr
+from numpy.typing import ArrayLike
 
 from sbamp_twin.messages import OccupancyGrid
 from sbamp_twin.recording.rerun_convert import (
@@ -25,21 +27,23 @@ from sbamp_twin.recording.rerun_style import RADIUS, Z_DS, Z_GRID, Z_MARKER, Z_P
 
 
 def send_commands(rec: rr.RecordingStream, a: np.ndarray) -> None:
-    send_scalars(rec, "series/speed/cmd", a, a[:, 2])
-    send_scalars(rec, "series/steering/cmd", a, a[:, 3])
-    send_scalars(rec, "series/lyapunov/V", a, a[:, 4])
+    times = time_columns(a)
+    send_scalars(rec, "series/speed/cmd", a, a[:, 2], times)
+    send_scalars(rec, "series/steering/cmd", a, a[:, 3], times)
+    send_scalars(rec, "series/lyapunov/V", a, a[:, 4], times)
     seg = a[:, 5:9]
     ok = np.isfinite(seg).all(axis=1)
     if ok.any():
         z = np.full((int(ok.sum()), 2, 1), Z_DS)
         strips = np.concatenate((seg[ok].reshape(-1, 2, 2), z), axis=2)
         cols = rr.LineStrips3D.columns(strips=equal_strips(strips))
-        send_rows(rec, "map/ds/segment", a[ok], cols)
+        send_rows(rec, "map/ds/segment", a[ok], cols, times if ok.all() else None)
     att = a[:, 9:11]
     ok = np.isfinite(att).all(axis=1)
     if ok.any():
         pos = np.column_stack((att[ok], np.full(int(ok.sum()), Z_POINTS)))
-        send_rows(rec, "map/ds/attractor", a[ok], rr.Points3D.columns(positions=pos))
+        send_rows(rec, "map/ds/attractor", a[ok], rr.Points3D.columns(positions=pos),
+                  times if ok.all() else None)
 
 
 def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
@@ -63,7 +67,10 @@ def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarra
     cb, sb = np.cos(angle), np.sin(angle)
     ct, st = np.cos(rows[:, 4:5]), np.sin(rows[:, 4:5])
     with np.errstate(invalid="ignore"):
-        hit = np.isfinite(r) & (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
+        # NaN and +-inf fail both comparisons with finite limits: no isfinite pass then
+        hit = (r >= rows[:, 7:8]) & (r <= rows[:, 8:9])
+        if not np.isfinite(rows[:, 7:9]).all():
+            hit &= np.isfinite(r)
     pos = np.empty((int(hit.sum()), 3), dtype=np.float32)
     ux = (cb * ct - sb * st).astype(np.float32)
     # each coordinate rounded while contiguous (a strided (N, 2) view is ~4x slower)
@@ -71,7 +78,7 @@ def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarra
     uy = (sb * ct + cb * st).astype(np.float32)
     pos[:, 1] = quantized((rows[:, 3:4].astype(np.float32) + r * uy)[hit])
     pos[:, 2] = Z_POINTS
-    cols = rr.Points3D.columns(positions=pos).partition(hit.sum(axis=1).tolist())
+    cols = partitioned(rr.Points3D.from_fields(positions=pos), hit.sum(axis=1))
     send_rows(rec, "map/scan", rows, cols)
 
 
@@ -116,14 +123,16 @@ def send_events(rec: rr.RecordingStream, events: list[EventRow]) -> None:
 
 def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyGrid]]) -> None:
     idx = np.array([(t, st) for t, st, _ in grids], dtype=np.float64)
-    data: list[np.ndarray] | np.ndarray
+    data: list[np.ndarray] | pa.Array
     shapes = {g.data.shape for _, _, g in grids}
-    if len(shapes) == 1:  # one contiguous array: rerun's fast path for equal blobs
+    if len(shapes) == 1:  # one contiguous array, handed to Arrow without a copy
         (h, w), = shapes
-        data = np.empty((len(grids), h, w), dtype=np.uint8)
+        cells = np.empty((len(grids), h, w), dtype=np.uint8)
         for i, (_, _, g) in enumerate(grids):
-            data[i] = g.data[::-1].view(np.uint8)  # rows flipped in the one copy
-        data = data.reshape(len(grids), h * w)
+            cells[i] = g.data[::-1].view(np.uint8)  # rows flipped in the one copy
+        offsets = np.arange(0, (len(grids) + 1) * h * w, h * w, dtype=np.int32)
+        data = pa.ListArray.from_arrays(pa.array(offsets), pa.array(cells.reshape(-1)),
+                                        type=rr.components.BlobBatch._ARROW_DATATYPE)
     else:
         data = [grid_image_rows(g).reshape(-1) for _, _, g in grids]
     fmt = [
@@ -132,14 +141,15 @@ def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyG
         )
         for _, _, g in grids
     ]
-    cols = rr.GridMap.columns(
-        data=data,
-        format=fmt,
-        cell_size=[g.resolution for _, _, g in grids],
-        translation=[[g.origin.x, g.origin.y, Z_GRID] for _, _, g in grids],
-        quaternion=[quat_z(g.origin.theta) for _, _, g in grids],
-    )
-    send_rows(rec, "map/grid", idx, cols)
+    batches: dict[str, Any] = {  # (from_fields is typed for one grid; it takes batches)
+        "data": data,
+        "format": fmt,
+        "cell_size": [g.resolution for _, _, g in grids],
+        "translation": [[g.origin.x, g.origin.y, Z_GRID] for _, _, g in grids],
+        "quaternion": [quat_z(g.origin.theta) for _, _, g in grids],
+    }
+    grid_map = rr.GridMap.from_fields(**batches)
+    send_rows(rec, "map/grid", idx, partitioned(grid_map, np.ones(len(grids), np.int32)))
 
 
 # One buffered plan: (sim time, step, tree strips or None, planar path or None,
@@ -152,9 +162,8 @@ def send_plans(rec: rr.RecordingStream, plans: list[PlanRow]) -> None:
     with_tree = [p[2] is not None for p in plans]
     if any(with_tree):
         trees = [p[2] for p in plans if p[2] is not None]
-        cols = rr.LineStrips3D.columns(
-            strips=equal_strips(np.concatenate(trees))
-        ).partition([len(e) for e in trees])
+        cols = partitioned(rr.LineStrips3D.from_fields(strips=equal_strips(np.concatenate(trees))),
+                           [len(e) for e in trees])
         send_rows(rec, "map/plan/tree", idx[with_tree], cols)
     # a plan without a path clears the drawn path (an empty row); paths and goals are
     # planar (float64) and placed in 3-D here, all of a batch at once
@@ -163,38 +172,56 @@ def send_plans(rec: rr.RecordingStream, plans: list[PlanRow]) -> None:
     if paths:
         points = xyz(np.concatenate(paths), Z_PATH)
         strips = np.split(points, np.cumsum([len(q) for q in paths])[:-1])
-    cols = rr.LineStrips3D.columns(strips=ragged_strips(strips)).partition(
-        [0 if p[3] is None else 1 for p in plans]
-    )
-    send_rows(rec, "map/plan/path", idx, cols)
+    cols = partitioned(rr.LineStrips3D.from_fields(strips=ragged_strips(strips)),
+                       [0 if p[3] is None else 1 for p in plans])
+    times = time_columns(idx)
+    send_rows(rec, "map/plan/path", idx, cols, times)
     goals = [p[4] for p in plans]
     goal_xy = np.concatenate([g for g in goals if len(g) == 2]).reshape(-1, 2)
-    cols = rr.Points3D.columns(positions=xyz(goal_xy, Z_POINTS)).partition(
-        [1 if len(g) == 2 else 0 for g in goals]
-    )
-    send_rows(rec, "map/plan/goal", idx, cols)
+    cols = partitioned(rr.Points3D.from_fields(positions=xyz(goal_xy, Z_POINTS)),
+                       [1 if len(g) == 2 else 0 for g in goals])
+    send_rows(rec, "map/plan/goal", idx, cols, times)
 
 
-def send_rows(rec: rr.RecordingStream, entity: str, rows: np.ndarray,
-              columns: Iterable[rr.ComponentColumn]) -> None:
-    """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps."""
-    idx = [
+def time_columns(rows: np.ndarray) -> list[rr.TimeColumn]:
+    """The index columns of ``rows``: ``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps
+    (built once for the entities that share the rows)."""
+    return [
         rr.TimeColumn("sim_time", duration=rows[:, 0]),
         rr.TimeColumn("step", sequence=rows[:, 1].astype(np.int64)),
     ]
-    rec.send_columns(entity, indexes=idx, columns=columns)
+
+
+def send_rows(rec: rr.RecordingStream, entity: str, rows: np.ndarray,
+              columns: Iterable[rr.ComponentColumn],
+              times: list[rr.TimeColumn] | None = None) -> None:
+    """``rows[:, 0]`` are sim times, ``rows[:, 1]`` steps; ``times``: their
+    ``time_columns``, if already built."""
+    rec.send_columns(entity, indexes=times or time_columns(rows), columns=columns)
+
+
+def partitioned(arch: rr.AsComponents, lengths: ArrayLike) -> list[rr.ComponentColumn]:
+    """``arch``'s components as columns of rows of ``lengths`` instances each: what
+    ``Archetype.columns(...).partition(lengths)`` gives, without the unit-length partition
+    that ``columns`` builds first (~1 ms for a batch of scans)."""
+    return [batch.partition(lengths) for batch in arch.as_component_batches()]
 
 
 def send_scalars(
-    rec: rr.RecordingStream, entity: str, rows: np.ndarray, values: np.ndarray
+    rec: rr.RecordingStream, entity: str, rows: np.ndarray, values: np.ndarray,
+    times: list[rr.TimeColumn] | None = None,
 ) -> None:
+    """``times``: the ``time_columns`` of all of ``rows`` (used when every value is set)."""
     ok = np.isfinite(values)  # NaN means "not defined here" (e.g. no reference)
-    if ok.any():
+    if ok.all():
+        send_rows(rec, entity, rows, rr.Scalars.columns(scalars=values), times)
+    elif ok.any():
         send_rows(rec, entity, rows[ok], rr.Scalars.columns(scalars=values[ok]))
 
 
 __all__ = [
     "EventRow",
+    "partitioned",
     "send_commands",
     "send_events",
     "send_grids",
@@ -202,4 +229,5 @@ __all__ = [
     "send_rows",
     "send_scalars",
     "send_scans",
+    "time_columns",
 ]
