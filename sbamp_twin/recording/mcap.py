@@ -170,7 +170,10 @@ _ENCODERS_MAX = 1024  # paths of many lengths: a bound on what the cache holds
 class McapRecorder:
     """Writes ``run.mcap`` (``path`` may be the file or its directory)."""
 
-    FLUSH_MESSAGES = 2048  # buffered messages (all topics) per batch
+    # Buffered messages (all topics) per batch, ~7 s of sim time: bigger batches cost no
+    # less per message, and they leave the writer thread's compression to the close,
+    # which a run then waits for (the writer cuts chunks at chunk_size either way).
+    FLUSH_MESSAGES = 2048
     # calls that record nothing here (MultiRecorder skips them): no topic on the car
     IGNORED_CALLS = frozenset({"log_truth", "log_obstacles", "log_scalars"})
     FLUSH_BYTES = 8 << 20

@@ -3,8 +3,9 @@
 The ``mcap`` library's ``Writer.add_message`` costs ~6 us per message in pure Python (a
 record object, a dozen small stream writes, an index entry), which made it the largest
 part of the MCAP recorder. Here a batch of N messages becomes one packed numpy array of
-31-byte Message record headers interleaved with the payloads in a single join, and the
-per-channel Message Index records of a chunk are built from arrays of times and offsets.
+31-byte Message record headers interleaved with the payloads in a single join, cut into
+chunks of ``chunk_size`` however big the batch is, and the per-channel Message Index
+records of a chunk are built from arrays of times and offsets.
 The few other records (header, schemas, channels, metadata, chunk, chunk index,
 statistics, summary offsets, footer) are serialized by the ``mcap`` library's own record
 classes, so their layout is the library's, not a copy of the spec. A finished chunk is
@@ -96,7 +97,7 @@ class McapBatchWriter:
         self._t_min: int | None = None
         self._t_max = 0
         # the open chunk: record bytes, and per batch (channels, log times, offsets)
-        self._chunk_parts: list[bytes] = []
+        self._chunk_parts: list[memoryview] = []
         self._chunk_len = 0
         self._chunk_index: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         # the writer thread (started by the first finished chunk) and its pending work
@@ -178,7 +179,8 @@ class McapBatchWriter:
         """Append messages given as ``payloads`` (one bytes each, on ``channels`` at
         ``log_times``) and as ``blocks`` of fixed-size payloads: (channel, log times (n,),
         payload rows (n, size) uint8). With ``sort`` the records are written in log-time
-        order (stable: the payloads first, then the blocks in order, at equal times).
+        order, at equal times by channel id (then the payloads first, then the blocks in
+        order).
 
         Fixed-size payloads (the high-rate topics) are encoded as arrays of rows and cost
         one bytes slice per message here, not an object per field."""
@@ -193,7 +195,8 @@ class McapBatchWriter:
         n = len(ch_all)
         if n == 0:
             return
-        order = np.argsort(t_all, kind="stable") if sort else np.arange(n)
+        # at equal times by channel, then as given (rows arrive grouped by topic)
+        order = np.lexsort((ch_all, t_all)) if sort else np.arange(n)
         record_sizes = size_all + _MSG_HEADER_SIZE
         start_sorted = np.zeros(n, dtype=np.int64)
         np.cumsum(record_sizes[order][:-1], out=start_sorted[1:])
@@ -232,19 +235,34 @@ class McapBatchWriter:
             j += m
         # the records in log-time order, gathered in C (no Python loop per message)
         buf = b"".join(itemgetter(*order.tolist())(records)) if n > 1 else records[0]
-        total = len(buf)
-        t_sorted = t_all[order]
-        self._chunk_parts.append(buf)
-        self._chunk_index.append(
-            (ch_sorted, t_sorted, (self._chunk_len + start_sorted).astype(np.uint64))
-        )
-        self._chunk_len += total
         self._n_messages += n
         t0, t1 = int(t_all.min()), int(t_all.max())
         self._t_min = t0 if self._t_min is None else min(self._t_min, t0)
         self._t_max = max(self._t_max, t1)
-        if self._chunk_len >= self._chunk_size:
-            self._finish_chunk()
+        self._append_records(buf, ch_sorted, t_all[order], start_sorted,
+                             start_sorted + record_sizes[order])
+
+    def _append_records(self, buf: bytes, channels: np.ndarray, times: np.ndarray,
+                        starts: np.ndarray, ends: np.ndarray) -> None:
+        """Add a batch's records (``buf``, record i at ``starts[i]:ends[i]``) to the open
+        chunk, closing chunks as they reach ``chunk_size``: a chunk ends with the record
+        that fills it, however the batches were cut (big batches cost less per message)."""
+        view = memoryview(buf)
+        n = len(starts)
+        lo = 0
+        while lo < n:
+            base = int(starts[lo])
+            room = self._chunk_size - self._chunk_len
+            # up to and including the first record that brings the chunk to chunk_size
+            hi = min(max(int(np.searchsorted(ends, base + room, side="left")) + 1, lo + 1), n)
+            stop = int(ends[hi - 1])
+            self._chunk_parts.append(view[base:stop])
+            self._chunk_index.append((channels[lo:hi], times[lo:hi],
+                                      (self._chunk_len + starts[lo:hi] - base).astype(np.uint64)))
+            self._chunk_len += stop - base
+            if self._chunk_len >= self._chunk_size:
+                self._finish_chunk()
+            lo = hi
 
     def _finish_chunk(self) -> None:
         """Close the open chunk: its checksum, compression and writing go to the writer
@@ -277,7 +295,7 @@ class McapBatchWriter:
                 self._executor.shutdown(wait=True)
                 self._executor = None
 
-    def _write_chunk(self, parts: list[bytes], size: int, channels: np.ndarray,
+    def _write_chunk(self, parts: list[memoryview], size: int, channels: np.ndarray,
                      times: np.ndarray, offsets: np.ndarray) -> None:
         crc = 0
         for part in parts:
@@ -321,7 +339,7 @@ class McapBatchWriter:
             )
         )
 
-    def _compress(self, parts: list[bytes], size: int) -> bytes:
+    def _compress(self, parts: list[memoryview], size: int) -> bytes:
         """The chunk's records, batch by batch into one frame: no copy of the whole chunk."""
         if self._compression == "zstd":
             zc = zstandard.ZstdCompressor(level=self.ZSTD_LEVEL).compressobj(size=size)

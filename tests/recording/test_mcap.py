@@ -312,3 +312,34 @@ def test_grids_wait_a_period_and_the_last_one_is_written_at_close(tmp_path: Path
     rec.close()
     grids = [m for _, m in _read_anyreader(tmp_path / "run.mcap")["/occupancy_grid"]]
     assert [int(m.data[0]) for m in grids] == [0, 4, 8, 9]  # t = 0, 1, 2 s and the last
+
+
+def test_one_big_batch_is_cut_into_chunks_of_chunk_size(tmp_path: Path, frames, scene) -> None:
+    """However the batches fall, chunks end with the record that fills them, and the file
+    holds the messages that small batches write, in log-time order."""
+    from mcap.reader import NonSeekingReader, make_reader
+
+    def record(directory: Path, batch: int) -> tuple[list, list]:
+        directory.mkdir()
+        rec = McapRecorder(directory, chunk_size=20_000, full_rate=True)
+        rec.FLUSH_MESSAGES = batch
+        rec.FLUSH_BYTES = 1 << 40
+        rec.begin(scene)
+        frames(rec, 200, np.random.default_rng(1))
+        rec.close()
+        with (directory / "run.mcap").open("rb") as f:
+            summary = make_reader(f, validate_crcs=True).get_summary()
+        with (directory / "run.mcap").open("rb") as f:  # in file order, CRCs checked
+            messages = [(m.log_time, c.topic, m.sequence, bytes(m.data))
+                        for _, c, m in NonSeekingReader(f, validate_crcs=True).iter_messages()]
+        assert summary is not None
+        return messages, summary.chunk_indexes
+
+    small, _ = record(tmp_path / "small", 50)
+    big, chunks = record(tmp_path / "big", 1 << 30)
+    assert sorted(big) == sorted(small)
+    assert [m[0] for m in big] == sorted(m[0] for m in big)
+    assert len(chunks) > 3
+    largest = max(len(m[3]) for m in big) + 31  # a record: header + payload
+    assert all(c.uncompressed_size < 20_000 + largest for c in chunks)
+    assert all(c.uncompressed_size >= 20_000 for c in chunks[:-1])
