@@ -94,3 +94,28 @@ def test_odometry_and_commands_reach_both_recorders_in_order() -> None:
     multi.log_odometry("odom")
     multi.log_command("cmd", "state")
     assert seen == [("a", "odom"), ("b", "odom"), ("a", "cmd", "state"), ("b", "cmd", "state")]
+
+
+def test_close_hands_every_buffer_to_its_writer_before_closing_any() -> None:
+    """The writers (the Rerun SDK's threads, the MCAP writer's) then finish side by side;
+    a flush that fails still leaves every recorder closed, and its error is raised."""
+    events: list[str] = []
+
+    class Buffered(NullRecorder):
+        def __init__(self, name: str, fail_flush: bool = False) -> None:
+            self.name, self.fail_flush, self.closed = name, fail_flush, False
+
+        def flush(self) -> None:
+            events.append(f"flush {self.name}")
+            if self.fail_flush:
+                raise OSError("disk full")
+
+        def close(self) -> None:
+            events.append(f"close {self.name}")
+            self.closed = True
+
+    a, b = Buffered("a", fail_flush=True), Buffered("b")
+    with pytest.raises(OSError, match="disk full"):
+        MultiRecorder([a, b]).close()
+    assert events == ["flush a", "flush b", "close a", "close b"]
+    assert a.closed and b.closed
