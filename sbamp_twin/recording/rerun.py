@@ -411,9 +411,10 @@ class RerunRecorder:
     def log_plan(self, result: PlanResult) -> None:
         strips = None  # the tree at the viewer rate; path and goal of every plan
         if self._due("tree"):
-            edges = quantized(np.array(result.tree_edges, dtype=np.float32).reshape(-1, 2, 2))
-            z = np.full((len(edges), 2, 1), Z_TREE, np.float32)
-            strips = np.concatenate((edges, z), 2)
+            edges = np.asarray(result.tree_edges).reshape(-1, 2, 2)
+            strips = np.empty((len(edges), 2, 3), np.float32)  # (a concatenate: 2x slower)
+            strips[..., :2] = quantized(edges.astype(np.float32))
+            strips[..., 2] = Z_TREE
             self._bytes += strips.nbytes
         path = None  # planar copies: placed in 3-D per batch (send_plans)
         if result.path is not None and len(result.path) > 0:

@@ -137,3 +137,28 @@ def test_commands_keep_their_own_ds_reference_rows(tmp_path: Path, scene) -> Non
     assert [(r[1], r[3]) for r in v_rows] == [(k, [1.0 / (1.0 + k)]) for k in (0, 1, 3, 4, 5)]
     speed = got["/series/speed/cmd", "Scalars:scalars", False]
     assert [(r[1], r[3]) for r in speed] == [(k, [0.5 + k]) for k in range(6)]
+
+
+def test_tree_edges_are_drawn_rounded_at_the_tree_height(tmp_path: Path, scene) -> None:
+    """Each tree row holds one strip per edge: its two ends rounded to the position quantum
+    (float32, as drawn) at ``Z_TREE``; the planner's own array is left as it was."""
+    from sbamp_twin.messages import PlanResult
+    from sbamp_twin.recording.rerun_convert import POSITION_QUANTUM_M
+    from sbamp_twin.recording.rerun_style import Z_TREE
+
+    edges = np.random.default_rng(5).uniform(-3.0, 3.0, (40, 2, 2))
+    before = edges.copy()
+    rec = RerunRecorder(tmp_path)
+    rec.begin(scene)
+    rec.set_time(1.0, 1000)
+    rec.log_plan(PlanResult(1.0, "no_path", None, np.zeros(2), 10, 41, 0.001, np.inf, edges))
+    rec.close()
+    np.testing.assert_array_equal(edges, before)
+    got, _ = rrd_content(tmp_path / "recording.rrd", ("/map/plan/tree",))
+    ((t, step, _, strips),) = got["/map/plan/tree", "LineStrips3D:strips", False]
+    drawn = np.array(strips, dtype=np.float64)
+    assert (t, step) == (1_000_000_000, 1000) and drawn.shape == (40, 2, 3)
+    q = np.float32(POSITION_QUANTUM_M)
+    want = np.rint(edges.astype(np.float32) * np.float32(1 / q)) * q
+    np.testing.assert_array_equal(drawn[..., :2], want)
+    np.testing.assert_array_equal(drawn[..., 2], np.float32(Z_TREE))
