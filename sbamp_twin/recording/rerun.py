@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 import time
 from array import array
 from collections import defaultdict
@@ -98,6 +99,9 @@ _PLANNER_SERIES = tuple(
 
 
 _F64 = np.dtype(np.float64)
+# Rows of n float64 as bytes, for the typed row buffers: one call per row (array.extend of a
+# tuple converts item by item: ~3x slower).
+_PACK = {n: struct.Struct(f"={n}d").pack for n in (3, 5, 7, 9)}
 _NAN_BYTES = {k: np.full(k, np.nan).tobytes() for k in (2, 4)}
 
 
@@ -326,7 +330,7 @@ class RerunRecorder:
         if t + 1e-9 < self._kept_truth + self._p_truth:
             return
         self._kept_truth = t
-        self._truth.extend((t, self._step, x, y, theta, speed, steering))
+        self._truth.frombytes(_PACK[7](t, self._step, x, y, theta, speed, steering))
         self._rows += 1
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
@@ -336,7 +340,7 @@ class RerunRecorder:
         if t + 1e-9 < self._kept_odom + self._p_odom:
             return
         self._kept_odom = t
-        self._odom.extend((t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
+        self._odom.frombytes(_PACK[5](t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
         self._rows += 1
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
@@ -346,8 +350,9 @@ class RerunRecorder:
         if (self._n_scans - 1) % self.every_n or not self._due("scan"):
             return
         lp = laser_pose
-        self._scan_rows.extend((self._t, self._step, lp.x, lp.y, lp.theta, scan.angle_min,
-                                scan.angle_increment, scan.range_min, scan.range_max))
+        self._scan_rows.frombytes(_PACK[9](self._t, self._step, lp.x, lp.y, lp.theta,
+                                           scan.angle_min, scan.angle_increment,
+                                           scan.range_min, scan.range_max))
         ranges = np.array(scan.ranges, dtype=np.float32)  # a copy
         self._scan_ranges.append(ranges)
         self._bytes += 3 * ranges.nbytes  # ~ the hits it becomes
@@ -404,8 +409,8 @@ class RerunRecorder:
         self._count()
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
-        self._waypoints.extend(
-            (self._t, self._step, waypoint.x, waypoint.y, float(waypoint.ambiguous)))
+        self._waypoints.frombytes(
+            _PACK[5](self._t, self._step, waypoint.x, waypoint.y, float(waypoint.ambiguous)))
         self._count()
 
     def log_plan(self, result: PlanResult) -> None:
@@ -423,12 +428,12 @@ class RerunRecorder:
         self._plans.append((self._t, self._step, strips, path, goal))
         self._rows += self.trail.queue(self._t, self._step)
         self._count()
-        scalars, t, step = self._scalars, self._t, self._step
+        scalars, t, step, pack = self._scalars, self._t, self._step, _PACK[3]
         for entity, value in zip(_PLANNER_SERIES, (
             1e3 * result.compute_time_s, result.iterations, result.tree_size,
             float(result.solved), result.cost,
         ), strict=True):
-            scalars[entity].extend((t, step, value))
+            scalars[entity].frombytes(pack(t, step, value))
         self._rows += 5
         self._count()
 
@@ -437,7 +442,8 @@ class RerunRecorder:
         if t + 1e-9 >= self._kept_cmd + self._p_cmd:
             self._kept_cmd = t
             cmd = self._cmd
-            cmd.extend((t, self._step, command.speed, command.steering_angle, state.lyapunov))
+            cmd.frombytes(_PACK[5](t, self._step, command.speed, command.steering_angle,
+                                   state.lyapunov))
             seg, att = state.segment, state.attractor  # (2, 2) row-major, (2,)
             if seg is not None and seg.dtype is _F64 and seg.size == 4:
                 cmd.frombytes(seg.tobytes())
@@ -482,12 +488,13 @@ class RerunRecorder:
 
     def log_scalars(self, values: dict[str, float]) -> None:
         names, scalars, t, step = self._scalar_names, self._scalars, self._t, self._step
+        pack = _PACK[3]
         for key, value in values.items():
             entity = names.get(key)
             if entity is None:
                 parts = (rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
                 entity = names[key] = "series/scalars/" + "/".join(parts)
-            scalars[entity].extend((t, step, value))
+            scalars[entity].frombytes(pack(t, step, value))
         self._count(len(values))
 
     @property

@@ -9,6 +9,8 @@ allows (a teleport) starts a new piece without a segment across the jump.
 from __future__ import annotations
 
 import functools
+import struct
+from array import array
 from collections import defaultdict
 
 import numpy as np
@@ -19,6 +21,7 @@ from sbamp_twin.recording.rerun_send import send_rows
 from sbamp_twin.recording.rerun_style import COLOR, RADIUS, Z_TRAIL
 
 Row = tuple[float, int, int, int, int]  # sim time, step, piece, start, end
+_POINT = struct.Struct("=3d").pack  # x, y, z as float64 bytes
 
 
 @functools.cache
@@ -32,7 +35,8 @@ class Trail:
     JUMP_M = 0.25  # a step this much longer than driving allows breaks the trail
 
     def __init__(self) -> None:
-        self.points: list[tuple[float, float, float]] = []
+        self.points = array("d")  # x, y, z of every trail point (float64, 3 per point)
+        self._n_points = 0  # points in ``points``
         self.pieces: list[list[int]] = []  # [start, end) into ``points``
         self._sent: list[int] = []  # end index last queued, per piece
         self._rows: list[Row] = []
@@ -54,15 +58,17 @@ class Trail:
         self._n += 1
         if not (keep or jumped):
             return
+        n = self._n_points
         if jumped or not self.pieces:
-            self.pieces.append([len(self.points), len(self.points)])
+            self.pieces.append([n, n])
             self._sent.append(0)
         elif self.pieces[-1][1] - self.pieces[-1][0] >= self.PIECE:
             end = self.pieces[-1][1]  # continue from the last point of the full piece
             self.pieces.append([end - 1, end])
             self._sent.append(0)
-        self.points.append((x, y, Z_TRAIL))
-        self.pieces[-1][1] = len(self.points)
+        self.points.frombytes(_POINT(x, y, Z_TRAIL))
+        self._n_points = n + 1
+        self.pieces[-1][1] = n + 1
 
     def queue(self, t: float, step: int) -> int:
         """Queue a row for every piece grown since it was last queued; returns how many."""
@@ -82,7 +88,7 @@ class Trail:
         rows, self._rows = self._rows, []
         if not rows:
             return
-        points = np.asarray(self.points, dtype=np.float32).reshape(-1, 3)
+        points = np.frombuffer(self.points, dtype=np.float64).reshape(-1, 3).astype(np.float32)
         by_piece: dict[int, list[Row]] = defaultdict(list)
         for row in rows:
             by_piece[row[2]].append(row)
