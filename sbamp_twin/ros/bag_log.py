@@ -15,8 +15,11 @@ through their receive times, so every topic of a log shares one clock.
 
 from __future__ import annotations
 
+import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar, cast
 
 import numpy as np
 
@@ -28,6 +31,8 @@ from sbamp_twin.messages import FloatArray
 # jump), and a topic whose offset differs this much from the reference topic's is on
 # another clock. Transport and driver latency on a car are tens of milliseconds.
 CLOCK_TOLERANCE_S = 1.0
+
+T = TypeVar("T")
 
 
 def log_source(path: Path) -> Path:
@@ -49,14 +54,45 @@ def log_source(path: Path) -> Path:
 
 
 def unreadable_log(path: Path, exc: Exception) -> UserInputError:
-    """The one-line error for a log rosbags cannot read, with what to do about the
-    commonest case: an MCAP whose recorder was killed before it wrote the file's end."""
+    """The one-line error for a log rosbags cannot read (an MCAP cut short before its first
+    readable message says so)."""
     text = " ".join(str(exc).split()) or type(exc).__name__
     hint = ""
     if "magic" in text.lower() and path.suffix == ".mcap":
-        hint = ("; the file has no end (a recording that was killed?): `mcap recover "
-                f"{path.name} -o recovered.mcap` (the mcap CLI) writes a readable copy")
+        hint = ("; the file has no end (a recording that was killed?) and no complete "
+                "message before the cut")
     return UserInputError(f"{path}: cannot read as a ROS 2 log ({text}){hint}")
+
+
+def read_log(path: Path, read: Callable[[Path], T], notes: list[str] | None = None) -> T:
+    """``read(path)``: a reader of the log (rosbags) whose failures become one-line errors.
+
+    An .mcap file that rosbags refuses is streamed up to where it breaks off (a recorder
+    killed before it wrote the file's end, a full disk: ``recording.mcap_recover``), and
+    ``read`` runs on that complete copy; a note in ``notes`` says how much was read."""
+    try:
+        return read(path)
+    except UserInputError:
+        raise
+    except Exception as exc:  # rosbags raises several types for unreadable files
+        if path.is_file() and path.suffix == ".mcap":
+            from sbamp_twin.recording.mcap_recover import recover
+
+            with tempfile.TemporaryDirectory(prefix="sbamp-twin-log-") as d:
+                try:
+                    got = recover(path, Path(d) / path.name)
+                    result = read(got.path) if got is not None else None
+                except UserInputError:
+                    raise
+                except Exception:
+                    got = None
+                if got is not None:
+                    if notes is not None:
+                        notes.append(f"{path.name}: the file breaks off (a recording that was "
+                                     f"killed?); read its first {got.messages:,} messages, "
+                                     "up to the cut")
+                    return cast(T, result)
+        raise unreadable_log(path, exc) from None
 
 
 @dataclass(frozen=True)
@@ -122,4 +158,5 @@ def message_times(topics: dict[str, tuple[FloatArray, FloatArray]]
     return out, changes
 
 
-__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "log_source", "message_times", "unreadable_log"]
+__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "log_source", "message_times", "read_log",
+           "unreadable_log"]

@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
-from sbamp_twin.ros.bag_log import log_source, message_times, unreadable_log
+from sbamp_twin.ros.bag_log import log_source, message_times, read_log
 from sbamp_twin.ros.convert import (
     odometry_from_ros,
     ros2_typestore,
@@ -46,10 +46,12 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
     or on another clock are timed by when the log received them (``bag_log``); what was
     re-timed is appended to ``notes``."""
     log = log_source(log)
-    scans: list[tuple[float, float, Any]] = []  # (header stamp, receive time, message)
-    odoms: list[tuple[float, float, Any]] = []
-    try:
-        with AnyReader([log], default_typestore=ros2_typestore()) as reader:
+    def read(path: Path) -> tuple[str, list[tuple[float, float, Any]],
+                                  list[tuple[float, float, Any]]]:
+        """(odometry topic, scans, odometry) as (header stamp, receive time, message)."""
+        scans: list[tuple[float, float, Any]] = []
+        odoms: list[tuple[float, float, Any]] = []
+        with AnyReader([path], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
             has = ", ".join(sorted(topics)) or "none"
             for name, topic in (("--scan-topic", scan_topic), ("--odom-topic", odom_topic)):
@@ -73,10 +75,9 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
                     scans.append((_stamp(msg), log_ns * 1e-9, scan_from_ros(msg)))
                 else:
                     odoms.append((_stamp(msg), log_ns * 1e-9, odometry_from_ros(msg)))
-    except UserInputError:
-        raise
-    except Exception as exc:  # rosbags raises several types for unreadable files
-        raise unreadable_log(log, exc) from None
+        return odom, scans, odoms
+
+    odom, scans, odoms = read_log(log, read, notes)
     for rows, topic in ((scans, scan_topic), (odoms, odom)):
         if not rows:
             raise UserInputError(f"{log}: topic {topic} has no messages")

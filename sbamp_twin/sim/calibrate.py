@@ -29,7 +29,7 @@ from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.params import CarParams
-from sbamp_twin.ros.bag_log import log_source, message_times, unreadable_log
+from sbamp_twin.ros.bag_log import log_source, message_times, read_log
 from sbamp_twin.ros.convert import ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
@@ -74,11 +74,16 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
     are timed by when the log received them (``bag_log``); what was re-timed is appended
     to ``notes``."""
     path = log_source(path)
-    cmds: list[tuple[float, float, float]] = []
-    odom: list[tuple[float, float, float, float, float, float, float]] = []
-    received: dict[str, list[float]] = {DRIVE_TOPIC: [], "odom": []}
-    try:
-        with AnyReader([path], default_typestore=ros2_typestore()) as reader:
+    Rows = tuple[str, list[tuple[float, float, float]],
+                 list[tuple[float, float, float, float, float, float, float]],
+                 dict[str, list[float]]]
+
+    def read(log: Path) -> Rows:
+        """(odometry topic, commands, odometry, receive times per topic)."""
+        cmds: list[tuple[float, float, float]] = []
+        odom: list[tuple[float, float, float, float, float, float, float]] = []
+        received: dict[str, list[float]] = {DRIVE_TOPIC: [], "odom": []}
+        with AnyReader([log], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
             otopic = odom_topic or next((t for t in ODOM_TOPICS if t in topics), None)
             if DRIVE_TOPIC not in topics or otopic is None or otopic not in topics:
@@ -100,10 +105,9 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
                     odom.append((stamp, msg.pose.pose.position.x, msg.pose.pose.position.y,
                                  yaw, tw.linear.x, tw.linear.y, tw.angular.z))
                     received["odom"].append(log_ns * 1e-9)
-    except UserInputError:
-        raise
-    except Exception as exc:  # rosbags raises several types for unreadable files
-        raise unreadable_log(path, exc) from None
+        return otopic, cmds, odom, received
+
+    otopic, cmds, odom, received = read_log(path, read, notes)
     if cmds and odom:
         times, changes = message_times({
             DRIVE_TOPIC: (np.array([c[0] for c in cmds]), np.array(received[DRIVE_TOPIC])),

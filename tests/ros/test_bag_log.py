@@ -75,7 +75,10 @@ def test_log_source_takes_files_bag_directories_and_run_directories(tmp_path: Pa
         log_source(run)
 
 
-def test_a_killed_recording_says_how_to_recover_it(tmp_path: Path) -> None:
+def test_a_killed_recording_with_nothing_before_the_cut_says_so(tmp_path: Path) -> None:
+    """rosbags writes a small bag as one chunk: cut, nothing in it can be checked, and the
+    error says why in one line (tests/recording/test_mcap_recover.py reads longer logs up
+    to the cut)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from sbamp_twin.ros.convert import ros2_typestore
@@ -95,4 +98,5 @@ def test_a_killed_recording_says_how_to_recover_it(tmp_path: Path) -> None:
         with pytest.raises(UserInputError) as err:
             read(cut)
         message = str(err.value)
-        assert "killed.mcap" in message and "mcap recover" in message and "\n" not in message
+        assert "killed.mcap" in message and "no complete message before the cut" in message
+        assert "\n" not in message
