@@ -16,6 +16,12 @@ in a physical range. What only the loaded map can say is checked here, for any t
   can drive (the centerline and its free width); the run warns if one still lands badly;
 - ``spawn_obstacle`` / ``move_obstacle`` poses: their centre in the track's free space.
 
+Two things only warn (the run may still work): a centerline that runs closer to the walls
+than the car's half width plus ``TIGHT_CLEARANCE_M`` along much of its length (a race line
+given as the centerline: the car cannot follow it without braking for the wall beside it),
+and a start whose footprint is closer than ``TIGHT_CLEARANCE_M`` to a wall (the emergency
+brake can hold a car that close where it stands).
+
 Every error names the file and the field, e.g. ``field 'disturbances.2.dy'``, on one line
 (the CLI exits with code 2). The track's free space is a raster of the walls: the free
 cells connected to the centerline (``TrackSpace``).
@@ -24,6 +30,7 @@ cells connected to the centerline (``TrackSpace``).
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import struct
 from dataclasses import dataclass
@@ -48,6 +55,12 @@ SPACE_RESOLUTION_M = 0.05  # the free-space raster; coarser on maps larger than 
 SPACE_MAX_CELLS = 4_000_000  # ... this many cells (~36 MB of labels)
 MIN_CENTERLINE_ON_MAP = 0.5  # share of centerline points that must lie in free space
 SAMPLE_SPACING_M = 0.1  # where the car can be: along the centerline and across its width
+# Body clearance (m) below which a start or a stretch of centerline is warned about, and
+# the share of the centerline that may run that tight before it is (a tight corner may).
+TIGHT_CLEARANCE_M = 0.1
+TIGHT_SHARE = 0.05
+
+log = logging.getLogger(__name__)
 
 
 def check_grid_size(track: Track, config: StackConfig, source: str) -> None:
@@ -196,6 +209,7 @@ def check_scenario_on_track(scenario: Scenario, track: Track, config: StackConfi
             f"{_fmt_bounds(track.bounds)}); is the centerline in the map's frame (origin, "
             "resolution)?")
     _check_start(scenario, track, config.car, space, src)
+    _warn_tight_centerline(scenario, track, config.car, src)
     samples: tuple[FloatArray, FloatArray] | None = None
     for i, d in enumerate(scenario.disturbances):
         if isinstance(d, Teleport | PoseJump):
@@ -248,10 +262,39 @@ def _check_start(scenario: Scenario, track: Track, car: CarParams, space: TrackS
         raise ScenarioError(f"{src}: field '{field}': {what} {at} is in a wall or outside "
                             f"the free space of track {track.name!r} that its centerline "
                             "runs through")
-    if footprint_clearance(pose, car, track.walls) <= 0.0:
+    clearance = footprint_clearance(pose, car, track.walls)
+    if clearance <= 0.0:
         raise ScenarioError(f"{src}: field '{field}': at {what} {at} the car's footprint "
                             f"overlaps a wall of track {track.name!r}; move it into the "
                             "free space")
+    if clearance < TIGHT_CLEARANCE_M:
+        log.warning("%s: field '%s': at %s %s the car is %.3f m from a wall of track %r: "
+                    "the emergency brake may hold it there (start it %g m or more clear)",
+                    src, field, what, at, clearance, track.name, TIGHT_CLEARANCE_M)
+
+
+def _warn_tight_centerline(scenario: Scenario, track: Track, car: CarParams,
+                           src: str) -> None:
+    """Warn when the centerline's free width (given, or measured from the walls) leaves
+    the car less than ``TIGHT_CLEARANCE_M`` along more than ``TIGHT_SHARE`` of it."""
+    cl = track.centerline
+    if len(cl) < 2:
+        return
+    free = np.minimum(cl.w_left, cl.w_right) - car.half_width
+    tight = free < TIGHT_CLEARANCE_M
+    seg = np.hypot(*np.diff(cl.points, axis=0).T)
+    share = float(seg[tight[:-1]].sum() / max(seg.sum(), 1e-9))
+    if share <= TIGHT_SHARE:
+        return
+    worst = int(np.argmin(free))
+    at = f"s = {float(cl.arc_length[worst]):.1f} m"
+    closest = (f"{float(free[worst]):.3f} m at {at}" if free[worst] > 0.0
+               else f"at {at} the car would overlap one")
+    field = "centerline" if scenario.centerline is not None else "track"
+    log.warning("%s: field '%s': along %.0f%% of its length the centerline leaves the car less "
+                "than %g m to a wall (%s): the car cannot follow it there without braking "
+                "for the wall; a race line? SBAMP drives best along the middle of the track",
+                src, field, 100 * share, TIGHT_CLEARANCE_M, closest)
 
 
 def _check_offset(d: Teleport | PoseJump, i: int, samples: tuple[FloatArray, FloatArray],

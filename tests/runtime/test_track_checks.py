@@ -156,6 +156,37 @@ def test_a_centerline_in_another_frame_than_the_map(tmp_path, ring_track):
             centerline=str(shifted))
 
 
+def _warnings(caplog, scenario_path: Path) -> list[str]:
+    from sbamp_twin.scenario import load_scenario
+
+    sc = load_scenario(scenario_path)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="sbamp_twin.runtime.track_checks"):
+        check_scenario_on_track(sc, load_track(sc.track, centerline=sc.centerline),
+                                sc.stack_config())
+    return [r.getMessage() for r in caplog.records]
+
+
+def test_a_line_hugging_a_wall_and_a_start_beside_one_are_warned_about(tmp_path, ring_track,
+                                                                      caplog):
+    """A race line given as the centerline (no widths: measured from the walls) runs
+    0.21 m from the outer wall all the way round: the car (0.155 m half width) cannot
+    follow it without braking, and starts 0.06 m from the wall. The hallway's own
+    centerline warns of nothing."""
+    a = np.linspace(0.0, 2.0 * np.pi, 200, endpoint=False)
+    r = R_MID + HALF_WIDTH - 0.21
+    line = tmp_path / "race_line.csv"
+    np.savetxt(line, np.column_stack((r * np.cos(a), r * np.sin(a))), delimiter=",",
+               fmt="%.4f", header="x_m, y_m")
+    got = _warnings(caplog, scenario_file(tmp_path, str(ring_track), centerline=str(line)))
+    assert len(got) == 2, got
+    start, tight = sorted(got, key=lambda m: "along" in m)
+    assert "field 'centerline'" in start and "from a wall" in start and "brake" in start
+    assert "along 100% of its length" in tight and "race line" in tight
+    assert _warnings(caplog, scenario_file(tmp_path, str(ring_track))) == []
+    assert _warnings(caplog, scenario_file(tmp_path, "straightaway")) == []
+
+
 # -- properties -----------------------------------------------------------------------------
 CAR = CarParams()
 CORRIDOR = (0.0, 5.0, -1.0, 1.0)  # corridor_5x2's free interior: x, y limits inside the walls
