@@ -76,6 +76,7 @@ def read_log(path: Path, read: Callable[[Path], T], notes: list[str] | None = No
         raise
     except Exception as exc:  # rosbags raises several types for unreadable files
         if path.is_file() and path.suffix == ".mcap":
+            # lazy: only a log rosbags refused needs the stream reader
             from sbamp_twin.recording.mcap_recover import recover
 
             with tempfile.TemporaryDirectory(prefix="sbamp-twin-log-") as d:
