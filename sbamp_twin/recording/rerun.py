@@ -29,7 +29,6 @@ import math
 import re
 import struct
 import time
-from array import array
 from collections import defaultdict
 from pathlib import Path
 from typing import ClassVar
@@ -88,18 +87,13 @@ from sbamp_twin.recording.rerun_style import (
 from sbamp_twin.recording.rerun_trail import Trail
 from sbamp_twin.recording.run_name import recording_name
 
-
-def _f64_array() -> array:
-    return array("d")
-
-
 _PLANNER_SERIES = tuple(
     f"series/planner/{k}" for k in ("latency_ms", "iterations", "tree_size", "solved", "cost")
 )
 
 
 _F64 = np.dtype(np.float64)
-# Rows of n float64 as bytes, for the typed row buffers: one call per row (array.extend of a
+# Rows of n float64 as bytes, for the row buffers: one call per row (array.extend of a
 # tuple converts item by item: ~3x slower).
 _PACK = {n: struct.Struct(f"={n}d").pack for n in (3, 5, 7, 9)}
 _NAN_BYTES = {k: np.full(k, np.nan).tobytes() for k in (2, 4)}
@@ -114,9 +108,9 @@ def _f64_bytes(a: np.ndarray | None, k: int) -> bytes:
     return a.tobytes()
 
 
-def _rows(buffer: array, width: int) -> np.ndarray:
-    """A typed intake buffer as an (N, width) float64 array (no copy)."""
-    return np.frombuffer(buffer, dtype=np.float64).reshape(-1, width)
+def _rows(chunks: list[bytes], width: int) -> np.ndarray:
+    """Packed rows (float64 bytes) as an (N, width) array."""
+    return np.frombuffer(b"".join(chunks), dtype=np.float64).reshape(-1, width)
 
 
 def _short_label(kind: str, text: str, t: float) -> str:
@@ -181,21 +175,22 @@ class RerunRecorder:
         self._start = (0.0, 0.0)
         self._t = 0.0
         self._step = 0
-        # Row buffers: typed (float64) rows, filled while the values are hot in the cache
-        # and read at flush time without a copy (a list of tuples took ~1 us per row to
-        # convert there: its floats are scattered over the heap by then).
-        self._truth = array("d")  # t, step, x, y, theta, speed, steering
-        self._odom = array("d")  # t, step, x, y, vx
+        # Row buffers: each row packed as float64 bytes while its values are hot in the cache,
+        # joined at flush time (a list of tuples took ~1 us per row to convert there, its
+        # floats scattered over the heap by then; one growing array('d') cost more in the
+        # loop, reallocating as it grows).
+        self._truth: list[bytes] = []  # t, step, x, y, theta, speed, steering
+        self._odom: list[bytes] = []  # t, step, x, y, vx
         # t, step, speed, steer, V, DS segment (4), attractor (2); NaN: no reference
-        self._cmd = array("d")
+        self._cmd: list[bytes] = []
         # t, step, laser x, y, theta, angle_min, angle_increment, range_min, range_max
-        self._scan_rows = array("d")
+        self._scan_rows: list[bytes] = []
         self._scan_ranges: list[np.ndarray] = []
         self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []  # (K, 2) each
         self._scalar_names: dict[str, str] = {}
-        self._scalars: defaultdict[str, array] = defaultdict(_f64_array)  # t, step, value
+        self._scalars: defaultdict[str, list[bytes]] = defaultdict(list)  # t, step, value
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
-        self._waypoints = array("d")  # t, step, x, y, ambiguous
+        self._waypoints: list[bytes] = []  # t, step, x, y, ambiguous
         self._events: list[EventRow] = []
         self._plans: list[PlanRow] = []
         self.trail = Trail()  # the path driven, for the map
@@ -237,11 +232,11 @@ class RerunRecorder:
             scans, ranges = self._scan_rows, self._scan_ranges
             fields, scalars, events = self._fields, self._scalars, self._events
             grids, waypoints, plans = self._grids, self._waypoints, self._plans
-            self._truth, self._odom, self._cmd = array("d"), array("d"), array("d")
+            self._truth, self._odom, self._cmd = [], [], []
             self._fields, self._events = [], []
-            self._scan_rows, self._scan_ranges = array("d"), []
-            self._grids, self._waypoints, self._plans = [], array("d"), []
-            self._scalars, self._rows, self._bytes = defaultdict(_f64_array), 0, 0
+            self._scan_rows, self._scan_ranges = [], []
+            self._grids, self._waypoints, self._plans = [], [], []
+            self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
             if events:
                 send_events(self.rec, events)
             if grids:
@@ -330,7 +325,7 @@ class RerunRecorder:
         if t + 1e-9 < self._kept_truth + self._p_truth:
             return
         self._kept_truth = t
-        self._truth.frombytes(_PACK[7](t, self._step, x, y, theta, speed, steering))
+        self._truth.append(_PACK[7](t, self._step, x, y, theta, speed, steering))
         self._rows += 1
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
@@ -340,7 +335,7 @@ class RerunRecorder:
         if t + 1e-9 < self._kept_odom + self._p_odom:
             return
         self._kept_odom = t
-        self._odom.frombytes(_PACK[5](t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
+        self._odom.append(_PACK[5](t, self._step, odom.pose.x, odom.pose.y, odom.twist.vx))
         self._rows += 1
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
@@ -350,7 +345,7 @@ class RerunRecorder:
         if (self._n_scans - 1) % self.every_n or not self._due("scan"):
             return
         lp = laser_pose
-        self._scan_rows.frombytes(_PACK[9](self._t, self._step, lp.x, lp.y, lp.theta,
+        self._scan_rows.append(_PACK[9](self._t, self._step, lp.x, lp.y, lp.theta,
                                            scan.angle_min, scan.angle_increment,
                                            scan.range_min, scan.range_max))
         ranges = np.array(scan.ranges, dtype=np.float32)  # a copy
@@ -409,7 +404,7 @@ class RerunRecorder:
         self._count()
 
     def log_waypoint(self, waypoint: Waypoint) -> None:
-        self._waypoints.frombytes(
+        self._waypoints.append(
             _PACK[5](self._t, self._step, waypoint.x, waypoint.y, float(waypoint.ambiguous)))
         self._count()
 
@@ -433,7 +428,7 @@ class RerunRecorder:
             1e3 * result.compute_time_s, result.iterations, result.tree_size,
             float(result.solved), result.cost,
         ), strict=True):
-            scalars[entity].frombytes(pack(t, step, value))
+            scalars[entity].append(pack(t, step, value))
         self._rows += 5
         self._count()
 
@@ -442,17 +437,17 @@ class RerunRecorder:
         if t + 1e-9 >= self._kept_cmd + self._p_cmd:
             self._kept_cmd = t
             cmd = self._cmd
-            cmd.frombytes(_PACK[5](t, self._step, command.speed, command.steering_angle,
-                                   state.lyapunov))
+            cmd.append(_PACK[5](t, self._step, command.speed, command.steering_angle,
+                                state.lyapunov))
             seg, att = state.segment, state.attractor  # (2, 2) row-major, (2,)
             if seg is not None and seg.dtype is _F64 and seg.size == 4:
-                cmd.frombytes(seg.tobytes())
+                cmd.append(seg.tobytes())
             else:
-                cmd.frombytes(_f64_bytes(seg, 4))
+                cmd.append(_f64_bytes(seg, 4))
             if att is not None and att.dtype is _F64 and att.size == 2:
-                cmd.frombytes(att.tobytes())
+                cmd.append(att.tobytes())
             else:
-                cmd.frombytes(_f64_bytes(att, 2))
+                cmd.append(_f64_bytes(att, 2))
         self._n_fields += 1
         if (
             len(state.field_points)
@@ -494,7 +489,7 @@ class RerunRecorder:
             if entity is None:
                 parts = (rr.escape_entity_path_part(p) for p in str(key).split("/") if p)
                 entity = names[key] = "series/scalars/" + "/".join(parts)
-            scalars[entity].frombytes(pack(t, step, value))
+            scalars[entity].append(pack(t, step, value))
         self._count(len(values))
 
     @property
