@@ -9,9 +9,10 @@ warm-up run of the same configuration first: imports, numba caches, the Rerun SD
 typestore), so no run inherits another's threads, heap or caches; the four configurations
 are interleaved in rounds, the order reversed every other round, so that a drifting load
 hits all alike. Each ratio is a run against the same round's run with recorders off; the
-table prints the median and the spread (min..max) over the rounds. Timed: the tick loop
-(the recorders' close included) and opening the recorders, as wall time, CPU of all the
-process's threads (the Rerun SDK encodes in its own) and CPU of the main thread (the tick
+table prints the median and the spread (min..max) over the rounds, and each
+configuration's best run against the best unrecorded one (noise only adds time). Timed:
+the tick loop (the recorders' close included) and opening the recorders, as wall time, CPU
+of all the process's threads (the Rerun SDK encodes in its own) and CPU of the main thread (the tick
 loop's: what recording adds to it is what a run waits for on a busy machine). The runtime's
 own work for recording (building the grid messages the recorders keep, sampling the DS
 field) is included; loading the map, the same either way, is not. A last line per track
@@ -225,7 +226,9 @@ def main() -> None:
             print(f"\n{args.repeats} interleaved rounds, one fresh process per run; budget: "
                   f"<= {BUDGET_WALL:.0%} more wall time, <= {BUDGET_MB_PER_S} MB per sim s")
             print("more time than recorders off in the same round, median (least..most) over "
-                  "rounds; the tick loop and opening the recorders")
+                  "rounds; the tick loop and opening the recorders; 'best vs best': the\n"
+                  "least time of a configuration's runs against the least of the unrecorded "
+                  "ones (other processes only ever add time, so the least is the steadiest)")
         for name in args.tracks:
             r = recording_cost(paths[name], duration[name], repeats=args.repeats,
                                full_rate=args.full_rate, configs=tuple(args.configs))
@@ -234,9 +237,13 @@ def main() -> None:
                   f"{r['rrd_mb_per_s']:.3f} + {r['mcap_mb_per_s']:.3f} = "
                   f"{r['mb_per_s']:.3f} MB per sim s; metrics "
                   f"{'same' if r['metrics_equal'] else 'DIFFER'}")
-            print(f"  {'':<7}{'wall':>26}{'CPU, all threads':>26}{'CPU, main thread':>26}")
+            print(f"  {'':<7}{'wall':>26}{'CPU, all threads':>26}{'CPU, main thread':>26}"
+                  f"{'best vs best: wall, main':>28}")
             for k in args.configs:
-                print(f"  {k:<7}" + "".join(f"{_spread(r, f'{k}_{m}'):>26}" for m in MEASURES))
+                best = "".join(f"{r[f'{k}_{m}_s'] / r[f'off_{m}_s'] - 1.0:+9.1%}"
+                               for m in ("wall", "main"))
+                print(f"  {k:<7}" + "".join(f"{_spread(r, f'{k}_{m}'):>26}" for m in MEASURES)
+                      + f"{best:>28}")
             print("  " + describe_share(in_run_share(paths[name], duration[name], args.repeats)))
         for name in args.streams:
             print_stream_costs(name, duration[name], args.repeats, args.full_rate, paths[name])
