@@ -246,7 +246,7 @@ class McapBatchWriter:
                         starts: np.ndarray, ends: np.ndarray) -> None:
         """Add a batch's records (``buf``, record i at ``starts[i]:ends[i]``) to the open
         chunk, closing chunks as they reach ``chunk_size``: a chunk ends with the record
-        that fills it, however the batches were cut (big batches cost less per message)."""
+        that fills it, however the batches were cut."""
         view = memoryview(buf)
         n = len(starts)
         lo = 0

@@ -92,7 +92,6 @@ _PLANNER_SERIES = tuple(
 )
 
 
-_F64 = np.dtype(np.float64)
 # Rows of n float64 as bytes, for the row buffers: one call per row (array.extend of a
 # tuple converts item by item: ~3x slower).
 _PACK = {n: struct.Struct(f"={n}d").pack for n in (3, 5, 7, 9)}
@@ -318,7 +317,7 @@ class RerunRecorder:
         self._step = step
 
     def log_truth(self, pose: Pose2D, speed: float, steering: float) -> None:
-        # 100 Hz: the thinning test inline (no call), a tuple appended
+        # 100 Hz: the thinning test inline (no call), one packed row appended
         t, x, y, theta = self._t, pose.x, pose.y, pose.theta
         self._last_pose = pose
         self.trail.add(t, x, y, speed)
@@ -439,15 +438,8 @@ class RerunRecorder:
             cmd = self._cmd
             cmd.append(_PACK[5](t, self._step, command.speed, command.steering_angle,
                                 state.lyapunov))
-            seg, att = state.segment, state.attractor  # (2, 2) row-major, (2,)
-            if seg is not None and seg.dtype is _F64 and seg.size == 4:
-                cmd.append(seg.tobytes())
-            else:
-                cmd.append(_f64_bytes(seg, 4))
-            if att is not None and att.dtype is _F64 and att.size == 2:
-                cmd.append(att.tobytes())
-            else:
-                cmd.append(_f64_bytes(att, 2))
+            cmd.append(_f64_bytes(state.segment, 4))  # (2, 2) row-major
+            cmd.append(_f64_bytes(state.attractor, 2))
         self._n_fields += 1
         if (
             len(state.field_points)

@@ -36,7 +36,6 @@ class Trail:
 
     def __init__(self) -> None:
         self.points = array("d")  # x, y, z of every trail point (float64, 3 per point)
-        self._n_points = 0  # points in ``points``
         self.pieces: list[list[int]] = []  # [start, end) into ``points``
         self._sent: list[int] = []  # end index last queued, per piece
         self._rows: list[Row] = []
@@ -58,7 +57,7 @@ class Trail:
         self._n += 1
         if not (keep or jumped):
             return
-        n = self._n_points
+        n = len(self.points) // 3
         if jumped or not self.pieces:
             self.pieces.append([n, n])
             self._sent.append(0)
@@ -67,7 +66,6 @@ class Trail:
             self.pieces.append([end - 1, end])
             self._sent.append(0)
         self.points.frombytes(_POINT(x, y, Z_TRAIL))
-        self._n_points = n + 1
         self.pieces[-1][1] = n + 1
 
     def queue(self, t: float, step: int) -> int:

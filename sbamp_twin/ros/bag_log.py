@@ -19,7 +19,7 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar, cast
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -82,17 +82,17 @@ def read_log(path: Path, read: Callable[[Path], T], notes: list[str] | None = No
             with tempfile.TemporaryDirectory(prefix="sbamp-twin-log-") as d:
                 try:
                     got = recover(path, Path(d) / path.name)
-                    result = read(got.path) if got is not None else None
+                    if got is not None:
+                        result = read(got.path)
+                        if notes is not None:
+                            notes.append(f"{path.name}: the file breaks off (a recording that "
+                                         f"was killed?); read its first {got.messages:,} "
+                                         "messages, up to the cut")
+                        return result
                 except UserInputError:
                     raise
                 except Exception:
-                    got = None
-                if got is not None:
-                    if notes is not None:
-                        notes.append(f"{path.name}: the file breaks off (a recording that was "
-                                     f"killed?); read its first {got.messages:,} messages, "
-                                     "up to the cut")
-                    return cast(T, result)
+                    pass  # not even the copy reads: the original error says why
         raise unreadable_log(path, exc) from None
 
 
@@ -159,5 +159,21 @@ def message_times(topics: dict[str, tuple[FloatArray, FloatArray]]
     return out, changes
 
 
+Row = tuple[Any, ...]
+
+
+def retimed(rows: dict[str, list[Row]], notes: list[str] | None = None
+            ) -> dict[str, list[Row]]:
+    """Rows of (header stamp, receive time, value...) per topic as rows of (time, value...)
+    on one clock (``message_times``); what was re-timed is appended to ``notes``."""
+    times, changes = message_times({
+        topic: (np.array([r[0] for r in rs], np.float64), np.array([r[1] for r in rs], np.float64))
+        for topic, rs in rows.items()})
+    if notes is not None:
+        notes.extend(c.describe() for c in changes)
+    return {topic: [(float(t), *r[2:]) for t, r in zip(times[topic], rs, strict=True)]
+            for topic, rs in rows.items()}
+
+
 __all__ = ["CLOCK_TOLERANCE_S", "Retimed", "log_source", "message_times", "read_log",
-           "unreadable_log"]
+           "retimed", "unreadable_log"]

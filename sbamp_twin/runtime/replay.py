@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
-from sbamp_twin.ros.bag_log import log_source, message_times, read_log
+from sbamp_twin.ros.bag_log import log_source, read_log, retimed
 from sbamp_twin.ros.convert import (
     odometry_from_ros,
     ros2_typestore,
@@ -46,6 +46,7 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
     or on another clock are timed by when the log received them (``bag_log``); what was
     re-timed is appended to ``notes``."""
     log = log_source(log)
+
     def read(path: Path) -> tuple[str, list[tuple[float, float, Any]],
                                   list[tuple[float, float, Any]]]:
         """(odometry topic, scans, odometry) as (header stamp, receive time, message)."""
@@ -81,13 +82,9 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
     for rows, topic in ((scans, scan_topic), (odoms, odom)):
         if not rows:
             raise UserInputError(f"{log}: topic {topic} has no messages")
-    times, changes = message_times({
-        topic: (np.array([r[0] for r in rows]), np.array([r[1] for r in rows]))
-        for rows, topic in ((scans, scan_topic), (odoms, odom))})
-    if notes is not None:
-        notes.extend(c.describe() for c in changes)
-    events = [(float(t), 1, r[2]) for t, r in zip(times[scan_topic], scans, strict=True)]
-    events += [(float(t), 0, r[2]) for t, r in zip(times[odom], odoms, strict=True)]
+    timed = retimed({scan_topic: scans, odom: odoms}, notes)
+    events = [(t, 1, msg) for t, msg in timed[scan_topic]]
+    events += [(t, 0, msg) for t, msg in timed[odom]]
     events.sort(key=lambda e: (e[0], e[1]))
     return events
 

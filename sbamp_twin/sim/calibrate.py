@@ -29,7 +29,7 @@ from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.params import CarParams
-from sbamp_twin.ros.bag_log import log_source, message_times, read_log
+from sbamp_twin.ros.bag_log import log_source, read_log, retimed
 from sbamp_twin.ros.convert import ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
@@ -74,15 +74,13 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
     are timed by when the log received them (``bag_log``); what was re-timed is appended
     to ``notes``."""
     path = log_source(path)
-    Rows = tuple[str, list[tuple[float, float, float]],
-                 list[tuple[float, float, float, float, float, float, float]],
-                 dict[str, list[float]]]
+    Rows = tuple[str, list[tuple[float, ...]], list[tuple[float, ...]]]
 
     def read(log: Path) -> Rows:
-        """(odometry topic, commands, odometry, receive times per topic)."""
-        cmds: list[tuple[float, float, float]] = []
-        odom: list[tuple[float, float, float, float, float, float, float]] = []
-        received: dict[str, list[float]] = {DRIVE_TOPIC: [], "odom": []}
+        """(odometry topic, commands, odometry), each row starting with its header stamp
+        and receive time."""
+        cmds: list[tuple[float, ...]] = []
+        odom: list[tuple[float, ...]] = []
         with AnyReader([log], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
             otopic = odom_topic or next((t for t in ODOM_TOPICS if t in topics), None)
@@ -96,26 +94,20 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
                 if conn.topic == DRIVE_TOPIC:
-                    cmds.append((stamp, float(msg.drive.speed), float(msg.drive.steering_angle)))
-                    received[DRIVE_TOPIC].append(log_ns * 1e-9)
+                    cmds.append((stamp, log_ns * 1e-9, float(msg.drive.speed),
+                                 float(msg.drive.steering_angle)))
                 else:
                     q, tw = msg.pose.pose.orientation, msg.twist.twist
                     yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y),
                                      1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-                    odom.append((stamp, msg.pose.pose.position.x, msg.pose.pose.position.y,
-                                 yaw, tw.linear.x, tw.linear.y, tw.angular.z))
-                    received["odom"].append(log_ns * 1e-9)
-        return otopic, cmds, odom, received
+                    odom.append((stamp, log_ns * 1e-9, msg.pose.pose.position.x,
+                                 msg.pose.pose.position.y, yaw, tw.linear.x, tw.linear.y,
+                                 tw.angular.z))
+        return otopic, cmds, odom
 
-    otopic, cmds, odom, received = read_log(path, read, notes)
-    if cmds and odom:
-        times, changes = message_times({
-            DRIVE_TOPIC: (np.array([c[0] for c in cmds]), np.array(received[DRIVE_TOPIC])),
-            otopic: (np.array([o[0] for o in odom]), np.array(received["odom"]))})
-        cmds = [(float(t), *c[1:]) for t, c in zip(times[DRIVE_TOPIC], cmds, strict=True)]
-        odom = [(float(t), *o[1:]) for t, o in zip(times[otopic], odom, strict=True)]
-        if notes is not None:
-            notes.extend(c.describe() for c in changes)
+    otopic, stamped_cmds, stamped_odom = read_log(path, read, notes)
+    timed = retimed({DRIVE_TOPIC: stamped_cmds, otopic: stamped_odom}, notes)
+    cmds, odom = timed[DRIVE_TOPIC], timed[otopic]
     if len(cmds) < 10 or len(odom) < 50:
         raise UserInputError(f"{path}: too short to calibrate ({len(cmds)} drive commands, "
                              f"{len(odom)} odometry messages)")
