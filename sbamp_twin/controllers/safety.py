@@ -462,6 +462,13 @@ class SafetyLayer:
             return key, f"watchdog: {key.replace('_', ' ')} ({age})"
         return None
 
+    def input_fault(self, t: float) -> str | None:
+        """Why the watchdog holds the car at time ``t`` for its inputs (``scan_timeout``,
+        ``scan_too_few_valid_beams``, ``no_odometry_yet``, ...), or None when they are
+        usable: what a node names in its log, whatever the controller asks for."""
+        stale = self._stale_reason(t)
+        return None if stale is None else stale[0]
+
     def aeb_threshold(self, speed: float) -> float:
         """s: the iTTC below which AEB brakes at ``speed``: the time to stop at the car's
         braking after the latency (iTTC = range / v, stopping needs range >= v t_latency +

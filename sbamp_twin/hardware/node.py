@@ -46,6 +46,9 @@ LogLevel = Literal["debug", "info", "warn", "error"]
 
 MIN_CONTROL_HZ = 60.0  # the paper's control rate; the DS controller relies on it
 WATCH_PERIOD_S = 0.5  # how often the inputs and the graph are checked
+# The watchdog's reasons for a missing scan: the no-scan warning names them when no scan
+# arrives at all (the hold line only when scans arrive with stale stamps).
+_MISSING_SCAN = ("no_scan_yet", "scan_timeout")
 
 
 class Publisher(Protocol):
@@ -149,6 +152,12 @@ class StackNode:
         self._last_watch_t = -math.inf
         self._reported: set[str] = set()
         self._pose: Any = None  # latest odometry pose, for the recorder's laser pose
+        # per input ("scan", "odometry"): when the last arrived, and its stamp's lag behind
+        # the node clock; the watchdog reason seen at the last watch, and the one reported
+        self._arrived: dict[str, float] = {}
+        self._lag: dict[str, float] = {}
+        self._fault_seen: str | None = None
+        self._fault_reported: str | None = None
 
         self._drive = ros.publisher(config.drive_topic, ACKERMANN_DRIVE_STAMPED)
         ros.subscribe(config.scan_topic, LASER_SCAN, self.on_scan_message, "sensor")
@@ -167,22 +176,29 @@ class StackNode:
     def on_scan_message(self, msg: Any) -> None:
         scan = scan_from_ros(msg)
         now = self.ros.now()
+        lag = now - scan.stamp
         if self.config.stamp_source == "receive":
             scan = replace(scan, stamp=now)
         self.stack.on_scan(scan)
         with self._record_lock:
             self.stats.scans += 1
             self._last_scan_t = now
-            self._reported.discard("no_scan")
+            self._arrived["scan"], self._lag["scan"] = now, lag
+            if "no_scan" in self._reported:
+                self._reported.discard("no_scan")
+                self.ros.log("info", f"{self.config.scan_topic} is back")
             if self._pose is not None:
                 self.recorder.log_scan(scan, self._pose.compose(self._laser_offset()))
 
     def on_odometry_message(self, msg: Any) -> None:
         odom = odometry_from_ros(msg)
+        now = self.ros.now()
+        lag = now - odom.stamp
         if self.config.stamp_source == "receive":
-            odom = replace(odom, stamp=self.ros.now())
+            odom = replace(odom, stamp=now)
         self.stack.on_odometry(odom)
         with self._record_lock:
+            self._arrived["odometry"], self._lag["odometry"] = now, lag
             self.stats.odometry += 1
             self._pose = odom.pose
             self.recorder.log_odometry(odom)
@@ -224,6 +240,53 @@ class StackNode:
                     )
             else:
                 self._reported.discard(key)
+        self._watch_safety_hold(t)
+
+    def _watch_safety_hold(self, t: float) -> None:
+        """One named line when the safety watchdog holds the car for its inputs (a refused
+        scan or odometry, stale or future stamps; seen at two watches in a row, so a
+        single late scan stays quiet), and one when they are usable again."""
+        input_fault = getattr(getattr(self.stack, "safety", None), "input_fault", None)
+        fault = input_fault(t) if input_fault is not None else None
+        if fault in _MISSING_SCAN and not self._arriving("scan", t):
+            self._fault_seen = None
+            return  # no scan at all: the no-scan warning says so
+        if fault is not None and fault == self._fault_seen and fault != self._fault_reported:
+            self._fault_reported = fault
+            self.stats.input_warnings += 1
+            self.ros.log("warn", "safety watchdog holds the car at zero speed: "
+                         + self._describe_fault(fault, t))
+        elif fault is None and self._fault_reported is not None:
+            self.ros.log("info", f"safety watchdog: inputs usable again after "
+                         f"{self._fault_reported.replace('_', ' ')}")
+            self._fault_reported = None
+        self._fault_seen = fault
+
+    def _arriving(self, source: str, t: float) -> bool:
+        seen = self._arrived.get(source)
+        return seen is not None and t - seen < WATCH_PERIOD_S
+
+    def _describe_fault(self, fault: str, t: float) -> str:
+        if "scan" in fault:
+            source, topic = "scan", self.config.scan_topic
+        elif "odometry" in fault:
+            source, topic = "odometry", self.config.odom_topic
+        else:  # the clock
+            return fault.replace("_", " ")
+        if fault.startswith("no_"):
+            return f"no usable {source} on {topic} yet"
+        what = fault[len(source) + 1:]
+        if what in ("timeout", "future_stamp") and self._arriving(source, t):
+            lag = self._lag.get(source, math.nan)
+            field = "stale_timeout_s" if what == "timeout" else "max_future_stamp_s"
+            config = getattr(getattr(self.stack, "safety", None), "config", None)
+            side = "behind" if lag > 0 else "ahead of"
+            return (f"{topic} arrives, but stamped {abs(lag):.2f} s {side} this node's clock "
+                    f"({field} {getattr(config, field, math.nan):g}): sync the clocks, or "
+                    "set hardware.stamp_source: receive")
+        if what == "timeout":
+            return f"no fresh {source} on {topic}"
+        return f"{topic} refused: {what.replace('_', ' ')}"
 
     # -- control --------------------------------------------------------------------------
     def control_step(self) -> None:

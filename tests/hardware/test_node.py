@@ -472,3 +472,87 @@ def test_a_topic_of_the_wrong_type_is_a_named_error_once() -> None:
         "/scan carries std_msgs/msg/String, expected sensor_msgs/msg/LaserScan: ignoring it; "
         "the car is held at zero speed without its input"
     ]
+
+
+# -- the safety watchdog's hold, named in the log ---------------------------------------------
+def _drive_for(ros: FakeRos, seconds: float, scan: Callable[[float], Any] | None,
+               odom: bool = True) -> None:
+    """Control ticks at 60 Hz from the current time, odometry every tick, a scan from
+    ``scan(t)`` every 4th tick (15 Hz), a plan once."""
+    control, start = ros.timer_of("control"), round(ros.t * 60)
+    for k in range(start + 1, start + 1 + round(seconds * 60)):
+        ros.t = k / 60.0
+        if odom:
+            ros.deliver("/odom", odom_msg(ros.t))
+        if scan is not None and k % 4 == 0:
+            ros.deliver("/scan", scan(ros.t))
+        if k == 1:
+            ros.timer_of("planner").callback()
+        control.callback()
+
+
+def _blind_scan_msg(t: float) -> Any:
+    scan = Scan(t, -0.75 * math.pi, 1.5 * math.pi / 810, 0.05, 25.0,
+                np.full(811, np.nan, dtype=np.float32))
+    return scan_to_ros(TYPES, scan)
+
+
+def test_a_blind_lidar_is_named_once_and_its_recovery_too() -> None:
+    ros, _, _ = make_node()
+    _drive_for(ros, 1.0, scan_msg)
+    assert ros.drives()[-1].speed > 0.0 and not ros.logs[1:]
+    _drive_for(ros, 3.0, _blind_scan_msg)
+    assert ros.drives()[-1].speed == 0.0
+    warns = [text for level, text in ros.logs if level == "warn"]
+    assert warns == ["safety watchdog holds the car at zero speed: "
+                     "/scan refused: too few valid beams"]
+    _drive_for(ros, 1.0, scan_msg)
+    assert ros.drives()[-1].speed > 0.0
+    assert ros.logs[-1] == ("info", "safety watchdog: inputs usable again after "
+                                    "scan too few valid beams")
+
+
+def test_scans_stamped_behind_the_node_clock_name_the_lag_and_stamp_source() -> None:
+    ros, _, _ = make_node()
+    _drive_for(ros, 2.0, lambda t: scan_msg(t - 0.5))
+    assert ros.drives()[-1].speed == 0.0
+    warns = [text for level, text in ros.logs if level == "warn"]
+    assert warns == ["safety watchdog holds the car at zero speed: /scan arrives, but stamped "
+                     "0.50 s behind this node's clock (stale_timeout_s 0.1): sync the clocks, "
+                     "or set hardware.stamp_source: receive"]
+
+
+def test_no_odometry_while_scans_arrive_is_a_named_warning() -> None:
+    ros, _, _ = make_node()
+    _drive_for(ros, 2.0, scan_msg, odom=False)
+    warns = [text for level, text in ros.logs if level == "warn"]
+    assert warns == ["safety watchdog holds the car at zero speed: "
+                     "no usable odometry on /odom yet"]
+    assert all(d.speed == 0.0 for d in ros.drives())
+
+
+def test_a_single_late_scan_does_not_warn() -> None:
+    ros, _, _ = make_node()
+    _drive_for(ros, 1.0, scan_msg)
+    _drive_for(ros, 0.3, None)  # one gap of 0.3 s: a watchdog stop, no log line
+    _drive_for(ros, 1.0, scan_msg)
+    assert [level for level, _ in ros.logs] == ["info"]
+
+
+def test_scans_stamped_ahead_of_the_node_clock_name_the_future_limit() -> None:
+    ros, _, _ = make_node()
+    _drive_for(ros, 2.0, lambda t: scan_msg(t + 5.0))
+    warns = [text for level, text in ros.logs if level == "warn"]
+    assert warns == ["safety watchdog holds the car at zero speed: /scan arrives, but stamped "
+                     "5.00 s ahead of this node's clock (max_future_stamp_s 0.05): sync the "
+                     "clocks, or set hardware.stamp_source: receive"]
+
+
+def test_scans_coming_back_after_the_no_scan_warning_are_logged() -> None:
+    ros, _, _ = make_node()
+    _drive_for(ros, 1.0, scan_msg)
+    _drive_for(ros, 3.0, None)
+    _drive_for(ros, 1.0, scan_msg)
+    assert ros.logs[-2][1].startswith("no /scan")
+    assert ros.logs[-1] == ("info", "/scan is back")
+    assert ros.drives()[-1].speed > 0.0
