@@ -234,9 +234,12 @@ def replay(
     scenario: Annotated[Path, typer.Option(help="The scenario whose stack to replay.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")],
     odom_topic: Annotated[str | None, typer.Option(
-        help="Odometry topic (default: the first of /odom, /pf/pose/odom, /ego_racecar/odom "
-             "in the log).")] = None,
-    scan_topic: Annotated[str, typer.Option(help="LaserScan topic.")] = "/scan",
+        help="Odometry topic (default: the scenario's hardware.odom_topic if the log has "
+             "it, else the first of /odom, /pf/pose/odom, /ego_racecar/odom in the log).")]
+        = None,
+    scan_topic: Annotated[str | None, typer.Option(
+        help="LaserScan topic (default: the scenario's hardware.scan_topic if the log has "
+             "it, else /scan).")] = None,
 ) -> None:
     """Feed a recorded /scan + odometry log through the stack; writes commands.csv.
 

@@ -96,6 +96,15 @@ def read_log(path: Path, read: Callable[[Path], T], notes: list[str] | None = No
         raise unreadable_log(path, exc) from None
 
 
+def check_topic_types(path: Path, connections: Any, wanted: dict[str, str]) -> None:
+    """A one-line error if a topic of ``wanted`` (topic -> ROS type name) carries another
+    type in the log (rosbags connections, each with ``topic`` and ``msgtype``)."""
+    for c in connections:
+        if c.topic in wanted and c.msgtype != wanted[c.topic]:
+            raise UserInputError(f"{path}: topic {c.topic} carries {c.msgtype}, "
+                                 f"not {wanted[c.topic]}")
+
+
 @dataclass(frozen=True)
 class Retimed:
     """What ``message_times`` changed on one topic."""
@@ -175,5 +184,5 @@ def retimed(rows: dict[str, list[Row]], notes: list[str] | None = None
             for topic, rs in rows.items()}
 
 
-__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "log_source", "message_times", "read_log",
-           "retimed", "unreadable_log"]
+__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "check_topic_types", "log_source", "message_times",
+           "read_log", "retimed", "unreadable_log"]

@@ -10,6 +10,7 @@ stack would have commanded. Writes ``commands.csv`` (t, speed, steering_angle, v
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,10 @@ from rosbags.highlevel import AnyReader
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
-from sbamp_twin.ros.bag_log import log_source, read_log, retimed
+from sbamp_twin.ros.bag_log import check_topic_types, log_source, read_log, retimed
 from sbamp_twin.ros.convert import (
+    LASER_SCAN,
+    ODOMETRY,
     odometry_from_ros,
     ros2_typestore,
     scan_from_ros,
@@ -36,20 +39,25 @@ SCAN_TOPIC = "/scan"
 ODOM_TOPICS = ("/odom", "/pf/pose/odom", "/ego_racecar/odom")
 
 
-def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
+def read_sensor_log(log: Path, *, scan_topic: str | None = None,
                     odom_topic: str | None = None,
+                    scan_topics: Sequence[str] = (SCAN_TOPIC,),
+                    odom_topics: Sequence[str] = ODOM_TOPICS,
                     notes: list[str] | None = None) -> list[tuple[float, int, Any]]:
     """(stamp, order, message) for every scan (order 1) and odometry (order 0) message,
     sorted by header stamp, odometry first within a stamp (as the simulator feeds them).
 
-    ``log`` is an .mcap file or a rosbag2 directory. Messages whose header stamps are unset
-    or on another clock are timed by when the log received them (``bag_log``); what was
-    re-timed is appended to ``notes``."""
+    ``log`` is an .mcap file or a rosbag2 directory. A topic not named (``scan_topic``,
+    ``odom_topic``) is the first of its candidates that the log has; when the log has
+    several odometry candidates, a note says which one was taken. Messages whose header
+    stamps are unset or on another clock are timed by when the log received them
+    (``bag_log``); what was re-timed is appended to ``notes``."""
     log = log_source(log)
 
-    def read(path: Path) -> tuple[str, list[tuple[float, float, Any]],
+    def read(path: Path) -> tuple[str, str, list[tuple[float, float, Any]],
                                   list[tuple[float, float, Any]]]:
-        """(odometry topic, scans, odometry) as (header stamp, receive time, message)."""
+        """(scan topic, odometry topic, scans, odometry), messages as (header stamp,
+        receive time, message)."""
         scans: list[tuple[float, float, Any]] = []
         odoms: list[tuple[float, float, Any]] = []
         with AnyReader([path], default_typestore=ros2_typestore()) as reader:
@@ -59,31 +67,36 @@ def read_sensor_log(log: Path, *, scan_topic: str = SCAN_TOPIC,
                 if topic is not None and topic not in topics:
                     raise UserInputError(f"{log}: {name} {topic}: no such topic in the log "
                                          f"(it has: {has})")
-            odom = odom_topic or next((t for t in ODOM_TOPICS if t in topics), None)
+            scan = scan_topic or next((t for t in scan_topics if t in topics), None)
+            if scan is None:
+                raise UserInputError(
+                    f"{log}: no scan topic ({', '.join(dict.fromkeys(scan_topics))}); it has: "
+                    f"{has} (name one with --scan-topic)")
+            found = [t for t in dict.fromkeys(odom_topics) if t in topics]
+            odom = odom_topic or (found[0] if found else None)
             if odom is None:
                 raise UserInputError(
-                    f"{log}: no odometry topic ({', '.join(ODOM_TOPICS)}); it has: {has} "
-                    "(name one with --odom-topic)")
-            wanted = {scan_topic: "sensor_msgs/msg/LaserScan", odom: "nav_msgs/msg/Odometry"}
-            for c in reader.connections:
-                if c.topic in wanted and c.msgtype != wanted[c.topic]:
-                    raise UserInputError(f"{log}: topic {c.topic} carries {c.msgtype}, "
-                                         f"not {wanted[c.topic]}")
-            conns = [c for c in reader.connections if c.topic in (scan_topic, odom)]
+                    f"{log}: no odometry topic ({', '.join(dict.fromkeys(odom_topics))}); it "
+                    f"has: {has} (name one with --odom-topic)")
+            if odom_topic is None and len(found) > 1 and notes is not None:
+                notes.append(f"odometry from {odom}; the log also has {', '.join(found[1:])} "
+                             "(choose with --odom-topic or the scenario's hardware.odom_topic)")
+            check_topic_types(log, reader.connections, {scan: LASER_SCAN, odom: ODOMETRY})
+            conns = [c for c in reader.connections if c.topic in (scan, odom)]
             for conn, log_ns, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
-                if conn.topic == scan_topic:
+                if conn.topic == scan:
                     scans.append((_stamp(msg), log_ns * 1e-9, scan_from_ros(msg)))
                 else:
                     odoms.append((_stamp(msg), log_ns * 1e-9, odometry_from_ros(msg)))
-        return odom, scans, odoms
+        return scan, odom, scans, odoms
 
-    odom, scans, odoms = read_log(log, read, notes)
-    for rows, topic in ((scans, scan_topic), (odoms, odom)):
+    scan, odom, scans, odoms = read_log(log, read, notes)
+    for rows, topic in ((scans, scan), (odoms, odom)):
         if not rows:
             raise UserInputError(f"{log}: topic {topic} has no messages")
-    timed = retimed({scan_topic: scans, odom: odoms}, notes)
-    events = [(t, 1, msg) for t, msg in timed[scan_topic]]
+    timed = retimed({scan: scans, odom: odoms}, notes)
+    events = [(t, 1, msg) for t, msg in timed[scan]]
     events += [(t, 0, msg) for t, msg in timed[odom]]
     events.sort(key=lambda e: (e[0], e[1]))
     return events
@@ -94,13 +107,18 @@ def _stamp(msg: Any) -> float:
 
 
 def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
-               odom_topic: str | None = None, scan_topic: str = SCAN_TOPIC,
+               odom_topic: str | None = None, scan_topic: str | None = None,
                notes: list[str] | None = None) -> dict[str, Any]:
     """Replay ``log`` (an .mcap file or a rosbag2 directory) through the scenario's stack;
     writes ``out_dir``/commands.csv and metrics.json (checked, loaded and computed before
-    anything is written). What had to be re-timed is appended to ``notes``."""
+    anything is written). Topics not named are the scenario's ``hardware`` ones (what the
+    stack read on the car) when the log has them, else the usual names (a sim run's
+    run.mcap has /scan and /odom). What had to be re-timed is appended to ``notes``."""
     out_dir = check_out_dir(out_dir)
-    events = read_sensor_log(log, scan_topic=scan_topic, odom_topic=odom_topic, notes=notes)
+    hw = scenario.hardware
+    events = read_sensor_log(log, scan_topic=scan_topic, odom_topic=odom_topic,
+                             scan_topics=(hw.scan_topic, SCAN_TOPIC),
+                             odom_topics=(hw.odom_topic, *ODOM_TOPICS), notes=notes)
     track = load_track(scenario.track, centerline=scenario.centerline)
     stack = Stack(scenario.stack_config(), track.centerline,
                   bounds=track.bounds, seed=named_seeds(scenario.seed)["stack"])

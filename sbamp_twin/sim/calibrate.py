@@ -29,8 +29,8 @@ from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.params import CarParams
-from sbamp_twin.ros.bag_log import log_source, read_log, retimed
-from sbamp_twin.ros.convert import ros2_typestore
+from sbamp_twin.ros.bag_log import check_topic_types, log_source, read_log, retimed
+from sbamp_twin.ros.convert import ACKERMANN_DRIVE_STAMPED, ODOMETRY, ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
 
@@ -88,6 +88,8 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
                 raise UserInputError(
                     f"{path}: calibration needs {DRIVE_TOPIC} and an odometry topic "
                     f"({', '.join(ODOM_TOPICS)}); it has {', '.join(sorted(topics)) or 'none'}")
+            check_topic_types(path, reader.connections,
+                              {DRIVE_TOPIC: ACKERMANN_DRIVE_STAMPED, otopic: ODOMETRY})
             conns = [c for c in reader.connections if c.topic in (DRIVE_TOPIC, otopic)]
             for conn, log_ns, raw in reader.messages(connections=conns):
                 # A rosbags message class of the connection's type (drive or odometry).

@@ -135,3 +135,51 @@ def test_replay_of_a_car_bag_directory_gives_the_runs_commands(tmp_path: Path) -
         assert res["commands"] == own["commands"] > 100
         np.testing.assert_allclose(got[:, 1:], expected[:, 1:], atol=1e-6)
         assert bool(notes) != stamped and all(n.startswith("/scan:") for n in notes)
+
+
+def _write_two_odometry_bag(bag: Path) -> None:
+    """A car bag as `ros2 bag record /scan /odom /pf/pose/odom` writes it: wheel odometry
+    in `odom` (far from the map origin) beside the particle filter's pose in `map`."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from sbamp_twin.messages import Odometry, Pose2D, Scan, Twist2D
+    from sbamp_twin.ros.convert import RosbagsTypes, odometry_to_ros, scan_to_ros
+
+    types = RosbagsTypes()
+    ts = types.typestore
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {topic: w.add_connection(topic, msgtype, typestore=ts) for topic, msgtype in (
+            ("/scan", "sensor_msgs/msg/LaserScan"), ("/odom", "nav_msgs/msg/Odometry"),
+            ("/pf/pose/odom", "nav_msgs/msg/Odometry"))}
+        for k in range(60):
+            t = 1.7e9 + k * 0.02
+            for topic, x0, frame in (("/odom", 50.0, "odom"), ("/pf/pose/odom", 0.0, "map")):
+                odom = Odometry(t, Pose2D(x0 + 0.02 * k, 0.0, 0.0), Twist2D(1.0), frame)
+                w.write(conns[topic], int(t * 1e9) + 10**6,
+                        ts.serialize_cdr(odometry_to_ros(types, odom), "nav_msgs/msg/Odometry"))
+            if k % 4 == 0:
+                scan = Scan(t, -0.75 * np.pi, 1.5 * np.pi / 811, 0.05, 25.0,
+                            np.full(812, np.inf, dtype=np.float32))
+                w.write(conns["/scan"], int(t * 1e9) + 10**6,
+                        ts.serialize_cdr(scan_to_ros(types, scan), "sensor_msgs/msg/LaserScan"))
+
+
+def test_replay_reads_the_odometry_the_scenario_drove_on_and_says_which(
+        tmp_path: Path) -> None:
+    from sbamp_twin.runtime.replay import read_sensor_log
+
+    bag = tmp_path / "rosbag2_car"
+    _write_two_odometry_bag(bag)
+    for odom_topics, x0 in ((("/pf/pose/odom", "/odom"), 0.0), (("/odom", "/pf/pose/odom"), 50.0)):
+        notes: list[str] = []
+        events = read_sensor_log(bag, odom_topics=odom_topics, notes=notes)
+        first = next(msg for _, order, msg in events if order == 0)
+        assert first.pose.x == x0
+        other = "/odom" if x0 == 0.0 else "/pf/pose/odom"
+        assert notes == [f"odometry from {odom_topics[0]}; the log also has {other} (choose "
+                         "with --odom-topic or the scenario's hardware.odom_topic)"]
+    car = load_scenario(ROOT / "scenarios" / "straightaway.yaml").with_overrides(
+        hardware={"odom_topic": "/pf/pose/odom"})
+    notes = []
+    replay_log(bag, car, tmp_path / "replay", notes=notes)
+    assert notes[0].startswith("odometry from /pf/pose/odom;")

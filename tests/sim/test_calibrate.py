@@ -134,3 +134,28 @@ def test_a_car_bag_directory_with_unstamped_drive_commands_reads_on_one_clock(
     # the commands are where they were sent, on odometry's clock (not all at t = 0)
     np.testing.assert_allclose(log.cmd_t, drive_t, atol=1e-6)
     assert bool(notes) != drive_stamped and all("/drive" in n for n in notes)
+
+
+@pytest.mark.parametrize("topic", ["/drive", "/odom"])
+def test_a_topic_of_another_type_is_a_one_line_error_naming_it(tmp_path: Path,
+                                                               topic: str) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from sbamp_twin.errors import UserInputError
+    from sbamp_twin.ros.convert import ros2_typestore
+    from sbamp_twin.sim.calibrate import read_drive_log
+
+    ts = ros2_typestore()
+    other = tmp_path / "rosbag2_wrong"
+    note = ts.types["std_msgs/msg/String"](data="x")
+    with Writer(other, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection(topic, "std_msgs/msg/String", typestore=ts)
+        w.write(c, 1, ts.serialize_cdr(note, note.__msgtype__))
+        for name in {"/drive", "/odom"} - {topic}:
+            w.add_connection(name, {"/drive": "ackermann_msgs/msg/AckermannDriveStamped",
+                                    "/odom": "nav_msgs/msg/Odometry"}[name], typestore=ts)
+    expected = {"/drive": "ackermann_msgs/msg/AckermannDriveStamped",
+                "/odom": "nav_msgs/msg/Odometry"}[topic]
+    with pytest.raises(UserInputError, match=f"topic {topic} carries std_msgs/msg/String, "
+                                             f"not {expected}$"):
+        read_drive_log(other)
