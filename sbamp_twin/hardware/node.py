@@ -49,6 +49,9 @@ WATCH_PERIOD_S = 0.5  # how often the inputs and the graph are checked
 # The watchdog's reasons for a missing scan: the no-scan warning names them when no scan
 # arrives at all (the hold line only when scans arrive with stale stamps).
 _MISSING_SCAN = ("no_scan_yet", "scan_timeout")
+# The clock this far behind the last control step was restarted (a simulator restarted, a
+# bag played in a loop with --clock), not jittering: the stack starts over.
+CLOCK_JUMP_BACK_S = 0.5
 
 
 class Publisher(Protocol):
@@ -95,6 +98,7 @@ class StackLike(Protocol):
     def run_planner(self, request: Any) -> PlanResult: ...
     def on_plan(self, result: PlanResult) -> None: ...
     def control(self, t: float) -> tuple[DriveCommand, ControllerState]: ...
+    def restart(self) -> None: ...
 
 
 @dataclass
@@ -158,6 +162,8 @@ class StackNode:
         self._lag: dict[str, float] = {}
         self._fault_seen: str | None = None
         self._fault_reported: str | None = None
+        self._last_control_t: float | None = None
+        self._epoch = 0  # counts clock restarts: a plan begun before one is dropped
 
         self._drive = ros.publisher(config.drive_topic, ACKERMANN_DRIVE_STAMPED)
         ros.subscribe(config.scan_topic, LASER_SCAN, self.on_scan_message, "sensor")
@@ -294,6 +300,9 @@ class StackNode:
         if self._shut_down:
             return
         t = self.ros.now()
+        if self._last_control_t is not None and t < self._last_control_t - CLOCK_JUMP_BACK_S:
+            self._start_over(t, self._last_control_t)
+        self._last_control_t = t
         try:
             command, state = self.stack.control(t)
             with self._record_lock:
@@ -321,11 +330,13 @@ class StackNode:
             self.stats.planner_busy_skips += 1
             return
         try:
-            t = self.ros.now()
+            t, epoch = self.ros.now(), self._epoch
             request = self.stack.plan_request(t)
             if request is None:
                 return  # no odometry yet
             result = self.stack.run_planner(request)  # long: no lock held
+            if epoch != self._epoch:
+                return  # the clock restarted meanwhile: a plan from the old timeline
             self.stack.on_plan(result)  # fits outside the Stack's control lock
             with self._record_lock:
                 self.recorder.log_plan(result)
@@ -338,6 +349,23 @@ class StackNode:
             self._log_error(self.ros.now(), f"planning cycle failed: {exc!r}")
         finally:
             self._planning.release()
+
+    def _start_over(self, t: float, last_t: float) -> None:
+        """The clock jumped back: everything stamped on the old timeline (the Stack's map,
+        plan and safety state, the node's watch and status times) starts over at ``t``."""
+        self.ros.log("warn", f"the clock jumped back {last_t - t:.1f} s, to {t:.2f} s (a "
+                     "restarted simulator, a bag played in a loop?): the stack starts over "
+                     "(map, plan, safety state)")
+        self.stack.restart()
+        with self._record_lock:
+            self._epoch += 1
+            self._started_t, self._last_scan_t = t, None
+            self._last_watch_t, self._last_error_log_t = -math.inf, -math.inf
+            self._last_status_t = None
+            self._arrived.clear()
+            self._lag.clear()
+            self._fault_seen = self._fault_reported = None
+            self._reported.discard("no_scan")
 
     # -- shutdown -------------------------------------------------------------------------
     def shutdown(self) -> None:

@@ -82,18 +82,32 @@ class Stack:
     ) -> None:
         self.config = config
         self.centerline = centerline
-        self.mapper = OccupancyGridMapper(config.grid, bounds=bounds, prior=prior)
-        self.selector = NextWaypointSelector(centerline, config.waypoint)
-        # Independent streams for planner and controller: changing one never reseeds the other.
-        planner_seed, controller_seed = np.random.SeedSequence(seed).spawn(2)
-        self.planner = RRTStar(config.planner, rng=np.random.default_rng(planner_seed))
-        self.controller = make_controller(config, int(controller_seed.generate_state(1)[0]))
-        self.safety = SafetyLayer(config.safety, config.car)
+        self._bounds, self._prior, self._seed = bounds, prior, seed
         self._lidar_mount = Pose2D(config.car.lidar_x, 0.0, 0.0)
         self._lock = threading.Lock()  # what control reads (see the module doc)
         self._map_lock = threading.Lock()  # mapper and waypoint selector
+        self._build()
+
+    def _build(self) -> None:
+        config = self.config
+        self.mapper = OccupancyGridMapper(config.grid, bounds=self._bounds, prior=self._prior)
+        self.selector = NextWaypointSelector(self.centerline, config.waypoint)
+        # Independent streams for planner and controller: changing one never reseeds the other.
+        planner_seed, controller_seed = np.random.SeedSequence(self._seed).spawn(2)
+        self.planner = RRTStar(config.planner, rng=np.random.default_rng(planner_seed))
+        self.controller = make_controller(config, int(controller_seed.generate_state(1)[0]))
+        self.safety = SafetyLayer(config.safety, config.car)
         self._odom: Odometry | None = None
         self._free: CollisionMap | None = None
+
+    def restart(self) -> None:
+        """The Stack as built: map, plan, controller and safety state, inputs all forgotten.
+        For a clock that jumped back (a restarted simulator, a bag played in a loop): what
+        they hold is stamped in a future that will not come (the controller's dwell timer
+        would wait for it). A planning cycle running meanwhile finishes on the old planner;
+        its caller drops the result."""
+        with self._map_lock, self._lock:
+            self._build()
 
     # -- inputs ---------------------------------------------------------------------------
     def on_odometry(self, odom: Odometry) -> None:

@@ -162,6 +162,10 @@ class FakeStack:
         self.plans.append(result)
         self._busy.release()
 
+    def restart(self) -> None:
+        self.safety.reset()
+        self.plans.clear()
+
     def control(self, t: float) -> tuple[DriveCommand, ControllerState]:
         self._controls += 1
         self.overlap |= self._controls > 1
@@ -556,3 +560,58 @@ def test_scans_coming_back_after_the_no_scan_warning_are_logged() -> None:
     assert ros.logs[-2][1].startswith("no /scan")
     assert ros.logs[-1] == ("info", "/scan is back")
     assert ros.drives()[-1].speed > 0.0
+
+
+# -- a clock that jumps back: a restarted simulator, a bag played in a loop ----------------------
+def _corridor_scan_msg(t: float) -> Any:
+    """The lidar in the middle of a 2 m wide corridor (walls 1 m to each side)."""
+    angles = -0.75 * math.pi + np.arange(812) * (1.5 * math.pi / 811)
+    with np.errstate(divide="ignore"):
+        ranges = np.minimum(np.abs(1.0 / np.sin(angles)), 25.0).astype(np.float32)
+    return scan_to_ros(TYPES, Scan(t, -0.75 * math.pi, 1.5 * math.pi / 811, 0.05, 25.0,
+                                   ranges))
+
+
+def test_after_the_clock_jumps_back_the_real_stack_starts_over_and_drives_again(
+        tmp_path: Any) -> None:
+    """Before, the controller waited for a dwell time stamped 1000 s ahead: the car slowed
+    to a stop and stayed there, and the node's watch and status lines fell silent."""
+    from sbamp_twin.hardware.run import build_hardware_stack
+    from sbamp_twin.scenario import load_scenario
+
+    scenario_file = tmp_path / "car.yaml"
+    scenario_file.write_text("name: car\ntrack: straightaway\nduration_s: 10\n"
+                             "backend: hardware\nhardware: {status_period_s: 1.0}\n")
+    hw, _, stack = build_hardware_stack(load_scenario(scenario_file))
+    ros = FakeRos()
+    ros.t = 1000.0
+    StackNode(ros, stack, hw, control_hz=60.0, planner_period_s=0.25, types=TYPES)
+    x = speed = 0.0
+
+    def drive(t0: float, seconds: float, scans: Callable[[float], Any]) -> list[float]:
+        nonlocal x, speed
+        speeds = []
+        for k in range(1, round(seconds * 60) + 1):
+            ros.t = t0 + k / 60
+            ros.deliver(hw.odom_topic, odometry_to_ros(
+                TYPES, Odometry(ros.t, Pose2D(x, 0.0, 0.0), Twist2D(speed))))
+            if k % 4 == 0:
+                ros.deliver(hw.scan_topic, scans(ros.t))
+            if k % 15 == 1:
+                ros.timer_of("planner").callback()
+            ros.timer_of("control").callback()
+            speed = ros.drives()[-1].speed
+            speeds.append(speed)
+            x += speed / 60
+        return speeds
+
+    assert min(drive(1000.0, 5.0, _corridor_scan_msg)[-60:]) > 0.9
+    after = drive(5.0, 5.0, _corridor_scan_msg)  # the clock restarted, the car drove on
+    assert min(after[-60:]) > 0.9  # driving again, as after a fresh start
+    jumps = [text for level, text in ros.logs if level == "warn" and "jumped back" in text]
+    assert jumps == ["the clock jumped back 1000.0 s, to 5.02 s (a restarted simulator, a bag "
+                     "played in a loop?): the stack starts over (map, plan, safety state)"]
+    n_logs = len(ros.logs)
+    drive(10.0, 2.0, _blind_scan_msg)  # the node's watch and status run on the new timeline
+    assert any("too few valid beams" in text for _, text in ros.logs[n_logs:])
+    assert any(text.startswith("control steps") for _, text in ros.logs[n_logs:])
