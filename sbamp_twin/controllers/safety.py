@@ -255,7 +255,7 @@ class SafetyLayer:
         """Check a scan; a usable one refreshes the watchdog and replaces AEB's beams."""
         cfg = self.config
         # check_scan and the AEB beams of a sane header in one compiled pass over the ranges
-        verdict = check_header(scan, cfg.lidar)
+        verdict = check_header(scan, cfg.lidar, cfg.front_sector_rad)
         beams = _NO_BEAMS
         if verdict is None:
             n_valid, n_ahead, n_valid_ahead, *arrays = self._scan_pass(scan)

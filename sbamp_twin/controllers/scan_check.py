@@ -4,7 +4,9 @@ A scan is *usable* (it refreshes the watchdog and feeds the map and AEB) only if
 
 1. its header is finite and sane: a finite stamp, ``angle_min``, ``angle_increment``
    (non-zero), ``range_min`` >= 0 and ``range_max`` > ``range_min``, at least one beam,
-   a field of view of at most one turn;
+   a field of view of at most one turn that spans the sector ahead (a single beam, or
+   812 beams bunched into a hundredth of a degree by a wrong increment, sees nothing to
+   the sides of the path);
 2. the header matches the configured lidar (``LidarSpec``: beam count, first angle,
    increment, range limits), when one is configured;
 3. enough beams are valid: at least ``min_valid_fraction`` of all beams and of the beams
@@ -53,8 +55,10 @@ class ScanVerdict:
         return self.reason is None
 
 
-def check_header(scan: Scan, spec: LidarSpec | None) -> ScanVerdict | None:
-    """A refusal for a broken or mismatching header, or None if the header is fine."""
+def check_header(scan: Scan, spec: LidarSpec | None,
+                 front_sector_rad: float | None = None) -> ScanVerdict | None:
+    """A refusal for a broken or mismatching header, or None if the header is fine. With
+    ``front_sector_rad``, the beams must span that half-angle to each side of ahead."""
     try:  # the usual header: five finite numbers, checked without conversions
         finite = (math.isfinite(scan.stamp) and math.isfinite(scan.angle_min)
                   and math.isfinite(scan.angle_increment) and math.isfinite(scan.range_min)
@@ -77,8 +81,21 @@ def check_header(scan: Scan, spec: LidarSpec | None) -> ScanVerdict | None:
     if not 0.0 <= scan.range_min < scan.range_max:
         return ScanVerdict("bad_range_limits",
                            f"scan range limits [{scan.range_min!r}, {scan.range_max!r}]")
-    if spec is None:
-        return None
+    if spec is not None:
+        mismatch = _spec_mismatch(scan, spec)
+        if mismatch is not None:
+            return mismatch
+    if front_sector_rad and not spans_sector(scan.angle_min, scan.angle_increment, n,
+                                             front_sector_rad):
+        last = scan.angle_min + scan.angle_increment * (n - 1)
+        return ScanVerdict("narrow_field_of_view",
+                           f"scan beams span {scan.angle_min:.3f}..{last:.3f} rad, not the "
+                           f"sector ahead (+-{front_sector_rad:g} rad)")
+    return None
+
+
+def _spec_mismatch(scan: Scan, spec: LidarSpec) -> ScanVerdict | None:
+    n = scan.num_beams
     if n != spec.num_beams:
         return ScanVerdict("header_mismatch_num_beams",
                            f"scan has {n} beams, the configured lidar {spec.num_beams}")
@@ -91,6 +108,19 @@ def check_header(scan: Scan, spec: LidarSpec | None) -> ScanVerdict | None:
             return ScanVerdict(f"header_mismatch_{name}",
                                f"scan {name} {got:.6g}, configured {want:.6g}")
     return None
+
+
+def spans_sector(angle_min: float, angle_increment: float, n: int, half_angle: float) -> bool:
+    """Whether ``n`` beams from ``angle_min`` in steps of ``angle_increment`` span the
+    angles within ``half_angle`` of ahead (0 rad, modulo a turn: a lidar may count its
+    angles from 0 to 2 pi), give or take one increment at each edge."""
+    step = abs(angle_increment)
+    last = angle_min + angle_increment * (n - 1)
+    lo, hi = min(angle_min, last) - step, max(angle_min, last) + step
+    if hi - lo >= 2.0 * math.pi:
+        return True
+    turns = math.ceil((lo + half_angle) / (2.0 * math.pi))  # the first -half_angle >= lo
+    return half_angle + 2.0 * math.pi * turns <= hi
 
 
 def valid_beams(ranges: NDArray[np.floating], range_min: float,
@@ -106,7 +136,7 @@ def valid_beams(ranges: NDArray[np.floating], range_min: float,
 def check_scan(scan: Scan, spec: LidarSpec | None, min_valid_fraction: float,
                front_sector_rad: float) -> ScanVerdict:
     """Whether ``scan`` may be trusted (see the module doc)."""
-    bad = check_header(scan, spec)
+    bad = check_header(scan, spec, front_sector_rad)
     if bad is not None:
         return bad
     valid = valid_beams(scan.ranges, scan.range_min, scan.range_max)

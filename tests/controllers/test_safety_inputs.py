@@ -366,3 +366,40 @@ def test_odometry_check_names_the_same_reason_for_any_value_it_may_carry() -> No
         o = Odometry(v[0], Pose2D(v[1], v[2], v[3]), Twist2D(v[4], v[5], v[6]))
         got = check_odometry(o)
         assert (None if got is None else got[0]) == reference(o)
+
+
+# -- the lidar's field of view must span the sector ahead ------------------------------------
+NARROW = {  # (angle_min, angle_increment, beams): a scan that cannot see beside the path
+    "one beam": (0.0, 0.01, 1),
+    "812 beams in a hundredth of a degree (a wrong increment)": (-1e-4, 2.5e-7, 812),
+    "a lidar facing backwards": (math.pi - 2.0, 4.0 / 811, 812),
+    "only the left side": (0.1, 2.2 / 811, 812),
+}
+WIDE = {  # other lidars' headers that do
+    "Hokuyo UST-10LX (1081 beams)": (-2.35619, 4.71239 / 1080, 1081),
+    "a 360 deg lidar counting 0..2 pi": (0.0, 2 * math.pi / 720, 720),
+    "a 270 deg lidar scanning clockwise": (2.35619, -4.71239 / 811, 812),
+    "a 60 deg depth camera": (-0.52, 1.04 / 639, 640),
+}
+
+
+@pytest.mark.parametrize("name", NARROW)
+def test_a_scan_that_does_not_span_the_sector_ahead_is_refused_and_stops_the_car(
+        name: str) -> None:
+    amin, inc, n = NARROW[name]
+    layer = SafetyLayer(SafetyConfig(aeb_enabled=False), F1TENTH)
+    layer.on_scan(corridor(0.0))
+    for k in range(1, 20):
+        t = k * CONTROL_DT
+        verdict = layer.on_scan(Scan(t, amin, inc, 0.05, 25.0, np.full(n, 3.0, np.float32)))
+        assert verdict.reason == "narrow_field_of_view", verdict
+        layer.on_odometry(odom(t))
+        out = layer.filter(DriveCommand(t, 1.0, 0.0), t)
+    assert out.speed == 0.0 and layer.last_stop_reason == "scan_narrow_field_of_view"
+
+
+@pytest.mark.parametrize("name", WIDE)
+def test_other_lidars_that_span_the_sector_ahead_are_usable(name: str) -> None:
+    amin, inc, n = WIDE[name]
+    layer = SafetyLayer(SafetyConfig(), F1TENTH)
+    assert layer.on_scan(Scan(0.1, amin, inc, 0.05, 25.0, np.full(n, np.inf, np.float32))).usable
