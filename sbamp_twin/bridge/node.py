@@ -73,8 +73,23 @@ class CarNode:
     # -- in -------------------------------------------------------------------------------
     def on_drive(self, msg: Any) -> None:
         command = cv.drive_from_ros(msg)
+        broken = not (math.isfinite(command.speed) and math.isfinite(command.steering_angle))
         with self._lock:
             t = self.sim_time
+            if broken:  # a controller's division by zero: stop, steering held
+                held = self._latest.steering_angle if self._latest is not None else 0.0
+                bad = command
+                command = replace(command, speed=0.0, steering_angle=held, acceleration=0.0,
+                                  steering_angle_velocity=0.0)
+                if "drive_not_finite" not in self._reported:
+                    self._reported.add("drive_not_finite")
+                    self.publish_event(
+                        f"{self.config.drive_topic} speed {bad.speed!r}, steering "
+                        f"{bad.steering_angle!r} at t={t:.3f} s: not a number, zero speed "
+                        "(steering held) until a finite command arrives")
+            elif "drive_not_finite" in self._reported:
+                self._reported.discard("drive_not_finite")
+                self.publish_event(f"{self.config.drive_topic} is finite again at t={t:.3f} s")
             self._latest, self._latest_s = command, t
             self.link.received += 1
             if self.link.first_s is None:
