@@ -33,6 +33,8 @@ from sbamp_twin.messages import FloatArray
 CLOCK_TOLERANCE_S = 1.0
 
 T = TypeVar("T")
+# MCAP schema encodings of other middlewares (https://mcap.dev/spec/registry)
+NON_ROS_SCHEMAS = ("jsonschema", "protobuf", "flatbuffer", "ros1msg")
 
 
 def log_source(path: Path) -> Path:
@@ -55,7 +57,14 @@ def log_source(path: Path) -> Path:
 
 def unreadable_log(path: Path, exc: Exception) -> UserInputError:
     """The one-line error for a log rosbags cannot read (an MCAP cut short before its first
-    readable message says so)."""
+    readable message says so, and so does one with channels of non-ROS messages)."""
+    if isinstance(exc, KeyError) and exc.args and exc.args[0] in NON_ROS_SCHEMAS:
+        # rosbags refuses the whole file over one schema encoding it does not know
+        return UserInputError(
+            f"{path}: has channels of {exc.args[0]} messages beside the ROS 2 ones, and the "
+            "ROS 2 log reader refuses the file over them; keep the ROS 2 topics with the "
+            f"mcap CLI: mcap filter {path.name} -o ros2_only.mcap "
+            "-y '^(/scan|/odom|/pf/pose/odom|/drive)$'")
     text = " ".join(str(exc).split()) or type(exc).__name__
     hint = ""
     if "magic" in text.lower() and path.suffix == ".mcap":

@@ -100,3 +100,41 @@ def test_a_killed_recording_with_nothing_before_the_cut_says_so(tmp_path: Path) 
         message = str(err.value)
         assert "killed.mcap" in message and "no complete message before the cut" in message
         assert "\n" not in message
+
+
+def test_an_mcap_with_json_channels_beside_the_ros_ones_says_how_to_keep_the_ros_ones(
+        tmp_path: Path) -> None:
+    """Foxglove's tools write JSON channels into MCAP files; rosbags refuses the whole file
+    over their schema encoding (it said only "cannot read as a ROS 2 log ('jsonschema')")."""
+    import json
+
+    from mcap.writer import Writer
+
+    from sbamp_twin.messages import Odometry, Pose2D, Twist2D
+    from sbamp_twin.ros.convert import RosbagsTypes, odometry_to_ros
+    from sbamp_twin.runtime.replay import read_sensor_log
+    from sbamp_twin.sim.calibrate import read_drive_log
+
+    types = RosbagsTypes()
+    path = tmp_path / "foxglove.mcap"
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        text, _ = types.typestore.generate_msgdef("nav_msgs/msg/Odometry", ros_version=2)
+        odom = w.register_channel("/odom", "cdr", w.register_schema(
+            "nav_msgs/msg/Odometry", "ros2msg", text.encode()))
+        log = w.register_channel("/log", "json", w.register_schema(
+            "foxglove.Log", "jsonschema", json.dumps({"type": "object"}).encode()))
+        for k in range(10):
+            ns = 1_700_000_000 * 10**9 + k * 20_000_000
+            msg = odometry_to_ros(types, Odometry(ns * 1e-9, Pose2D(0.0, 0.0, 0.0), Twist2D()))
+            w.add_message(odom, log_time=ns, publish_time=ns,
+                          data=types.typestore.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
+            w.add_message(log, log_time=ns, publish_time=ns, data=b'{"message": "hi"}')
+        w.finish()
+    for read in (read_sensor_log, read_drive_log):
+        with pytest.raises(UserInputError) as err:
+            read(path)
+        text = str(err.value)
+        assert text.startswith(f"{path}: has channels of jsonschema messages beside the ROS 2")
+        assert "mcap filter foxglove.mcap -o ros2_only.mcap -y" in text and "\n" not in text
