@@ -81,8 +81,10 @@ TRACKS: dict[str, Callable[[Path], Path]] = {
     "indoor_loop": lambda d: ROOT / "scenarios" / "exp3_loop_disturbances.yaml",
     "ring": ring_scenario,
 }
-CONFIGS = {"off": (False, False), "rerun": (True, False), "mcap": (False, True),
-           "both": (True, True)}
+# (rerun, mcap, where the files are written): "inline" is both, in the run's own thread
+CONFIGS = {"off": (False, False, "process"), "rerun": (True, False, "process"),
+           "mcap": (False, True, "process"), "both": (True, True, "process"),
+           "inline": (True, True, "inline")}
 MEASURES = ("wall", "cpu", "main")  # wall time, CPU of all threads, CPU of the main thread
 
 
@@ -93,13 +95,14 @@ def one_run(scenario_path: Path, duration: float, config: str, full_rate: bool =
     import sbamp_twin.runtime.sim_runner as sim_runner
     from sbamp_twin.metrics import without_wall_clock
 
-    rerun, mcap = CONFIGS[config]
+    rerun, mcap, writer = CONFIGS[config]
     with tempfile.TemporaryDirectory() as d:
         if warm_up_s > 0:
             warm = scenario_with(scenario_path, warm_up_s, rerun=rerun, mcap=mcap,
-                                 full_rate=full_rate)
+                                 full_rate=full_rate, writer=writer)
             sim_runner.run_scenario(warm, Path(d) / "warm", record=None)
-        sc = scenario_with(scenario_path, duration, rerun=rerun, mcap=mcap, full_rate=full_rate)
+        sc = scenario_with(scenario_path, duration, rerun=rerun, mcap=mcap, full_rate=full_rate,
+                           writer=writer)
         gc.collect()
         with LoopClock() as clock:
             res = sim_runner.run_scenario(sc, Path(d) / "run", record=None)

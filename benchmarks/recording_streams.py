@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import gc
 import math
+import os
 import pickle
 import tempfile
 import time
@@ -30,20 +31,35 @@ from sbamp_twin.scenario import Scenario, load_scenario
 
 
 def scenario_with(path: Path, duration: float, *, rerun: bool, mcap: bool,
-                  full_rate: bool = False) -> Scenario:
+                  full_rate: bool = False, writer: str = "process") -> Scenario:
     """The scenario at ``path``, ``duration`` s long (not stopping at a track's end), with
-    the recorders asked for."""
+    the recorders asked for, writing their files where ``writer`` says."""
     sc = load_scenario(path)
-    record = {**sc.record.model_dump(), "rerun": rerun, "mcap": mcap, "full_rate": full_rate}
+    record = {**sc.record.model_dump(), "rerun": rerun, "mcap": mcap, "full_rate": full_rate,
+              "writer": writer}
     return sc.with_overrides(duration_s=duration, stop_at_end=False, record=record)
+
+
+def writer_process_cpu() -> float:
+    """CPU seconds used so far by this process's recording writer process (0 if none)."""
+    from sbamp_twin.recording import writer_host
+
+    host = writer_host._HOST
+    if host is None or host.proc.poll() is not None:
+        return 0.0
+    try:
+        fields = Path(f"/proc/{host.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
 
 
 class LoopClock:
     """Adds up the seconds spent opening recorders and in ``SimRun.run`` (the tick loop, the
-    recorders' close included): wall, CPU of all the process's threads (``cpu``) and CPU
-    of the calling thread (``main``: the tick loop's own; the Rerun SDK's and the MCAP
-    writer's threads run beside it). Loading the track and the world, the same with or
-    without recorders, stays out."""
+    recorders' close included): wall, CPU of all the process's threads and of its
+    recording writer process (``cpu``) and CPU of the calling thread (``main``: the tick
+    loop's own; the Rerun SDK's threads and the writer process run beside it). Loading the
+    track and the world, the same with or without recorders, stays out."""
 
     def __init__(self) -> None:
         self.wall = self.cpu = self.main = 0.0
@@ -51,12 +67,13 @@ class LoopClock:
 
     def _timed(self, fn: Callable[..., Any]) -> Callable[..., Any]:
         def timed(*args: Any, **kwargs: Any) -> Any:
-            w0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
+            w0, m0 = time.perf_counter(), time.thread_time()
+            c0 = time.process_time() + writer_process_cpu()
             try:
                 return fn(*args, **kwargs)
             finally:
                 self.wall += time.perf_counter() - w0
-                self.cpu += time.process_time() - c0
+                self.cpu += time.process_time() + writer_process_cpu() - c0
                 self.main += time.thread_time() - m0
         return timed
 

@@ -214,6 +214,10 @@ class Record(_Model):
     """Record every n-th scan, odometry and control step."""
     full_rate: bool = False
     """Every sample in the files, not the viewer rates (bigger, slower)."""
+    writer: Literal["process", "inline"] = "process"
+    """Where the files are encoded and written: "process", a writer process beside the
+    run (on another core: the run's thread only hands batches over), or "inline", in the
+    run's own thread."""
 
 
 class Sweep(_Model):

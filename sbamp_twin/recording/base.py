@@ -161,17 +161,17 @@ class MultiRecorder:
             r.log_grid_from(once)
 
     def close(self) -> None:
-        """Close every recorder (the first error is raised after all are closed). What each
-        has buffered is handed to its writer first (``flush``, if it has one), so the Rerun
-        SDK's and the MCAP writer's threads finish their files side by side: a close waits
-        for the slower writer, not for each in turn."""
+        """Close every recorder (the first error is raised after all are closed). Each is
+        first asked to hand over what it has buffered and to have its file finished
+        (``finish``, else ``flush``, if it has one), so the writers finish their files side
+        by side: a close waits for the slower writer, not for each in turn."""
         errors: list[BaseException] = []
         if len(self.recorders) > 1:
             for r in self.recorders:
-                flush = getattr(r, "flush", None)
+                prepare = getattr(r, "finish", None) or getattr(r, "flush", None)
                 try:
-                    if flush is not None:
-                        flush()
+                    if prepare is not None:
+                        prepare()
                 except Exception as exc:  # still close them all (close reports it again)
                     errors.append(exc)
         for r in self.recorders:

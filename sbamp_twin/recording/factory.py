@@ -34,13 +34,16 @@ def open_recorders(
     mcap: bool = True,
     every_n: int = 1,
     full_rate: bool = False,
+    writer: str = "process",
 ) -> Recorder:
     """The recorders a run asked for, writing into ``out_dir`` (created if missing).
 
     Returns a ``NullRecorder`` when both are off, else a ``StagedRecorder`` around the
     recorder (one on) or a ``MultiRecorder`` of both: the files appear under their final
     names when it closes. ``every_n`` thins scans, grids and DS fields (1 = all);
-    ``full_rate`` records every sample (default: the viewer rates of each recorder).
+    ``full_rate`` records every sample (default: the viewer rates of each recorder);
+    ``writer`` is where the files are encoded and written: "process" (the writer process
+    beside the run, ``writer_host``) or "inline" (in the calling thread).
     """
     if every_n < 1:
         raise UserInputError(f"record.every_n must be >= 1, got {every_n}")
@@ -56,13 +59,15 @@ def open_recorders(
             from sbamp_twin.recording.rerun import RerunRecorder
 
             files.append((staged_path(out_dir / RRD_NAME), out_dir / RRD_NAME))
-            recorders.append(RerunRecorder(files[-1][0], every_n=every_n, full_rate=full_rate))
+            recorders.append(RerunRecorder(files[-1][0], every_n=every_n, full_rate=full_rate,
+                                            writer=writer))
         if mcap:
             # lazy: the MCAP writer and its ROS schemas load only when a run records
             from sbamp_twin.recording.mcap import McapRecorder
 
             files.append((staged_path(out_dir / MCAP_NAME), out_dir / MCAP_NAME))
-            recorders.append(McapRecorder(files[-1][0], every_n=every_n, full_rate=full_rate))
+            recorders.append(McapRecorder(files[-1][0], every_n=every_n, full_rate=full_rate,
+                                           writer=writer))
     except BaseException:
         for r in recorders:  # do not leak an open file when the second one fails
             r.close()

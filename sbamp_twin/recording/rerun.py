@@ -9,8 +9,9 @@ conversion per batch, not per sample); static things are logged once with ``stat
 ``every_n`` thins scans, grids and DS fields; grids are offered by the runtime as
 ``log_grid_from`` and built only when one is due (at most once per ``grid_period_s`` of sim
 time, less often for maps of more than ``base.GRID_CELLS_PER_S`` cells, the map at the end
-at close); an unchanged grid is not logged again. Columns are built by ``rerun_send``, the
-trail by ``rerun_trail``.
+at close); an unchanged grid is not logged again. A flush hands the buffers as one
+``RerunBatch`` to the writer (``rerun_writer``, whose columns ``rerun_send`` builds), in
+this thread or in the writer process (``writer_host``); the trail is ``rerun_trail``.
 
 Rates: by default the file holds what a person can see at replay speed, not every sample
 (``VIEW_PERIODS``: scans at 4 Hz, trees at 1 Hz, the 100 Hz truth / odometry and 60 Hz
@@ -56,36 +57,12 @@ from sbamp_twin.recording.base import (
     StaticScene,
     grid_period,
 )
-from sbamp_twin.recording.rerun_convert import (
-    obstacle_archetypes,
-    quantized,
-    scaled_fields,
-    xyz,
-)
-from sbamp_twin.recording.rerun_layout import default_blueprint
-from sbamp_twin.recording.rerun_scene import log_scene
-from sbamp_twin.recording.rerun_send import (
-    EventRow,
-    PlanRow,
-    partitioned,
-    send_commands,
-    send_events,
-    send_grids,
-    send_plans,
-    send_rows,
-    send_scalars,
-    send_scans,
-    time_columns,
-)
-from sbamp_twin.recording.rerun_style import (
-    COLOR,
-    FIELD_ARROW_OF_CAR_LENGTH,
-    Z_DS,
-    Z_POINTS,
-    Z_TREE,
-)
+from sbamp_twin.recording.rerun_convert import quantized
+from sbamp_twin.recording.rerun_send import EventRow
+from sbamp_twin.recording.rerun_style import COLOR, FIELD_ARROW_OF_CAR_LENGTH, Z_TREE
 from sbamp_twin.recording.rerun_trail import Trail
-from sbamp_twin.recording.run_name import recording_name
+from sbamp_twin.recording.rerun_writer import RerunBatch
+from sbamp_twin.recording.writer_host import make_link
 
 _PLANNER_SERIES = tuple(
     f"series/planner/{k}" for k in ("latency_ms", "iterations", "tree_size", "solved", "cost")
@@ -94,7 +71,7 @@ _PLANNER_SERIES = tuple(
 
 # Rows of n float64 as bytes, for the row buffers: one call per row (array.extend of a
 # tuple converts item by item: ~3x slower).
-_PACK = {n: struct.Struct(f"={n}d").pack for n in (3, 5, 7, 9)}
+_PACK = {n: struct.Struct(f"={n}d").pack for n in (3, 5, 6, 7, 9)}
 _NAN_BYTES = {k: np.full(k, np.nan).tobytes() for k in (2, 4)}
 
 
@@ -107,9 +84,11 @@ def _f64_bytes(a: np.ndarray | None, k: int) -> bytes:
     return a.tobytes()
 
 
-def _rows(chunks: list[bytes], width: int) -> np.ndarray:
-    """Packed rows (float64 bytes) as an (N, width) array."""
-    return np.frombuffer(b"".join(chunks), dtype=np.float64).reshape(-1, width)
+def _stacked(arrays: list[np.ndarray]) -> np.ndarray | None:
+    """(K_i, 2) arrays as one (sum K_i, 2) float64 array (None for none)."""
+    if not arrays:
+        return None
+    return np.concatenate([np.reshape(a, (-1, 2)) for a in arrays]).astype(np.float64, copy=False)
 
 
 def _short_label(kind: str, text: str, t: float) -> str:
@@ -128,6 +107,7 @@ class RerunRecorder:
     # one send_columns call (~0.4 ms each, ~25 entities); the bytes of buffered grids,
     # scans and trees bound the memory held meanwhile.
     FLUSH_ROWS = 16384
+    PROCESS_FLUSH_ROWS = 2048  # the same, when the writer process encodes
     FLUSH_BYTES = 32 << 20
     PLAIN_SET_TIME = True  # set_time only stores t and step (see MultiRecorder)
     # Least sim time (s) between two recorded samples of a stream, unless ``full_rate``.
@@ -145,13 +125,16 @@ class RerunRecorder:
         application_id: str = "sbamp-twin",
         recording_name: str | None = None,
         full_rate: bool = False,
+        writer: str = "inline",
     ) -> None:
         """``every_n`` thins scans, grids and DS fields (1 = all); ``grid_period_s`` is the
         least sim time between two grids in the map view (a changed grid is held back
         until then, the last one is sent at close): a grid is ~100 kB and the planner
         updates it at 4 Hz, which made grids 2/3 of the recording's bytes and cost.
         Without ``recording_name`` the recording is named after the scene's scenario;
-        ``full_rate`` records every sample instead of the viewer rates (``VIEW_PERIODS``)."""
+        ``full_rate`` records every sample instead of the viewer rates (``VIEW_PERIODS``);
+        ``writer`` is where the file is encoded and written: "inline" (in the calling
+        thread) or "process" (the writer process, ``writer_host``)."""
         path = Path(path)
         if path.is_dir():
             path = path / RRD_NAME
@@ -165,11 +148,13 @@ class RerunRecorder:
         self._kept_truth = self._kept_odom = self._kept_cmd = -math.inf
         self._p_truth, self._p_odom, self._p_cmd = (
             self.periods["truth"], self.periods["odom"], self.periods["cmd"])
-        self.rec = rr.RecordingStream(application_id)
-        self.rec.save(path)  # the blueprint (with the scene's camera) is sent by begin()
-        self._recording_name = recording_name
-        if recording_name:
-            self.rec.send_recording_name(recording_name)
+        if writer == "process":
+            # a batch costs the run only its pickling: hand over ~4.5 s of rows at a time,
+            # so the writer keeps up and the close waits for a small last batch only
+            self.FLUSH_ROWS = self.PROCESS_FLUSH_ROWS
+        self._link = make_link(writer, path.name, "rerun", {
+            "path": str(path), "application_id": application_id,
+            "recording_name": recording_name})
         self._scene: StaticScene | None = None
         self._start = (0.0, 0.0)
         self._t = 0.0
@@ -185,19 +170,24 @@ class RerunRecorder:
         # t, step, laser x, y, theta, angle_min, angle_increment, range_min, range_max
         self._scan_rows: list[bytes] = []
         self._scan_ranges: list[np.ndarray] = []
-        self._fields: list[tuple[float, int, np.ndarray, np.ndarray]] = []  # (K, 2) each
+        self._field_rows: list[bytes] = []  # t, step, K
+        self._field_points: list[np.ndarray] = []  # (K, 2) each, the state's own arrays
+        self._field_vectors: list[np.ndarray] = []
         self._scalar_names: dict[str, str] = {}
         self._scalars: defaultdict[str, list[bytes]] = defaultdict(list)  # t, step, value
         self._grids: list[tuple[float, int, OccupancyGrid]] = []
         self._waypoints: list[bytes] = []  # t, step, x, y, ambiguous
         self._events: list[EventRow] = []
-        self._plans: list[PlanRow] = []
+        # t, step, has a tree, path length (-1: none), goal x, y (NaN: none); the paths'
+        # points (float64 bytes) and the trees' strips, of the plans that have them
+        self._plans: list[bytes] = []
+        self._plan_paths: list[bytes] = []
+        self._plan_trees: list[np.ndarray] = []
         self.trail = Trail()  # the path driven, for the map
         self._n_events = 0
         self._bytes = 0
         self._rows = 0
         self._last_pose: Pose2D | None = None
-        self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * 0.58
         self._n_scans = self._n_grids = self._n_fields = 0
         self._last_grid: OccupancyGrid | None = None
         self._last_grid_t = -math.inf
@@ -214,79 +204,39 @@ class RerunRecorder:
         if self._rows >= self.FLUSH_ROWS or self._bytes >= self.FLUSH_BYTES:
             self.flush()
 
-    def _log(self, entity: str, archetype: rr.AsComponents, *, static: bool = False) -> None:
-        if self.closed:
-            return
-        with interrupt_deferred():
-            self.rec.set_time("sim_time", duration=float(self._t))
-            self.rec.set_time("step", sequence=int(self._step))
-            self.rec.log(entity, archetype, static=static)
-
     def flush(self) -> None:
-        """Send every buffered sample to the recording stream, as columns."""
+        """Hand every buffered sample to the writer, as one batch."""
         if self.closed or not self._rows:
             return
+        # Few objects in a batch: its arrays stacked, its rows joined into bytes (the
+        # writer process is sent a pickle of it, which costs ~5 us per array it holds).
+        join = b"".join
+        trail_rows, trail_points = self.trail.take()
+        ranges: np.ndarray | list[np.ndarray] = self._scan_ranges
+        if ranges and len({len(r) for r in ranges}) == 1:
+            ranges = np.stack(ranges)
+        trees = self._plan_trees
+        batch = RerunBatch(
+            truth=join(self._truth), odom=join(self._odom), cmd=join(self._cmd),
+            scans=join(self._scan_rows), ranges=ranges,
+            waypoints=join(self._waypoints),
+            scalars={entity: join(rows) for entity, rows in self._scalars.items()},
+            field_rows=join(self._field_rows),
+            field_points=_stacked(self._field_points), field_vectors=_stacked(self._field_vectors),
+            grids=self._grids, events=self._events, plans=join(self._plans),
+            plan_paths=join(self._plan_paths),
+            plan_trees=np.concatenate(trees) if trees else None,
+            plan_tree_sizes=np.array([len(e) for e in trees]) if trees else None,
+            trail_rows=trail_rows, trail_points=trail_points,
+        )
+        self._truth, self._odom, self._cmd = [], [], []
+        self._field_rows, self._field_points, self._field_vectors = [], [], []
+        self._events, self._scan_rows, self._scan_ranges = [], [], []
+        self._grids, self._waypoints = [], []
+        self._plans, self._plan_paths, self._plan_trees = [], [], []
+        self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
         with interrupt_deferred():
-            truth, odom, cmd = self._truth, self._odom, self._cmd
-            scans, ranges = self._scan_rows, self._scan_ranges
-            fields, scalars, events = self._fields, self._scalars, self._events
-            grids, waypoints, plans = self._grids, self._waypoints, self._plans
-            self._truth, self._odom, self._cmd = [], [], []
-            self._fields, self._events = [], []
-            self._scan_rows, self._scan_ranges = [], []
-            self._grids, self._waypoints, self._plans = [], [], []
-            self._scalars, self._rows, self._bytes = defaultdict(list), 0, 0
-            if events:
-                send_events(self.rec, events)
-            if grids:
-                send_grids(self.rec, grids)
-            if waypoints:
-                a = _rows(waypoints, 5)
-                positions = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
-                colors = np.where(
-                    a[:, 4:5] > 0,
-                    np.array([COLOR["waypoint_ambiguous"]]),
-                    np.array([COLOR["waypoint"]]),
-                ).astype(np.uint8)
-                cols = rr.Points3D.columns(positions=positions, colors=colors)
-                send_rows(self.rec, "map/waypoint", a, cols)
-            if plans:
-                send_plans(self.rec, plans)
-            self.trail.send(self.rec)
-            if truth:
-                a = _rows(truth, 7)
-                n = len(a)
-                half = 0.5 * a[:, 4]
-                quat = np.column_stack((np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)))
-                pos = np.column_stack((a[:, 2], a[:, 3], np.zeros(n)))
-                times = time_columns(a)
-                send_rows(self.rec, "map/car", a,
-                          rr.Transform3D.columns(translation=pos, quaternion=quat), times)
-                send_scalars(self.rec, "series/speed/actual", a, a[:, 5], times)
-                send_scalars(self.rec, "series/steering/actual", a, a[:, 6], times)
-            if odom:
-                a = _rows(odom, 5)
-                pos = np.column_stack((a[:, 2], a[:, 3], np.full(len(a), Z_POINTS)))
-                times = time_columns(a)
-                send_rows(self.rec, "map/odom", a, rr.Points3D.columns(positions=pos), times)
-                send_scalars(self.rec, "series/speed/odom", a, a[:, 4], times)
-            if cmd:
-                send_commands(self.rec, _rows(cmd, 11))
-            if scans:
-                send_scans(self.rec, _rows(scans, 9), ranges)
-            if fields:
-                idx = np.array([(t, st) for t, st, _, _ in fields], dtype=np.float64)
-                origins = np.concatenate([np.reshape(o, (-1, 2)) for _, _, o, _ in fields])
-                vectors = scaled_fields(
-                    [np.reshape(v, (-1, 2)) for _, _, _, v in fields], self._field_longest
-                )
-                arrows = partitioned(
-                    rr.Arrows3D.from_fields(origins=xyz(origins, Z_DS), vectors=xyz(vectors, 0.0)),
-                    [len(o) for _, _, o, _ in fields])
-                send_rows(self.rec, "map/ds/field", idx, arrows)
-            for entity, rows in scalars.items():
-                a = _rows(rows, 3)
-                send_scalars(self.rec, entity, a, a[:, 2])
+            self._link.call("write", batch)
 
     def _due(self, stream: str) -> bool:
         """Keep this sample of ``stream``? (at most one per ``periods[stream]`` of sim time)"""
@@ -299,17 +249,12 @@ class RerunRecorder:
 
     def begin(self, scene: StaticScene) -> None:
         self._scene = scene
-        self._field_longest = FIELD_ARROW_OF_CAR_LENGTH * scene.car.length
+        longest = FIELD_ARROW_OF_CAR_LENGTH * scene.car.length
         if len(scene.centerline):
             self._start = (float(scene.centerline[0][0]), float(scene.centerline[0][1]))
-        if not self._recording_name:
-            with interrupt_deferred():
-                self.rec.send_recording_name(recording_name(scene))
-        with interrupt_deferred():
-            self.rec.send_blueprint(default_blueprint(scene, start=self._start))
         if not self.closed:
             with interrupt_deferred():
-                log_scene(self.rec, scene)
+                self._link.call("begin", scene, self._start, longest)
 
     def set_time(self, t: float, step: int) -> None:
         # exactly these two assignments (PLAIN_SET_TIME): MultiRecorder may do them itself
@@ -408,18 +353,23 @@ class RerunRecorder:
         self._count()
 
     def log_plan(self, result: PlanResult) -> None:
-        strips = None  # the tree at the viewer rate; path and goal of every plan
+        has_tree = 0.0  # the tree at the viewer rate; path and goal of every plan
         if self._due("tree"):
             edges = np.asarray(result.tree_edges).reshape(-1, 2, 2)
             strips = np.empty((len(edges), 2, 3), np.float32)  # (a concatenate: 2x slower)
             strips[..., :2] = quantized(edges.astype(np.float32))
             strips[..., 2] = Z_TREE
+            self._plan_trees.append(strips)
             self._bytes += strips.nbytes
-        path = None  # planar copies: placed in 3-D per batch (send_plans)
+            has_tree = 1.0
+        n_path = -1.0  # planar copies: placed in 3-D per batch (send_plans)
         if result.path is not None and len(result.path) > 0:
-            path = np.array(result.path.points, dtype=np.float64).reshape(-1, 2)
-        goal = np.array(result.goal, dtype=np.float64).reshape(-1)[:2]
-        self._plans.append((self._t, self._step, strips, path, goal))
+            points = np.asarray(result.path.points, dtype=np.float64).reshape(-1, 2)
+            self._plan_paths.append(points.tobytes())
+            n_path = float(len(points))
+        goal = np.asarray(result.goal, dtype=np.float64).reshape(-1)
+        gx, gy = (float(goal[0]), float(goal[1])) if len(goal) >= 2 else (math.nan, math.nan)
+        self._plans.append(_PACK[6](self._t, self._step, has_tree, n_path, gx, gy))
         self._rows += self.trail.queue(self._t, self._step)
         self._count()
         scalars, t, step, pack = self._scalars, self._t, self._step, _PACK[3]
@@ -446,15 +396,18 @@ class RerunRecorder:
             and (self._n_fields - 1) % self.every_n == 0
             and self._due("field")
         ):
-            # the state's own arrays (sampled afresh by the controller): kept, scaled at flush
-            self._fields.append((self._t, self._step, state.field_points, state.field_vectors))
+            # the state's own arrays (sampled afresh by the controller): kept, scaled by the
+            # writer
+            self._field_rows.append(_PACK[3](self._t, self._step, len(state.field_points)))
+            self._field_points.append(state.field_points)
+            self._field_vectors.append(state.field_vectors)
             self._rows += 1
         self._count()
 
     def log_obstacles(self, obstacles: list[Obstacle]) -> None:
-        boxes, cyls = obstacle_archetypes(obstacles, COLOR["obstacle"], 0.3)
-        self._log("map/obstacles/boxes", boxes)
-        self._log("map/obstacles/cylinders", cyls)
+        if not self.closed:
+            with interrupt_deferred():
+                self._link.call("obstacles", self._t, self._step, list(obstacles))
 
     def log_event(self, kind: str, text: str) -> None:
         """One marker per event, kept for the rest of the run (collisions red, every other
@@ -495,12 +448,9 @@ class RerunRecorder:
         screenshot script frames the car's last pose with it."""
         return None
 
-    def close(self) -> None:
-        """Send what is buffered (and ``final_blueprint``, if any), then flush and finish
-        the file (footer included).
-
-        Idempotent; a Ctrl-C arriving meanwhile is delivered after the file is complete.
-        """
+    def finish(self) -> None:
+        """Hand over what is buffered (and ``final_blueprint``, if any) and ask the writer
+        to finish the file; ``close`` waits until it has. Later calls record nothing."""
         if self.closed:
             return
         with interrupt_deferred():
@@ -516,11 +466,21 @@ class RerunRecorder:
                 self.flush()
                 final = self.final_blueprint()
                 if final is not None:
-                    self.rec.send_blueprint(final)
-                self.rec.flush()
-                self.rec.disconnect()  # drops the file sink: writes the footer
+                    self._link.call("final_blueprint", final)
             finally:
                 self.closed = True
+                self._link.finish()
+
+    def close(self) -> None:
+        """``finish``, then wait until the file is complete (footer included).
+
+        Idempotent; a Ctrl-C arriving meanwhile is delivered after the file is complete.
+        """
+        with interrupt_deferred():
+            try:
+                self.finish()
+            finally:
+                self._link.close()
 
 
 __all__ = ["RerunRecorder"]

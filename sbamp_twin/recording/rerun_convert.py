@@ -123,16 +123,17 @@ def scaled_field(vectors: np.ndarray, longest: float) -> np.ndarray:
     return v * (longest / top) if top > 0 else v
 
 
-def scaled_fields(fields: list[np.ndarray], longest: float) -> np.ndarray:
-    """``scaled_field`` of each (K_i, 2) field, all at once: the fields stacked."""
-    v = np.concatenate(fields).astype(np.float64, copy=False)
-    sizes = np.array([len(f) for f in fields])
+def scaled_fields(vectors: np.ndarray, sizes: np.ndarray, longest: float) -> np.ndarray:
+    """``scaled_field`` of each field, all at once: ``vectors`` are the (K_i, 2) fields
+    stacked, ``sizes`` their K_i."""
+    v = np.asarray(vectors, dtype=np.float64).reshape(-1, 2)
+    sizes = np.asarray(sizes, dtype=np.int64)
     if not len(v):
         return v.reshape(0, 2)
     norms = np.hypot(v[:, 0], v[:, 1])
     starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
     nonempty = sizes > 0
-    top = np.zeros(len(fields))
+    top = np.zeros(len(sizes))
     top[nonempty] = np.maximum.reduceat(norms, starts[nonempty])
     scale = np.divide(longest, top, out=np.ones_like(top), where=top > 0)
     return v * np.repeat(scale, sizes)[:, None]

@@ -46,14 +46,17 @@ def send_commands(rec: rr.RecordingStream, a: np.ndarray) -> None:
                   times if ok.all() else None)
 
 
-def send_scans(rec: rr.RecordingStream, rows: np.ndarray, ranges: list[np.ndarray]) -> None:
+def send_scans(rec: rr.RecordingStream, rows: np.ndarray,
+               ranges: np.ndarray | list[np.ndarray]) -> None:
     """All scans of a batch at once: the hits in ``map`` (what
     ``laser_pose.transform_points(scan.points())`` gives, in float32, rounded to
     ``POSITION_QUANTUM_M``), as beam unit
     vectors rotated by each laser pose; no trigonometry per beam when the scans share
-    their beam angles."""
+    their beam angles. ``ranges``: (S, B) float32, or one array per scan."""
     lengths = {len(r) for r in ranges}
-    if len(lengths) == 1:
+    if isinstance(ranges, np.ndarray):
+        r = ranges
+    elif len(lengths) == 1:
         r = np.stack(ranges)  # (S, B) float32
     else:  # beam counts differ: pad with NaN (not a hit)
         r = np.full((len(ranges), max(lengths)), np.nan, dtype=np.float32)
@@ -152,35 +155,31 @@ def send_grids(rec: rr.RecordingStream, grids: list[tuple[float, int, OccupancyG
     send_rows(rec, "map/grid", idx, partitioned(grid_map, np.ones(len(grids), np.int32)))
 
 
-# One buffered plan: (sim time, step, tree strips or None, planar path or None,
-# planar goal).
-PlanRow = tuple[float, int, np.ndarray | None, np.ndarray | None, np.ndarray]
-
-
-def send_plans(rec: rr.RecordingStream, plans: list[PlanRow]) -> None:
-    idx = np.array([(t, st) for t, st, *_ in plans], dtype=np.float64)
-    with_tree = [p[2] is not None for p in plans]
-    if any(with_tree):
-        trees = [p[2] for p in plans if p[2] is not None]
-        cols = partitioned(rr.LineStrips3D.from_fields(strips=equal_strips(np.concatenate(trees))),
-                           [len(e) for e in trees])
-        send_rows(rec, "map/plan/tree", idx[with_tree], cols)
+def send_plans(rec: rr.RecordingStream, rows: np.ndarray, paths: np.ndarray,
+               trees: np.ndarray, tree_sizes: np.ndarray) -> None:
+    """A batch of plans: ``rows`` (n, 6) of sim time, step, has a tree (1/0), path length
+    (-1: no path), goal x, y (NaN: no goal); ``paths`` the planar path points of every
+    row that has one, in order; ``trees`` (E, 2, 3) the tree strips of every row that has
+    one, ``tree_sizes`` their edge counts."""
+    with_tree = rows[:, 2] > 0
+    if with_tree.any():
+        cols = partitioned(rr.LineStrips3D.from_fields(strips=equal_strips(trees)), tree_sizes)
+        send_rows(rec, "map/plan/tree", rows[with_tree], cols)
     # a plan without a path clears the drawn path (an empty row); paths and goals are
     # planar (float64) and placed in 3-D here, all of a batch at once
-    paths = [p[3] for p in plans if p[3] is not None]
+    has_path = rows[:, 3] >= 0
     strips: list[np.ndarray] = []
-    if paths:
-        points = xyz(np.concatenate(paths), Z_PATH)
-        strips = np.split(points, np.cumsum([len(q) for q in paths])[:-1])
+    if has_path.any():
+        points = xyz(paths, Z_PATH)
+        strips = np.split(points, np.cumsum(rows[has_path, 3].astype(np.int64))[:-1])
     cols = partitioned(rr.LineStrips3D.from_fields(strips=ragged_strips(strips)),
-                       [0 if p[3] is None else 1 for p in plans])
-    times = time_columns(idx)
-    send_rows(rec, "map/plan/path", idx, cols, times)
-    goals = [p[4] for p in plans]
-    goal_xy = np.concatenate([g for g in goals if len(g) == 2]).reshape(-1, 2)
-    cols = partitioned(rr.Points3D.from_fields(positions=xyz(goal_xy, Z_POINTS)),
-                       [1 if len(g) == 2 else 0 for g in goals])
-    send_rows(rec, "map/plan/goal", idx, cols, times)
+                       has_path.astype(np.int32))
+    times = time_columns(rows)
+    send_rows(rec, "map/plan/path", rows, cols, times)
+    has_goal = ~np.isnan(rows[:, 4])
+    cols = partitioned(rr.Points3D.from_fields(positions=xyz(rows[has_goal, 4:6], Z_POINTS)),
+                       has_goal.astype(np.int32))
+    send_rows(rec, "map/plan/goal", rows, cols, times)
 
 
 def time_columns(rows: np.ndarray) -> list[rr.TimeColumn]:

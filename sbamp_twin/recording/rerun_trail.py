@@ -4,6 +4,10 @@ A piece holds at most ``PIECE`` points and is re-sent (as its own entity) while 
 the trail costs O(run length) bytes, not O(length^2) as one ever-growing strip would; a
 continued piece starts at the previous piece's last point. A step much longer than driving
 allows (a teleport) starts a new piece without a segment across the jump.
+
+``Trail`` builds the pieces in the run's thread; ``TrailSender`` (on the writer's side, see
+``rerun_writer``) keeps a copy of the points, extended by what each batch adds, and sends
+the queued rows.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from sbamp_twin.recording.rerun_convert import ragged_strips
 from sbamp_twin.recording.rerun_send import send_rows
 from sbamp_twin.recording.rerun_style import COLOR, RADIUS, Z_TRAIL
 
-Row = tuple[float, int, int, int, int]  # sim time, step, piece, start, end
+TrailRow = tuple[float, int, int, int, int]  # sim time, step, piece, start, end
 _POINT = struct.Struct("=3d").pack  # x, y, z as float64 bytes
 
 
@@ -38,8 +42,8 @@ class Trail:
         self.points = array("d")  # x, y, z of every trail point (float64, 3 per point)
         self.pieces: list[list[int]] = []  # [start, end) into ``points``
         self._sent: list[int] = []  # end index last queued, per piece
-        self._rows: list[Row] = []
-        self._styled = 0  # pieces whose static style is logged
+        self._rows: list[TrailRow] = []
+        self._taken = 0  # points handed over by ``take``
         self._settled = 0  # pieces before this one are final and queued
         self._last: tuple[float, float, float] | None = None  # t, x, y
         self._n = 0
@@ -81,13 +85,29 @@ class Trail:
         self._settled = max(0, len(self.pieces) - 1)
         return n
 
-    def send(self, rec: rr.RecordingStream) -> None:
-        """Send the queued rows, one entity per piece (``map/trail/NNNN``)."""
+    def take(self) -> tuple[list[TrailRow], bytes]:
+        """The rows queued and the points added (x, y, z float64 bytes) since the last
+        take, for ``TrailSender.send``."""
         rows, self._rows = self._rows, []
+        n = len(self.points)
+        new, self._taken = self.points[self._taken:n].tobytes(), n
+        return rows, new
+
+
+class TrailSender:
+    """The trail's rows to ``map/trail/NNNN`` entities, one per piece."""
+
+    def __init__(self) -> None:
+        self.points = array("d")  # a copy of ``Trail.points``, grown batch by batch
+        self._styled = 0  # pieces whose static style is logged
+
+    def send(self, rec: rr.RecordingStream, rows: list[TrailRow], new_points: bytes) -> None:
+        """Send ``rows`` (from ``Trail.take``, with the points it added)."""
+        self.points.frombytes(new_points)
         if not rows:
             return
         points = np.frombuffer(self.points, dtype=np.float64).reshape(-1, 3).astype(np.float32)
-        by_piece: dict[int, list[Row]] = defaultdict(list)
+        by_piece: dict[int, list[TrailRow]] = defaultdict(list)
         for row in rows:
             by_piece[row[2]].append(row)
         for piece, prow in by_piece.items():
@@ -100,4 +120,4 @@ class Trail:
             send_rows(rec, entity, np.asarray(prow, dtype=np.float64), cols)
 
 
-__all__ = ["Trail"]
+__all__ = ["Trail", "TrailRow", "TrailSender"]

@@ -499,7 +499,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None, *, record: bool | Non
         if rerun or mcap:
             sim.recorder = open_recorders(out_dir, rerun=rerun, mcap=mcap,
                                           every_n=scenario.record.every_n,
-                                          full_rate=scenario.record.full_rate)
+                                          full_rate=scenario.record.full_rate,
+                                          writer=scenario.record.writer)
     if stage is not None:
         stage("running")
     try:
