@@ -75,21 +75,28 @@ def assert_recordings_readable(out: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_signal_stops_run_with_recordings_metrics_and_trajectory(tmp_path: Path,
-                                                                 sig: signal.Signals) -> None:
+@pytest.mark.parametrize(("sig", "group"), [(signal.SIGINT, False), (signal.SIGTERM, False),
+                                            (signal.SIGINT, True)],
+                         ids=["SIGINT", "SIGTERM", "Ctrl-C to the process group"])
+def test_signal_stops_run_with_recordings_metrics_and_trajectory(
+        tmp_path: Path, sig: signal.Signals, group: bool) -> None:
+    # "group": what a terminal's Ctrl-C does, the recording writer process gets it too
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "sbamp_twin.cli", "run",
          str(ROOT / "scenarios" / "exp3_loop_disturbances.yaml"), "--duration", "120",
          "--record", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+        start_new_session=group)
     # The staged recordings are opened once everything has loaded, right before the loop;
     # the MCAP grows batch by batch (2,048 messages, a few sim seconds) as the run goes.
     staged = out / ".run.partial.mcap"
     _wait_for(lambda: staged.exists() and staged.stat().st_size > 50_000, proc,
               "the run to get going")
-    proc.send_signal(sig)
+    if group:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == EXIT[sig], err
     assert "Traceback" not in err and "interrupted" in err
