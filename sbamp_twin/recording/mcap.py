@@ -20,6 +20,7 @@ middle of a record.
 from __future__ import annotations
 
 import math
+import os
 import struct
 from pathlib import Path
 
@@ -98,7 +99,8 @@ class McapRecorder:
             # during the run, so the close waits for a small last batch only
             self.FLUSH_MESSAGES = self.PROCESS_FLUSH_MESSAGES
         self._link = make_link(writer, path.name, "mcap", {
-            "path": str(path), "chunk_size": chunk_size, "epoch_s": self.epoch_s,
+            "path": os.path.abspath(path),  # (the writer process has a cwd of its own)
+            "chunk_size": chunk_size, "epoch_s": self.epoch_s,
             "compression": compression})
         self._new_batch()
         self._t = 0.0

@@ -27,6 +27,7 @@ would not help trees (an RRT* tree is rewired almost entirely between cycles).
 from __future__ import annotations
 
 import math
+import os
 import re
 import struct
 import time
@@ -153,7 +154,8 @@ class RerunRecorder:
             # so the writer keeps up and the close waits for a small last batch only
             self.FLUSH_ROWS = self.PROCESS_FLUSH_ROWS
         self._link = make_link(writer, path.name, "rerun", {
-            "path": str(path), "application_id": application_id,
+            "path": os.path.abspath(path),  # (the writer process has a cwd of its own)
+            "application_id": application_id,
             "recording_name": recording_name})
         self._scene: StaticScene | None = None
         self._start = (0.0, 0.0)
@@ -212,9 +214,10 @@ class RerunRecorder:
         # writer process is sent a pickle of it, which costs ~5 us per array it holds).
         join = b"".join
         trail_rows, trail_points = self.trail.take()
-        ranges: np.ndarray | list[np.ndarray] = self._scan_ranges
-        if ranges and len({len(r) for r in ranges}) == 1:
-            ranges = np.stack(ranges)
+        scans = self._scan_ranges
+        ranges: np.ndarray | list[np.ndarray] = scans
+        if scans and len({len(r) for r in scans}) == 1:
+            ranges = np.stack(scans)
         trees = self._plan_trees
         batch = RerunBatch(
             truth=join(self._truth), odom=join(self._odom), cmd=join(self._cmd),

@@ -156,14 +156,16 @@ class WriterHost:
 
             fcntl.fcntl(cmd_w, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         env = dict(os.environ)
-        # the child imports this very package, however this process found it
+        # The child imports this very package, however this process found it, and runs in
+        # its root (``-m`` puts the working directory first on the path); file paths are
+        # sent absolute.
         root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "sbamp_twin.recording.writer_child",
                  str(cmd_r), str(res_w)],
-                pass_fds=(cmd_r, res_w), stdin=subprocess.DEVNULL, env=env,
+                pass_fds=(cmd_r, res_w), stdin=subprocess.DEVNULL, env=env, cwd=root,
             )
         except BaseException:
             os.close(cmd_w)

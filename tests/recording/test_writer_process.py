@@ -73,6 +73,17 @@ def _wait(predicate, what: str, timeout: float = 60.0) -> None:  # type: ignore[
         time.sleep(0.02)
 
 
+def test_relative_paths_are_this_process_s_working_directory(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    writer_host.writer_host()  # started elsewhere, as a test session's or a sweep's is
+    monkeypatch.chdir(tmp_path)
+    rec = McapRecorder(Path("rel.mcap"), writer="process")
+    rec.begin(_scene())
+    rec.close()
+    summary, _ = _mcap_summary(tmp_path / "rel.mcap")
+    assert summary is not None and summary.statistics is not None
+
+
 def test_a_writer_that_fails_is_reported_with_its_file_at_the_next_hand_over(
         tmp_path: Path) -> None:
     link = ProcessLink("run.mcap", "mcap", {"path": str(tmp_path / "no such dir" / "x.mcap")})
