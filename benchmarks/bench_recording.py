@@ -4,21 +4,23 @@ and what each stream costs.
 Issue 14's budget: recording at <= 10% of a run's wall time and <= 0.15 MB per simulated
 second (recording.rrd + run.mcap) by default. Per track (the straightaway demo, the indoor
 loop, and an imported ring hallway of ~3,900 wall boxes, ``bench_sim.ring_map``) SBAMP runs
-with recorders off, Rerun only, MCAP only and both. Every run is a fresh process (a short
-warm-up run of the same configuration first: imports, numba caches, the Rerun SDK, the ROS
-typestore), so no run inherits another's threads, heap or caches; the four configurations
-are interleaved in rounds, the order reversed every other round, so that a drifting load
-hits all alike. Each ratio is a run against the same round's run with recorders off; the
-table prints the median and the spread (min..max) over the rounds, and each
-configuration's best run against the best unrecorded one (noise only adds time). Timed:
-the tick loop (the recorders' close included) and opening the recorders, as wall time, CPU
-of all the process's threads (the Rerun SDK encodes in its own) and CPU of the main thread (the tick
-loop's: what recording adds to it is what a run waits for on a busy machine). The runtime's
-own work for recording (building the grid messages the recorders keep, sampling the DS
-field) is included; loading the map, the same either way, is not. A last line per track
-times the recorders' own calls inside recorded runs (fresh processes, call by call, the
-clock's own cost taken off): a share of the same run's tick loop, so it stays steady when
-other processes slow the machine down, where the wall-time ratios swing by tens of percent.
+with recorders off, Rerun only, MCAP only and both (written by the writer process, the
+default), and both written in the run's own thread ("inline"). Every run is a fresh process
+(a short warm-up run of the same configuration first: imports, numba caches, the Rerun SDK,
+the ROS typestore, the writer process), so no run inherits another's threads, heap or
+caches; the configurations are interleaved in rounds, the order reversed every other round,
+so that a drifting load hits all alike. Each ratio is a run against the same round's run
+with recorders off; the table prints the median and the spread (min..max) over the rounds,
+and each configuration's best run against the best unrecorded one (noise only adds time).
+Timed: the tick loop (the recorders' close included) and opening the recorders, as wall
+time, CPU of all the process's threads and of its writer process (the Rerun SDK and the
+writer encode there) and CPU of the main thread (the tick loop's: what recording adds to it
+is what a run waits for on a busy machine). The runtime's own work for recording (building
+the grid messages the recorders keep, sampling the DS field) is included; loading the map,
+the same either way, is not. A last line per track times the recorders' own calls inside
+recorded runs (fresh processes, call by call, the clock's own cost taken off): a share of
+the same run's tick loop, so it stays steady when other processes slow the machine down,
+where the wall-time ratios swing by tens of percent.
 
 The stream table (``recording_streams``) replays the recorder calls of one recorded run into
 fresh recorders that receive one stream at a time. ``recording_cost(scenario_path,

@@ -231,33 +231,39 @@ COSTS = ("main_s", "all_s")  # CPU seconds: the calling thread's, all threads'
 def replay(calls: list[tuple[str, tuple]], make: Callable[[Path], Recorder],
            methods: tuple[str, ...] | None, change: Callable[[tuple], tuple] | None
            ) -> tuple[float, float, float, float]:
-    """(main-thread CPU s, all-thread CPU s, MB rrd, MB mcap) of a recorder fed ``calls``
-    filtered to ``methods`` (None: all), opening and closing it included."""
+    """(main-thread CPU s, CPU s of all threads and the writer process, MB rrd, MB mcap) of
+    a recorder fed ``calls`` filtered to ``methods`` (None: all), opening and closing it
+    included."""
     keep = [(n, change(a) if change and n in (methods or ()) else a) for n, a in calls
             if methods is None or n in ALWAYS or n in methods]
     keep = [(n, (lambda _stamp, g=a[0]: g,) if n == "log_grid_from" else a) for n, a in keep]
     with tempfile.TemporaryDirectory() as d:
         gc.collect()
-        c0, m0 = time.process_time(), time.thread_time()
+        c0, m0 = time.process_time() + writer_process_cpu(), time.thread_time()
         rec = make(Path(d))
         for name, args in keep:
             getattr(rec, name)(*args)
         rec.close()
-        main, cpu = time.thread_time() - m0, time.process_time() - c0
+        main = time.thread_time() - m0
+        cpu = time.process_time() + writer_process_cpu() - c0
         mb = [(Path(d) / f).stat().st_size / 1e6 if (Path(d) / f).exists() else 0.0
               for f in ("recording.rrd", "run.mcap")]
     return main, cpu, mb[0], mb[1]
 
 
-def recorder_factories(full_rate: bool = False) -> dict[str, Callable[[Path], Recorder]]:
+def recorder_factories(full_rate: bool = False, writer: str = "process"
+                       ) -> dict[str, Callable[[Path], Recorder]]:
     from sbamp_twin.recording.mcap import McapRecorder
     from sbamp_twin.recording.rerun import RerunRecorder
-    return {
-        "rerun": lambda d: RerunRecorder(d / "recording.rrd", full_rate=full_rate),
-        "mcap": lambda d: McapRecorder(d / "run.mcap", full_rate=full_rate),
-        "both": lambda d: MultiRecorder([RerunRecorder(d / "recording.rrd", full_rate=full_rate),
-                                         McapRecorder(d / "run.mcap", full_rate=full_rate)]),
-    }
+
+    def rerun(d: Path) -> Recorder:
+        return RerunRecorder(d / "recording.rrd", full_rate=full_rate, writer=writer)
+
+    def mcap(d: Path) -> Recorder:
+        return McapRecorder(d / "run.mcap", full_rate=full_rate, writer=writer)
+
+    return {"rerun": rerun, "mcap": mcap,
+            "both": lambda d: MultiRecorder([rerun(d), mcap(d)])}
 
 
 def stream_costs(scenario_path: Path, duration: float, repeats: int = 3,
@@ -300,7 +306,8 @@ def print_stream_costs(name: str, duration: float, repeats: int, full_rate: bool
     rows = stream_costs(path, duration, repeats=repeats, full_rate=full_rate)
     per = 1e3 / duration
     print(f"\nper stream, {name} (replayed calls; ms of CPU per sim second on the calling "
-          "thread / on all threads; kB added to the file per sim second)")
+          "thread / on all threads and the writer process; kB added to the file per sim "
+          "second)")
     print(f"{'stream':<28}{'rerun main':>11}{'all':>7}{'mcap main':>11}{'all':>7}"
           f"{'rrd kB':>8}{'mcap kB':>8}")
     for stream, row in rows.items():
