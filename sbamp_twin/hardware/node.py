@@ -164,6 +164,7 @@ class StackNode:
         self._fault_reported: str | None = None
         self._last_control_t: float | None = None
         self._epoch = 0  # counts clock restarts: a plan begun before one is dropped
+        self._odom_frame = ""  # the frame of the latest odometry, for the off-map warning
 
         self._drive = ros.publisher(config.drive_topic, ACKERMANN_DRIVE_STAMPED)
         ros.subscribe(config.scan_topic, LASER_SCAN, self.on_scan_message, "sensor")
@@ -205,6 +206,7 @@ class StackNode:
         self.stack.on_odometry(odom)
         with self._record_lock:
             self._arrived["odometry"], self._lag["odometry"] = now, lag
+            self._odom_frame = odom.frame_id
             self.stats.odometry += 1
             self._pose = odom.pose
             self.recorder.log_odometry(odom)
@@ -344,11 +346,30 @@ class StackNode:
             self.stats.plans_solved += int(result.solved)
             self.stats.last_plan_status = result.status
             self.stats.last_plan_compute_s = result.compute_time_s
+            self._watch_start_on_map(result.status, request)
         except Exception as exc:  # control keeps tracking the last plan
             self.stats.planner_errors += 1
             self._log_error(self.ros.now(), f"planning cycle failed: {exc!r}")
         finally:
             self._planning.release()
+
+    def _watch_start_on_map(self, status: str, request: Any) -> None:
+        """One named line when the pose the stack plans from lies off the track's map (a
+        pose in another frame, or another building's map): nothing can be planned."""
+        with self._record_lock:
+            if status != "start_off_map":
+                self._reported.discard("off_map")
+                return
+            if "off_map" in self._reported:
+                return
+            self._reported.add("off_map")
+            self.stats.input_warnings += 1
+            frame = self._odom_frame
+        start = request.start
+        self.ros.log("warn", f"the car's pose ({start.x:.2f}, {start.y:.2f}) on "
+                     f"{self.config.odom_topic} (frame {frame!r}) is off the track's map: no "
+                     "plan, the car stays stopped; the stack needs base_link in the map frame "
+                     "of the scenario's track (e.g. the particle filter's /pf/pose/odom)")
 
     def _start_over(self, t: float, last_t: float) -> None:
         """The clock jumped back: everything stamped on the old timeline (the Stack's map,

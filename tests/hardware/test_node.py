@@ -615,3 +615,32 @@ def test_after_the_clock_jumps_back_the_real_stack_starts_over_and_drives_again(
     drive(10.0, 2.0, _blind_scan_msg)  # the node's watch and status run on the new timeline
     assert any("too few valid beams" in text for _, text in ros.logs[n_logs:])
     assert any(text.startswith("control steps") for _, text in ros.logs[n_logs:])
+
+
+def test_a_pose_off_the_tracks_map_is_named_once(tmp_path: Any) -> None:
+    """Wheel odometry in another frame, or another building's map: RRT* cannot start, the
+    car stays stopped, and the log says why (it only showed `last start_off_map`)."""
+    from sbamp_twin.hardware.run import build_hardware_stack
+    from sbamp_twin.scenario import load_scenario
+
+    scenario_file = tmp_path / "car.yaml"
+    scenario_file.write_text("name: car\ntrack: straightaway\nduration_s: 10\n"
+                             "backend: hardware\n")
+    hw, _, stack = build_hardware_stack(load_scenario(scenario_file))
+    ros = FakeRos()
+    StackNode(ros, stack, hw, control_hz=60.0, planner_period_s=0.25, types=TYPES)
+    for k in range(1, 180):
+        ros.t = k / 60
+        odom = Odometry(ros.t, Pose2D(500.0, 300.0, 0.0), Twist2D(), frame_id="odom")
+        ros.deliver("/odom", odometry_to_ros(TYPES, odom))
+        if k % 4 == 0:
+            ros.deliver("/scan", _corridor_scan_msg(ros.t))
+        if k % 15 == 1:
+            ros.timer_of("planner").callback()
+        ros.timer_of("control").callback()
+    assert all(d.speed == 0.0 for d in ros.drives())
+    warns = [text for level, text in ros.logs if level == "warn"]
+    assert warns == ["the car's pose (500.00, 300.00) on /odom (frame 'odom') is off the "
+                     "track's map: no plan, the car stays stopped; the stack needs base_link "
+                     "in the map frame of the scenario's track (e.g. the particle filter's "
+                     "/pf/pose/odom)"]
