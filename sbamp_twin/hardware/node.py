@@ -290,8 +290,8 @@ class StackNode:
             config = getattr(getattr(self.stack, "safety", None), "config", None)
             side = "behind" if lag > 0 else "ahead of"
             return (f"{topic} arrives, but stamped {abs(lag):.2f} s {side} this node's clock "
-                    f"({field} {getattr(config, field, math.nan):g}): sync the clocks, or "
-                    "set hardware.stamp_source: receive")
+                    f"({field} {getattr(config, field, math.nan):g}): sync the clocks (a bag: "
+                    "play it with --clock), or set hardware.stamp_source: receive")
         if what == "timeout":
             return f"no fresh {source} on {topic}"
         return f"{topic} refused: {what.replace('_', ' ')}"

@@ -522,8 +522,8 @@ def test_scans_stamped_behind_the_node_clock_name_the_lag_and_stamp_source() -> 
     assert ros.drives()[-1].speed == 0.0
     warns = [text for level, text in ros.logs if level == "warn"]
     assert warns == ["safety watchdog holds the car at zero speed: /scan arrives, but stamped "
-                     "0.50 s behind this node's clock (stale_timeout_s 0.1): sync the clocks, "
-                     "or set hardware.stamp_source: receive"]
+                     "0.50 s behind this node's clock (stale_timeout_s 0.1): sync the clocks "
+                     "(a bag: play it with --clock), or set hardware.stamp_source: receive"]
 
 
 def test_no_odometry_while_scans_arrive_is_a_named_warning() -> None:
@@ -549,7 +549,8 @@ def test_scans_stamped_ahead_of_the_node_clock_name_the_future_limit() -> None:
     warns = [text for level, text in ros.logs if level == "warn"]
     assert warns == ["safety watchdog holds the car at zero speed: /scan arrives, but stamped "
                      "5.00 s ahead of this node's clock (max_future_stamp_s 0.05): sync the "
-                     "clocks, or set hardware.stamp_source: receive"]
+                     "clocks (a bag: play it with --clock), or set hardware.stamp_source: "
+                     "receive"]
 
 
 def test_scans_coming_back_after_the_no_scan_warning_are_logged() -> None:
