@@ -151,7 +151,8 @@ class StackNode:
         self._last_error_log_t = -math.inf
         # inputs: when each last arrived (node clock), and the problems already reported
         self.recorder: Recorder = recorder or NullRecorder()
-        self._started_t = ros.now()
+        # the first control tick's time: on use_sim_time the clock reads 0 until /clock
+        self._started_t: float | None = None
         self._last_scan_t: float | None = None
         self._last_watch_t = -math.inf
         self._reported: set[str] = set()
@@ -165,6 +166,7 @@ class StackNode:
         self._last_control_t: float | None = None
         self._epoch = 0  # counts clock restarts: a plan begun before one is dropped
         self._odom_frame = ""  # the frame of the latest odometry, for the off-map warning
+        self._clock_switched = False  # see clock_switched
 
         self._drive = ros.publisher(config.drive_topic, ACKERMANN_DRIVE_STAMPED)
         ros.subscribe(config.scan_topic, LASER_SCAN, self.on_scan_message, "sensor")
@@ -223,6 +225,8 @@ class StackNode:
         if t - self._last_watch_t < WATCH_PERIOD_S:
             return
         self._last_watch_t = t
+        if self._started_t is None:
+            self._started_t = t
         since = self._last_scan_t if self._last_scan_t is not None else self._started_t
         if t - since >= self.config.scan_timeout_s and "no_scan" not in self._reported:
             self._reported.add("no_scan")
@@ -303,8 +307,8 @@ class StackNode:
             return
         t = self.ros.now()
         if self._last_control_t is not None and t < self._last_control_t - CLOCK_JUMP_BACK_S:
-            self._start_over(t, self._last_control_t)
-        self._last_control_t = t
+            self._start_over(t, self._last_control_t, switched=self._clock_switched)
+        self._last_control_t, self._clock_switched = t, False
         try:
             command, state = self.stack.control(t)
             with self._record_lock:
@@ -371,12 +375,20 @@ class StackNode:
                      "plan, the car stays stopped; the stack needs base_link in the map frame "
                      "of the scenario's track (e.g. the particle filter's /pf/pose/odom)")
 
-    def _start_over(self, t: float, last_t: float) -> None:
+    def clock_switched(self) -> None:
+        """The node's clock was switched on purpose (``use_sim_time`` on, when /clock
+        appeared): the jump to sim time that follows is expected, not a restart."""
+        self._clock_switched = True
+
+    def _start_over(self, t: float, last_t: float, *, switched: bool = False) -> None:
         """The clock jumped back: everything stamped on the old timeline (the Stack's map,
         plan and safety state, the node's watch and status times) starts over at ``t``."""
-        self.ros.log("warn", f"the clock jumped back {last_t - t:.1f} s, to {t:.2f} s (a "
-                     "restarted simulator, a bag played in a loop?): the stack starts over "
-                     "(map, plan, safety state)")
+        if switched:
+            self.ros.log("info", f"the stack starts over on sim time ({t:.2f} s)")
+        else:
+            self.ros.log("warn", f"the clock jumped back {last_t - t:.1f} s, to {t:.2f} s (a "
+                         "restarted simulator, a bag played in a loop?): the stack starts "
+                         "over (map, plan, safety state)")
         self.stack.restart()
         with self._record_lock:
             self._epoch += 1

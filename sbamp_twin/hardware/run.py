@@ -13,6 +13,7 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -85,19 +86,24 @@ def warm_up(config: StackConfig, track: Any) -> float:
     return time.perf_counter() - t0
 
 
-def _follow_clock_when_published(ros: Any, clock_topic: str) -> None:
+def _follow_clock_when_published(ros: Any, clock_topic: str) -> list[Callable[[], None]]:
     """``use_sim_time: auto``: switch to sim time as soon as someone publishes /clock (at
-    start, or later: a bridge started after the stack); the node's timers follow."""
+    start, or later: a bridge started after the stack); the node's timers follow. Returns
+    the list of hooks a later switch calls (the node's ``clock_switched``)."""
     # lazy: rclpy is optional (the ros extra or a sourced ROS 2)
     from rclpy.parameter import Parameter
+
+    hooks: list[Callable[[], None]] = []
 
     def switch() -> None:
         ros.node.set_parameters([Parameter("use_sim_time", value=True)])
         ros.log("info", f"{clock_topic} is published: following sim time")
+        for hook in hooks:
+            hook()
 
     if ros.wait_for_publishers(clock_topic, CLOCK_DISCOVERY_S):
         switch()
-        return
+        return hooks
     switched = False
 
     def check() -> None:
@@ -107,6 +113,7 @@ def _follow_clock_when_published(ros: Any, clock_topic: str) -> None:
             switch()
 
     ros.timer(0.25, check, "control")
+    return hooks
 
 
 def _load(scenario: Path | str | Scenario) -> Scenario:
@@ -137,8 +144,9 @@ def run_hardware(
     warm_s = warm_up(config, load_track(scenario.track, centerline=scenario.centerline))
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     ros = RclpyInterface(hw.node_name, qos_depth=hw.qos_depth, use_sim_time=hw.use_sim_time == "on")
+    on_clock_switch: list[Callable[[], None]] = []
     if hw.use_sim_time == "auto":
-        _follow_clock_when_published(ros, hw.clock_topic)
+        on_clock_switch = _follow_clock_when_published(ros, hw.clock_topic)
     ros.log("info", f"stack warmed up in {warm_s:.1f} s")
     recorder = _open_recorder(scenario, out)
     with sigterm_as_interrupt():  # SIGTERM stops the stack like Ctrl-C
@@ -152,6 +160,7 @@ def run_hardware(
                 types=RclpyTypes(),
                 recorder=recorder,
             )
+            on_clock_switch.append(node.clock_switched)
             done = threading.Event()
             if duration_s is not None:
                 t0 = ros.now()

@@ -645,3 +645,25 @@ def test_a_pose_off_the_tracks_map_is_named_once(tmp_path: Any) -> None:
                      "track's map: no plan, the car stays stopped; the stack needs base_link "
                      "in the map frame of the scenario's track (e.g. the particle filter's "
                      "/pf/pose/odom)"]
+
+
+def test_a_sim_clock_that_starts_late_is_no_scan_timeout() -> None:
+    """On use_sim_time the clock reads 0 until the first /clock: the node is built at 0,
+    the first control tick comes at the sim time (100 s); no scan is missing since 0."""
+    ros, _, _ = make_node()
+    ros.t = 100.0
+    _drive_for(ros, 1.0, scan_msg)
+    assert [text for level, text in ros.logs if level != "info"] == []
+
+
+def test_switching_to_sim_time_on_purpose_is_no_clock_jump() -> None:
+    """use_sim_time: auto with a bridge started after the stack: the clock goes from wall
+    time to sim time, and run.py tells the node (``clock_switched``)."""
+    ros, _, node = make_node()
+    ros.t = 1.8e9
+    _drive_for(ros, 0.1, None, odom=False)
+    node.clock_switched()
+    ros.t = 100.0
+    _drive_for(ros, 1.0, scan_msg)
+    assert [text for level, text in ros.logs if level != "info"] == []
+    assert ("info", "the stack starts over on sim time (100.02 s)") in ros.logs
