@@ -261,8 +261,9 @@ def replay(
 @app.command()
 def calibrate(
     log: Annotated[Path | None, typer.Argument(
-        help="A ROS 2 log of a drive (an .mcap file or a rosbag2 directory): /drive "
-             "commands and odometry (/odom or /pf/pose/odom).",
+        help="A ROS 2 log of a drive (an .mcap file or a rosbag2 directory): drive "
+             "commands (/ackermann_cmd, /drive or /teleop) and odometry (/odom or "
+             "/pf/pose/odom).",
         show_default=False)] = None,
     out: Annotated[Path, typer.Option("--out", "-o", help="The car profile YAML to write.")]
         = Path("car.yaml"),
@@ -272,6 +273,9 @@ def calibrate(
     odom_topic: Annotated[str | None, typer.Option(
         help="Odometry topic (default: the first of /odom, /pf/pose/odom, /ego_racecar/odom).")]
         = None,
+    drive_topic: Annotated[str | None, typer.Option(
+        help="Drive command topic (default: the first of /ackermann_cmd, ackermann_mux's "
+             "output on f1tenth_system, /drive, /teleop).")] = None,
     excitation_csv: Annotated[Path | None, typer.Option(
         help="Write the excitation manoeuvre's commands (t, speed, steering_angle) as CSV "
         "and exit.")] = None,
@@ -312,7 +316,7 @@ def calibrate(
 
     start = load_profile(base)
     notes: list[str] = []
-    data = read_drive_log(log, odom_topic, notes)
+    data = read_drive_log(log, odom_topic, notes, drive_topic=drive_topic)
     for hint in [*notes, *excitation_hint(data)]:
         console.print(f"[yellow]warning:[/] {hint}", highlight=False)
     with console.status(f"fitting {len(data.t)} odometry samples"):

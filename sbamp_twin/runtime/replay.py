@@ -54,10 +54,10 @@ def read_sensor_log(log: Path, *, scan_topic: str | None = None,
     (``bag_log``); what was re-timed is appended to ``notes``."""
     log = log_source(log)
 
-    def read(path: Path) -> tuple[str, str, list[tuple[float, float, Any]],
+    def read(path: Path) -> tuple[str, str, list[str], list[tuple[float, float, Any]],
                                   list[tuple[float, float, Any]]]:
-        """(scan topic, odometry topic, scans, odometry), messages as (header stamp,
-        receive time, message)."""
+        """(scan topic, odometry topic, the other odometry candidates, scans, odometry),
+        messages as (header stamp, receive time, message)."""
         scans: list[tuple[float, float, Any]] = []
         odoms: list[tuple[float, float, Any]] = []
         with AnyReader([path], default_typestore=ros2_typestore()) as reader:
@@ -78,9 +78,6 @@ def read_sensor_log(log: Path, *, scan_topic: str | None = None,
                 raise UserInputError(
                     f"{log}: no odometry topic ({', '.join(dict.fromkeys(odom_topics))}); it "
                     f"has: {has} (name one with --odom-topic)")
-            if odom_topic is None and len(found) > 1 and notes is not None:
-                notes.append(f"odometry from {odom}; the log also has {', '.join(found[1:])} "
-                             "(choose with --odom-topic or the scenario's hardware.odom_topic)")
             check_topic_types(log, reader.connections, {scan: LASER_SCAN, odom: ODOMETRY})
             conns = [c for c in reader.connections if c.topic in (scan, odom)]
             for conn, log_ns, raw in reader.messages(connections=conns):
@@ -89,9 +86,13 @@ def read_sensor_log(log: Path, *, scan_topic: str | None = None,
                     scans.append((_stamp(msg), log_ns * 1e-9, scan_from_ros(msg)))
                 else:
                     odoms.append((_stamp(msg), log_ns * 1e-9, odometry_from_ros(msg)))
-        return scan, odom, scans, odoms
+        others = [] if odom_topic is not None else [t for t in found if t != odom]
+        return scan, odom, others, scans, odoms
 
-    scan, odom, scans, odoms = read_log(log, read, notes)
+    scan, odom, others, scans, odoms = read_log(log, read, notes)
+    if others and notes is not None:
+        notes.append(f"odometry from {odom}; the log also has {', '.join(others)} (choose "
+                     "with --odom-topic or the scenario's hardware.odom_topic)")
     for rows, topic in ((scans, scan), (odoms, odom)):
         if not rows:
             raise UserInputError(f"{log}: topic {topic} has no messages")

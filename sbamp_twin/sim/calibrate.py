@@ -35,6 +35,9 @@ from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
 
 DRIVE_TOPIC = "/drive"
+# Where a car log has its drive commands, best first: on f1tenth_system ackermann_mux's
+# output (what reached the motor, whoever drove), then its navigation and joystick inputs.
+DRIVE_TOPICS = ("/ackermann_cmd", DRIVE_TOPIC, "/teleop")
 ODOM_TOPICS = ("/odom", "/pf/pose/odom", "/ego_racecar/odom")
 WINDOW_S = 2.0
 DT = 0.001
@@ -68,34 +71,39 @@ class Fit:
 
 
 def read_drive_log(path: Path, odom_topic: str | None = None,
-                   notes: list[str] | None = None) -> DriveLog:
+                   notes: list[str] | None = None, drive_topic: str | None = None) -> DriveLog:
     """The drive commands and odometry of a log (an .mcap file or a rosbag2 directory).
     Messages whose header stamps are unset (drive commands often are) or on another clock
     are timed by when the log received them (``bag_log``); what was re-timed is appended
     to ``notes``."""
     path = log_source(path)
-    Rows = tuple[str, list[tuple[float, ...]], list[tuple[float, ...]]]
+    Rows = tuple[str, list[str], str, list[tuple[float, ...]], list[tuple[float, ...]]]
 
     def read(log: Path) -> Rows:
-        """(odometry topic, commands, odometry), each row starting with its header stamp
-        and receive time."""
+        """(drive topic, the other drive topics, odometry topic, commands, odometry), each
+        row starting with its header stamp and receive time."""
         cmds: list[tuple[float, ...]] = []
         odom: list[tuple[float, ...]] = []
         with AnyReader([log], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
             otopic = odom_topic or next((t for t in ODOM_TOPICS if t in topics), None)
-            if DRIVE_TOPIC not in topics or otopic is None or otopic not in topics:
+            found = [t for t in DRIVE_TOPICS if t in topics]
+            dtopic = drive_topic or (found[0] if found else DRIVE_TOPIC)
+            if dtopic not in topics or otopic is None or otopic not in topics:
+                drives = drive_topic or ", ".join(DRIVE_TOPICS)
                 raise UserInputError(
-                    f"{path}: calibration needs {DRIVE_TOPIC} and an odometry topic "
-                    f"({', '.join(ODOM_TOPICS)}); it has {', '.join(sorted(topics)) or 'none'}")
+                    f"{path}: calibration needs drive commands ({drives}) and odometry "
+                    f"({odom_topic or ', '.join(ODOM_TOPICS)}); it has "
+                    f"{', '.join(sorted(topics)) or 'none'} (name them with --drive-topic, "
+                    "--odom-topic)")
             check_topic_types(path, reader.connections,
-                              {DRIVE_TOPIC: ACKERMANN_DRIVE_STAMPED, otopic: ODOMETRY})
-            conns = [c for c in reader.connections if c.topic in (DRIVE_TOPIC, otopic)]
+                              {dtopic: ACKERMANN_DRIVE_STAMPED, otopic: ODOMETRY})
+            conns = [c for c in reader.connections if c.topic in (dtopic, otopic)]
             for conn, log_ns, raw in reader.messages(connections=conns):
                 # A rosbags message class of the connection's type (drive or odometry).
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-                if conn.topic == DRIVE_TOPIC:
+                if conn.topic == dtopic:
                     cmds.append((stamp, log_ns * 1e-9, float(msg.drive.speed),
                                  float(msg.drive.steering_angle)))
                 else:
@@ -105,11 +113,15 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
                     odom.append((stamp, log_ns * 1e-9, msg.pose.pose.position.x,
                                  msg.pose.pose.position.y, yaw, tw.linear.x, tw.linear.y,
                                  tw.angular.z))
-        return otopic, cmds, odom
+        others = [] if drive_topic is not None else [t for t in found if t != dtopic]
+        return dtopic, others, otopic, cmds, odom
 
-    otopic, stamped_cmds, stamped_odom = read_log(path, read, notes)
-    timed = retimed({DRIVE_TOPIC: stamped_cmds, otopic: stamped_odom}, notes)
-    cmds, odom = timed[DRIVE_TOPIC], timed[otopic]
+    dtopic, others, otopic, stamped_cmds, stamped_odom = read_log(path, read, notes)
+    if others and notes is not None:
+        notes.append(f"drive commands from {dtopic}; the log also has {', '.join(others)} "
+                     "(choose with --drive-topic)")
+    timed = retimed({dtopic: stamped_cmds, otopic: stamped_odom}, notes)
+    cmds, odom = timed[dtopic], timed[otopic]
     if len(cmds) < 10 or len(odom) < 50:
         raise UserInputError(f"{path}: too short to calibrate ({len(cmds)} drive commands, "
                              f"{len(odom)} odometry messages)")

@@ -66,7 +66,8 @@ def test_excitation_csv_lists_the_manoeuvre(tmp_path: Path):
     assert rows[0] == "t,speed,steering_angle" and len(rows) > 10
 
 
-def _write_car_bag(path: Path, *, drive_stamped: bool) -> tuple[np.ndarray, np.ndarray]:
+def _write_car_bag(path: Path, *, drive_stamped: bool, drive_topics: tuple[str, ...] = ("/drive",)
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """A rosbag2 directory as a car's `ros2 bag record` writes it: odometry stamped on the
     sim clock (from 0), everything received on the wall clock 4 ms later, an IMU topic
     the fit does not read, and /drive from a teleop node that may not stamp its header."""
@@ -88,8 +89,8 @@ def _write_car_bag(path: Path, *, drive_stamped: bool) -> tuple[np.ndarray, np.n
     vec = T["geometry_msgs/msg/Vector3"]
     with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
         odom_c = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
-        drive_c = w.add_connection("/drive", "ackermann_msgs/msg/AckermannDriveStamped",
-                                   typestore=ts)
+        drive_cs = [w.add_connection(topic, "ackermann_msgs/msg/AckermannDriveStamped",
+                                     typestore=ts) for topic in drive_topics]
         imu_c = w.add_connection("/imu/data", "sensor_msgs/msg/Imu", typestore=ts)
         for k, ns in enumerate(odom_t):
             pose = T["geometry_msgs/msg/Pose"](
@@ -117,7 +118,8 @@ def _write_car_bag(path: Path, *, drive_stamped: bool) -> tuple[np.ndarray, np.n
                 drive=T["ackermann_msgs/msg/AckermannDrive"](
                     steering_angle=0.1, steering_angle_velocity=0.0, speed=1.0,
                     acceleration=0.0, jerk=0.0))
-            w.write(drive_c, int(wall + ns), ts.serialize_cdr(msg, msg.__msgtype__))
+            for drive_c in drive_cs:
+                w.write(drive_c, int(wall + ns), ts.serialize_cdr(msg, msg.__msgtype__))
     return odom_t * 1e-9, drive_t * 1e-9
 
 
@@ -159,3 +161,22 @@ def test_a_topic_of_another_type_is_a_one_line_error_naming_it(tmp_path: Path,
     with pytest.raises(UserInputError, match=f"topic {topic} carries std_msgs/msg/String, "
                                              f"not {expected}$"):
         read_drive_log(other)
+
+
+def test_a_joystick_drive_on_f1tenth_system_reads_ackermann_muxs_output(tmp_path: Path) -> None:
+    """Driven with the joystick, an f1tenth_system log has /teleop and the mux's output
+    /ackermann_cmd, no /drive (calibrate used to refuse it, with no way to name a topic)."""
+    from sbamp_twin.errors import UserInputError
+    from sbamp_twin.sim.calibrate import read_drive_log
+
+    bag = tmp_path / "rosbag2_joystick"
+    _, drive_t = _write_car_bag(bag, drive_stamped=True,
+                                drive_topics=("/teleop", "/ackermann_cmd"))
+    notes: list[str] = []
+    log = read_drive_log(bag, notes=notes)
+    np.testing.assert_allclose(log.cmd_t, drive_t, atol=1e-6)
+    assert notes == ["drive commands from /ackermann_cmd; the log also has /teleop "
+                     "(choose with --drive-topic)"]
+    assert len(read_drive_log(bag, drive_topic="/teleop").cmd_t) == len(drive_t)
+    with pytest.raises(UserInputError, match=r"calibration needs drive commands \(/drive\) "):
+        read_drive_log(bag, drive_topic="/drive")
