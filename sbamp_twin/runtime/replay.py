@@ -170,5 +170,24 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
         "safety_interventions": stack.safety.report(),
     }
     write_json(out_dir / "metrics.json", metrics, sort_keys=True)
+    if notes is not None:
+        notes.extend(refusal_notes(stack.safety.rejected, sum(e[1] == 1 for e in events),
+                                   n - sum(e[1] == 1 for e in events)))
     return metrics
+
+
+def refusal_notes(rejected: dict[str, int], scans: int, odometry: int) -> list[str]:
+    """A line for each input the safety layer refused most of (the replayed commands are
+    zero while it does): how many, and why."""
+    out = []
+    for source, total in (("scan", scans), ("odometry", odometry)):
+        reasons = {k[len(source) + 1:]: v for k, v in rejected.items()
+                   if k.startswith(source + "_")}
+        refused = sum(reasons.values())
+        if total and refused > total / 2:
+            why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in
+                            sorted(reasons.items(), key=lambda kv: -kv[1]))
+            out.append(f"the safety layer refused {refused} of {total} {source} messages "
+                       f"({why}): the car is held at zero speed without them")
+    return out
 

@@ -137,7 +137,7 @@ def test_replay_of_a_car_bag_directory_gives_the_runs_commands(tmp_path: Path) -
         assert bool(notes) != stamped and all(n.startswith("/scan:") for n in notes)
 
 
-def _write_two_odometry_bag(bag: Path) -> None:
+def _write_two_odometry_bag(bag: Path, reading: float = np.inf) -> None:
     """A car bag as `ros2 bag record /scan /odom /pf/pose/odom` writes it: wheel odometry
     in `odom` (far from the map origin) beside the particle filter's pose in `map`."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -159,7 +159,7 @@ def _write_two_odometry_bag(bag: Path) -> None:
                         ts.serialize_cdr(odometry_to_ros(types, odom), "nav_msgs/msg/Odometry"))
             if k % 4 == 0:
                 scan = Scan(t, -0.75 * np.pi, 1.5 * np.pi / 811, 0.05, 25.0,
-                            np.full(812, np.inf, dtype=np.float32))
+                            np.full(812, reading, dtype=np.float32))
                 w.write(conns["/scan"], int(t * 1e9) + 10**6,
                         ts.serialize_cdr(scan_to_ros(types, scan), "sensor_msgs/msg/LaserScan"))
 
@@ -183,3 +183,17 @@ def test_replay_reads_the_odometry_the_scenario_drove_on_and_says_which(
     notes = []
     replay_log(bag, car, tmp_path / "replay", notes=notes)
     assert notes[0].startswith("odometry from /pf/pose/odom;")
+
+
+def test_a_replay_whose_scans_the_safety_layer_refuses_says_so(tmp_path: Path) -> None:
+    """A log of a blind lidar (or another lidar than the scenario's safety.lidar): every
+    command is zero, and the replay said only how many it wrote."""
+    bag = tmp_path / "rosbag2_blind"
+    _write_two_odometry_bag(bag, reading=np.nan)
+    notes: list[str] = []
+    replay_log(bag, load_scenario(ROOT / "scenarios" / "straightaway.yaml"),
+               tmp_path / "replay", notes=notes)
+    assert notes[-1] == ("the safety layer refused 15 of 15 scan messages (too few valid "
+                         "beams 15): the car is held at zero speed without them")
+    commands = np.loadtxt(tmp_path / "replay" / "commands.csv", delimiter=",", skiprows=1)
+    assert np.all(commands[:, 1] == 0.0)
