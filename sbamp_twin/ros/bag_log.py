@@ -146,15 +146,19 @@ def message_times(topics: dict[str, tuple[FloatArray, FloatArray]]
     ``topics`` maps a topic to (header stamps, receive times) of its messages, in seconds.
     Returns the times to use per topic (header stamps where they hold, else receive times
     moved onto the reference topic's header clock) and what was re-timed. The reference is
-    the topic whose stamps track its receive times most steadily."""
+    the topic whose stamps track its receive times most steadily. A topic whose messages
+    all carry one stamp (unset: a driver that never stamps) is never the reference; when
+    no topic has stamps, every message is timed by when the log received it."""
     if not topics:
         return {}, []
+    # unset stamps say nothing about the clock (their offset's median is a receive time)
+    unset = {t for t, (h, _) in topics.items() if len(h) > 1 and np.ptp(h) == 0.0}
     stats = {t: _offsets(np.asarray(h, np.float64), np.asarray(r, np.float64))
-             for t, (h, r) in topics.items() if len(h)}
-    if not stats:
+             for t, (h, r) in topics.items() if len(h) and t not in unset}
+    if not stats and not unset:
         return {t: np.asarray(h, np.float64) for t, (h, _) in topics.items()}, []
-    ref = min(stats, key=lambda t: (stats[t][1], t))
-    ref_offset = stats[ref][0]
+    ref = min(stats, key=lambda t: (stats[t][1], t)) if stats else None
+    ref_offset = stats[ref][0] if ref is not None else 0.0
     out: dict[str, FloatArray] = {}
     changes: list[Retimed] = []
     for topic, (header, received) in topics.items():
@@ -163,11 +167,11 @@ def message_times(topics: dict[str, tuple[FloatArray, FloatArray]]
         if not len(h):
             out[topic] = h
             continue
-        offset, _ = stats[topic]
-        if abs(offset - ref_offset) > CLOCK_TOLERANCE_S:
+        if topic in unset or abs(stats[topic][0] - ref_offset) > CLOCK_TOLERANCE_S:
             out[topic] = r - ref_offset
             changes.append(Retimed(topic, len(h), len(h), whole_topic=True))
             continue
+        offset = stats[topic][0]
         bad = np.abs((r - h) - offset) > CLOCK_TOLERANCE_S
         times = h.copy()
         if bad.any():

@@ -44,6 +44,19 @@ def test_unset_stamps_are_timed_by_receipt_on_the_reference_clock() -> None:
     assert "/drive" in changes[0].describe() and "\n" not in changes[0].describe()
 
 
+def test_a_log_where_nothing_is_stamped_is_timed_by_receipt() -> None:
+    """Drivers that never stamp: every stamp 0. The median offset of such a topic is a
+    receive time, and taking it as the reference clock left the messages received
+    within a second of the log's middle at t = 0 (100 of 500 odometry messages here)."""
+    odom_rx = 1.7e9 + np.arange(0.0, 10.0, 0.02)
+    scan_rx = 1.7e9 + np.arange(0.0, 10.0, 1 / 15)
+    times, changes = message_times({"/odom": (np.zeros(len(odom_rx)), odom_rx),
+                                    "/scan": (np.zeros(len(scan_rx)), scan_rx)})
+    np.testing.assert_array_equal(times["/odom"], odom_rx)
+    np.testing.assert_array_equal(times["/scan"], scan_rx)
+    assert [(c.topic, c.whole_topic) for c in changes] == [("/odom", True), ("/scan", True)]
+
+
 def test_a_few_stray_stamps_are_retimed_and_the_rest_kept() -> None:
     t = np.arange(0.0, 6.0, 1 / 15) + 1.7e9
     stamps = t.copy()
