@@ -183,6 +183,18 @@ class StackNode:
 
     # -- inputs ---------------------------------------------------------------------------
     def on_scan_message(self, msg: Any) -> None:
+        try:
+            self._take_scan(msg)
+        except Exception as exc:  # a raise would end the executor's thread: control too
+            self._log_error(self.ros.now(), f"{self.config.scan_topic} message failed: {exc!r}")
+
+    def on_odometry_message(self, msg: Any) -> None:
+        try:
+            self._take_odometry(msg)
+        except Exception as exc:  # as for scans; the watchdog stops the car without them
+            self._log_error(self.ros.now(), f"{self.config.odom_topic} message failed: {exc!r}")
+
+    def _take_scan(self, msg: Any) -> None:
         scan = scan_from_ros(msg)
         now = self.ros.now()
         lag = now - scan.stamp
@@ -199,7 +211,7 @@ class StackNode:
             if self._pose is not None:
                 self.recorder.log_scan(scan, self._pose.compose(self._laser_offset()))
 
-    def on_odometry_message(self, msg: Any) -> None:
+    def _take_odometry(self, msg: Any) -> None:
         odom = odometry_from_ros(msg)
         now = self.ros.now()
         lag = now - odom.stamp

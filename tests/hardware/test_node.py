@@ -667,3 +667,28 @@ def test_switching_to_sim_time_on_purpose_is_no_clock_jump() -> None:
     _drive_for(ros, 1.0, scan_msg)
     assert [text for level, text in ros.logs if level != "info"] == []
     assert ("info", "the stack starts over on sim time (100.02 s)") in ros.logs
+
+
+def test_a_sensor_message_that_fails_is_logged_and_control_goes_on() -> None:
+    """A callback that raises ends rclpy's executor thread, and control with it (the node
+    hung, silent, with no more /drive); now the failure is logged (once per second)."""
+
+    class FailingRecorder:
+        def __getattr__(self, name: str) -> Any:
+            def fail(*args: Any, **kwargs: Any) -> None:
+                raise OSError("No space left on device")
+            return fail
+
+    ros, stack = FakeRos(), FakeStack()
+    StackNode(ros, stack, HardwareConfig(), control_hz=60.0, planner_period_s=0.25,
+              types=TYPES, recorder=FailingRecorder())  # type: ignore[arg-type]
+    control = ros.timer_of("control")
+    for k in range(1, 61):
+        ros.t = k / 60
+        ros.deliver("/odom", odom_msg(ros.t))
+        ros.deliver("/scan", scan_msg(ros.t))
+        control.callback()  # its recorder call fails too: control's own guard sends a stop
+    errors = [text for level, text in ros.logs if level == "error"]
+    assert errors and errors[0].startswith("/odom message failed: OSError('No space left")
+    assert len(errors) <= 2  # one line per second, not one per message
+    assert len(ros.drives()) == 60
