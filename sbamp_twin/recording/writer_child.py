@@ -31,10 +31,15 @@ class _Worker:
     """One writer and the thread that runs its calls in order (the writers of one run
     encode side by side, and finish their files side by side at close)."""
 
+    BACKLOG = 8  # calls waiting for this writer, at most
+
     def __init__(self, wid: int, kind: str, kwargs: dict[str, Any],
                  reply: Callable[[str, int, str | None], None]) -> None:
         self.wid, self.reply = wid, reply
-        self.calls: queue.SimpleQueue[tuple[str, tuple[Any, ...]] | None] = queue.SimpleQueue()
+        # a few batches at most: a writer that falls behind holds the pipe, and through it
+        # the run (see WriterHost.MAX_QUEUED_BYTES), instead of filling this memory
+        self.calls: queue.Queue[tuple[str, tuple[Any, ...]] | None] = queue.Queue(
+            maxsize=self.BACKLOG)
         self.thread = threading.Thread(target=self._run, args=(kind, kwargs),
                                        name=f"writer-{wid}", daemon=True)
         self.thread.start()

@@ -84,13 +84,20 @@ class ProcessLink:
 
     def call(self, method: str, *args: Any) -> None:
         self._raise_failure()
-        self.host.send(("call", self.id, method, args))
+        self._send(("call", self.id, method, args))
 
     def finish(self) -> None:
         """Ask the writer to finish its file (``close`` waits for it)."""
         if not self.finishing:
             self.finishing = True
-            self.host.send(("close", self.id))
+            self._send(("close", self.id))
+
+    def _send(self, command: tuple[Any, ...]) -> None:
+        try:
+            self.host.send(command)
+        except RecordingError as exc:
+            self.finishing = self.closed = True
+            raise RecordingError(f"{self.name}: {exc}") from None
 
     def close(self) -> None:
         """The writer's file finished: wait until it is (its error raised)."""
@@ -148,6 +155,11 @@ def make_writer(kind: str, kwargs: dict[str, Any]) -> Any:
 class WriterHost:
     """The writer process and the two threads that talk to it (see the module doc)."""
 
+    # Bytes handed over and not yet written to the pipe, at most: a writer that cannot keep
+    # up (a slow disk) then slows the run down, as inline writing would, instead of
+    # filling this process's memory.
+    MAX_QUEUED_BYTES = 256 << 20
+
     def __init__(self) -> None:
         cmd_r, cmd_w = os.pipe()
         res_r, res_w = os.pipe()
@@ -183,6 +195,7 @@ class WriterHost:
         self._failed: dict[int, str] = {}
         self._forgotten: set[int] = set()
         self._broken: str | None = None  # why the process cannot be used any more
+        self._queued = 0  # bytes in the queue, guarded by _cond
         self._feeder = threading.Thread(target=self._feed, name="recording-feeder", daemon=True)
         self._reader = threading.Thread(target=self._read, name="recording-replies", daemon=True)
         self._feeder.start()
@@ -199,7 +212,14 @@ class WriterHost:
         if self._broken is not None:
             raise RecordingError(self._broken)
         data = pickle.dumps(command, protocol=5)
-        self._queue.put(_LENGTH.pack(len(data)) + data)
+        frame = _LENGTH.pack(len(data)) + data
+        with self._cond:
+            while self._queued > self.MAX_QUEUED_BYTES and self._broken is None:
+                self._cond.wait()
+            if self._broken is not None:
+                raise RecordingError(self._broken)
+            self._queued += len(frame)
+        self._queue.put(frame)
 
     def failure(self, wid: int) -> str | None:
         return self._failed.get(wid)
@@ -237,6 +257,9 @@ class WriterHost:
                 view = memoryview(frame)
                 while view:
                     view = view[os.write(self._cmd, view):]
+                with self._cond:
+                    self._queued -= len(frame)
+                    self._cond.notify_all()
         except OSError as exc:
             self._set_broken(f"the recording writer process stopped reading ({exc})")
         finally:

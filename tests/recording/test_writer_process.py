@@ -116,6 +116,22 @@ def _log_some(rec: McapRecorder, n: int) -> None:
                               np.full(812, 3.0, np.float32)), Pose2D(0, 0, 0))
 
 
+def test_hand_overs_held_back_until_the_queue_drains_lose_nothing(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    host = writer_host.writer_host()
+    monkeypatch.setattr(host, "MAX_QUEUED_BYTES", 0)  # each hand-over waits for the last
+    rec = McapRecorder(tmp_path / "slow.mcap", writer="process")
+    rec.FLUSH_MESSAGES = 40  # ~60 hand-overs
+    rec.begin(_scene())
+    _log_some(rec, 1200)
+    rec.close()
+    assert host._queued == 0
+    summary, _ = _mcap_summary(tmp_path / "slow.mcap")
+    assert summary is not None and summary.statistics is not None
+    counts = summary.statistics.channel_message_counts
+    assert sum(counts.values()) == 2 * 1200 + 1200 // 7 + 1 + 1  # odom, tf, scans, tf_static
+
+
 def test_a_killed_writer_process_is_a_clear_error_and_the_next_run_gets_a_new_one(
         tmp_path: Path) -> None:
     rec = McapRecorder(tmp_path / "a.mcap", writer="process")
