@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from sbamp_twin.builtin_scenarios import list_scenarios, resolve_scenario, scenarios_dir
-from sbamp_twin.errors import UserInputError
+from sbamp_twin.errors import RecordingError, UserInputError
 from sbamp_twin.hardware import run_hardware
 from sbamp_twin.interrupts import exit_code, sigterm_as_interrupt
 from sbamp_twin.metrics_report import metrics_schema
@@ -472,6 +472,9 @@ def main() -> None:
     except OSError as exc:  # the file system refused (disk full, permissions): not a bug
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         _print_error(f"{where}{exc.strerror or exc}")
+        sys.exit(1)
+    except RecordingError as exc:  # the same, met by the recording writer process
+        _print_error(str(exc))
         sys.exit(1)
     if code == 130:
         code = exit_code()

@@ -33,6 +33,12 @@ class HardwareUnavailableError(UserInputError):
     """ROS 2 (rclpy) is not importable: the user must source a ROS 2 installation."""
 
 
+class RecordingError(SbampError):
+    """A recording's writer failed (a full disk, a file that cannot be created, a killed
+    writer process): not the user's input, not a bug; the CLI prints it as one line and
+    exits with code 1, as it does for the file system's own errors."""
+
+
 def yaml_problem(exc: Exception) -> str:
     """A YAML parser error as one line: what is wrong and where ("mapping values are not
     allowed here at line 2, column 12"); PyYAML's own text spans several lines."""

@@ -76,7 +76,8 @@ def serve(commands: IO[bytes], replies: IO[bytes]) -> None:
 
     def reply(kind: str, wid: int, text: str | None) -> None:
         data = pickle.dumps((kind, wid, text), protocol=5)
-        with lock, contextlib.suppress(OSError):  # the parent is gone: files still finish
+        # the parent is gone (or this process is ending): the files still finish
+        with lock, contextlib.suppress(OSError, ValueError):
             replies.write(_LENGTH.pack(len(data)) + data)
             replies.flush()
 
@@ -88,11 +89,13 @@ def serve(commands: IO[bytes], replies: IO[bytes]) -> None:
         if len(frame) < n:  # the parent died in the middle of a command: the end
             break
         op, wid, *rest = pickle.loads(frame)
+        # (a command for a writer that is not open is dropped: nothing here may end the
+        # process, which writes every recorder's files)
         if op == "open":
             workers[wid] = _Worker(wid, rest[0], rest[1], reply)
-        elif op == "call":
+        elif op == "call" and wid in workers:
             workers[wid].calls.put((rest[0], rest[1]))
-        elif op == "close":
+        elif op == "close" and wid in workers:
             worker = workers.pop(wid)
             worker.calls.put(None)
             ended.append(worker)

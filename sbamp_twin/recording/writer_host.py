@@ -38,14 +38,10 @@ import warnings
 from pathlib import Path
 from typing import Any, Protocol
 
-from sbamp_twin.errors import SbampError
+from sbamp_twin.errors import RecordingError
 
 _LENGTH = struct.Struct("<Q")
 _PIPE_BYTES = 1 << 20  # the command pipe's buffer (Linux' default is 64 kB)
-
-
-class RecordingError(SbampError):
-    """A recorder's writer failed (a full disk, a killed writer process)."""
 
 
 class WriterLink(Protocol):
@@ -81,9 +77,13 @@ class ProcessLink:
         self.host = writer_host()
         self.id = self.host.open(kind, kwargs)
         self.finishing = self.closed = False
+        self.error: str | None = None  # the writer's failure, once known
 
     def call(self, method: str, *args: Any) -> None:
         self._raise_failure()
+        if self.finishing:  # (after a failure: the recorder still hands its buffers over)
+            raise RecordingError(f"{self.name}: the recording writer failed: {self.error}"
+                                 if self.error else f"{self.name}: the writer is finishing")
         self._send(("call", self.id, method, args))
 
     def finish(self) -> None:
@@ -112,6 +112,7 @@ class ProcessLink:
     def _raise_failure(self) -> None:
         error = self.host.failure(self.id)
         if error is not None:
+            self.error = error
             self.finish()  # ends the writer's thread there (its file is closed already)
             self.closed = True
             self.host.forget(self.id)

@@ -14,12 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sbamp_twin.errors import RecordingError
 from sbamp_twin.messages import Odometry, Pose2D, Scan, Twist2D
 from sbamp_twin.recording import writer_host
 from sbamp_twin.recording.base import StaticScene
 from sbamp_twin.recording.factory import open_recorders
 from sbamp_twin.recording.mcap import McapRecorder
-from sbamp_twin.recording.writer_host import ProcessLink, RecordingError
+from sbamp_twin.recording.writer_host import ProcessLink
 from sbamp_twin.runtime.sim_runner import run_scenario
 from sbamp_twin.scenario import load_scenario
 from tests.recording.test_rerun_equivalence import rrd_content
@@ -97,6 +98,34 @@ def test_a_writer_that_fails_is_reported_with_its_file_at_the_next_hand_over(
     good.close()
     summary, _ = _mcap_summary(tmp_path / "good.mcap")
     assert summary is not None and summary.statistics is not None
+
+
+def test_a_file_the_writer_cannot_create_is_one_error_line_from_the_cli(
+        tmp_path: Path) -> None:
+    from tests.cli_run import run_cli
+
+    out = tmp_path / "run"
+    out.mkdir()
+    # the staged MCAP's name leads nowhere (a dangling link): only the writer finds out
+    (out / ".run.partial.mcap").symlink_to(tmp_path / "no such dir" / "run.mcap")
+    code, text = run_cli("run", str(ROOT / "scenarios" / "straightaway.yaml"),
+                         "--duration", "6", "--record", "--out", str(out))
+    errors = [line for line in text.splitlines() if line.startswith("error:")]
+    assert code == 1 and "Traceback" not in text, text
+    assert len(errors) == 1 and ".run.partial.mcap" in errors[0], text
+    assert "FileNotFoundError" in errors[0], text
+    assert not (out / "run.mcap").exists() and not (out / "recording.rrd").exists()
+
+
+def test_commands_for_writers_that_are_not_open_do_not_end_the_writer_process(
+        tmp_path: Path) -> None:
+    host = writer_host.writer_host()
+    host.send(("call", 10**9, "write", (None,)))
+    host.send(("close", 10**9))
+    rec = McapRecorder(tmp_path / "after.mcap", writer="process")
+    rec.begin(_scene())
+    rec.close()
+    assert writer_host.writer_host() is host and host.proc.poll() is None
 
 
 def test_an_error_while_writing_is_raised_by_close(tmp_path: Path) -> None:
