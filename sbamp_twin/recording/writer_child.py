@@ -88,9 +88,14 @@ def serve(commands: IO[bytes], replies: IO[bytes]) -> None:
         frame = commands.read(n)
         if len(frame) < n:  # the parent died in the middle of a command: the end
             break
-        op, wid, *rest = pickle.loads(frame)
-        # (a command for a writer that is not open is dropped: nothing here may end the
-        # process, which writes every recorder's files)
+        # (a command that cannot be read, or for a writer that is not open, is dropped:
+        # nothing here may end the process, which writes every recorder's files)
+        try:
+            op, wid, *rest = pickle.loads(frame)
+        except Exception as exc:
+            print(f"sbamp-twin recording writer: dropped a command ({_describe(exc)})",
+                  file=sys.stderr)
+            continue
         if op == "open":
             workers[wid] = _Worker(wid, rest[0], rest[1], reply)
         elif op == "call" and wid in workers:
