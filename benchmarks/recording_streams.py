@@ -5,9 +5,10 @@
 stack does not run again) into fresh recorders that receive only one stream at a time
 (begin, set_time and close always) and returns, per stream, the CPU time of the thread that
 called the recorder (the tick loop's thread: what a run waits for), the CPU time of all the
-process's threads (the Rerun SDK encodes and writes in its own, the MCAP writer compresses
-in its own) and the bytes each stream adds to the files. ``recording_cpu_split`` times the
-pieces of one recorded run that only recording costs.
+process's threads and of its recording writer process (where the batches are encoded,
+compressed and written, ``writer_process_cpu``) and the bytes each stream adds to the
+files. ``recording_cpu_split`` times the pieces of one recorded run that only recording
+costs.
 """
 
 from __future__ import annotations
