@@ -5,7 +5,9 @@ Issue 14's budget: recording at <= 10% of a run's wall time and <= 0.15 MB per s
 second (recording.rrd + run.mcap) by default. Per track (the straightaway demo, the indoor
 loop, and an imported ring hallway of ~3,900 wall boxes, ``bench_sim.ring_map``) SBAMP runs
 with recorders off, Rerun only, MCAP only and both (written by the writer process, the
-default), and both written in the run's own thread ("inline"). Every run is a fresh process
+default), both written in the run's own thread ("inline"), and, with ``--configs
+off-again``, the unrecorded run once more (an A/A control: its ratio is the machine's
+noise). Every run is a fresh process
 (a short warm-up run of the same configuration first: imports, numba caches, the Rerun SDK,
 the ROS typestore, the writer process), so no run inherits another's threads, heap or
 caches; the configurations are interleaved in rounds, the order reversed every other round,
@@ -86,7 +88,10 @@ TRACKS: dict[str, Callable[[Path], Path]] = {
 # (rerun, mcap, where the files are written): "inline" is both, in the run's own thread
 CONFIGS = {"off": (False, False, "process"), "rerun": (True, False, "process"),
            "mcap": (False, True, "process"), "both": (True, True, "process"),
-           "inline": (True, True, "inline")}
+           "inline": (True, True, "inline"),
+           # an A/A control: the unrecorded run again, in its own slot of each round; its
+           # ratio to "off" is what this machine's noise alone makes of a ratio
+           "off-again": (False, False, "process")}
 MEASURES = ("wall", "cpu", "main")  # wall time, CPU of all threads, CPU of the main thread
 
 
@@ -130,18 +135,19 @@ def run_in_child(scenario_path: Path, duration: float, config: str,
 
 def recording_cost(scenario_path: str | Path, duration: float = 120.0, *, repeats: int = 5,
                    full_rate: bool = False,
-                   configs: tuple[str, ...] = tuple(CONFIGS)) -> dict[str, float]:
+                   configs: tuple[str, ...] = ("rerun", "mcap", "both", "inline")
+                   ) -> dict[str, float]:
     """One scenario run ``duration`` s with recorders off / Rerun / MCAP / both, in
     ``repeats`` interleaved rounds of one fresh process per run (see the module doc).
 
-    Returns per configuration (off, rerun, mcap, both) the least wall, all-thread CPU and
-    main-thread CPU seconds (``off_wall_s``, ``off_cpu_s``, ``off_main_s``, ...), and per
-    recorded configuration and measure how much more it took than off in the same round
-    (0.1 = 10% more): the median (``both_wall``, ``both_cpu``, ``both_main``, ...) and the
-    least and most over rounds (``both_wall_min``, ``both_wall_max``, ...); MB per
-    simulated second (``rrd_mb_per_s``, ``mcap_mb_per_s``, ``mb_per_s``) of the "both"
-    runs, and ``metrics_equal`` (1.0 when every run's metrics, wall-clock keys aside,
-    equal the first unrecorded run's)."""
+    Returns per configuration (off, rerun, mcap, both, inline, off-again) the least wall,
+    all-thread CPU and main-thread CPU seconds (``off_wall_s``, ``off_cpu_s``,
+    ``off_main_s``, ...), and per recorded configuration and measure how much more it took
+    than off in the same round (0.1 = 10% more): the median (``both_wall``, ``both_cpu``,
+    ``both_main``, ...) and the least and most over rounds (``both_wall_min``,
+    ``both_wall_max``, ...); MB per simulated second (``rrd_mb_per_s``, ``mcap_mb_per_s``,
+    ``mb_per_s``) of the "both" runs, and ``metrics_equal`` (1.0 when every run's metrics,
+    wall-clock keys aside, equal the first unrecorded run's)."""
     configs = tuple(c for c in CONFIGS if c in configs or c == "off")
     runs: dict[str, list[dict[str, Any]]] = {k: [] for k in configs}
     for i in range(repeats):
@@ -206,8 +212,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5,
                     help="interleaved rounds (ratios: median and spread over rounds)")
     ap.add_argument("--tracks", nargs="*", default=list(TRACKS), choices=list(TRACKS))
-    ap.add_argument("--configs", nargs="*", default=list(CONFIGS)[1:],
-                    choices=list(CONFIGS)[1:], help="recorded configurations to time")
+    ap.add_argument("--configs", nargs="*", default=["rerun", "mcap", "both", "inline"],
+                    choices=list(CONFIGS)[1:],
+                    help="configurations to time against recorders off (off-again: the "
+                         "unrecorded run once more, this machine's noise)")
     ap.add_argument("--streams", nargs="*", default=["indoor_loop"], choices=list(TRACKS),
                     help="tracks whose per-stream costs are printed")
     ap.add_argument("--full-rate", action="store_true", help="record every sample")
@@ -242,12 +250,12 @@ def main() -> None:
                   f"{r['rrd_mb_per_s']:.3f} + {r['mcap_mb_per_s']:.3f} = "
                   f"{r['mb_per_s']:.3f} MB per sim s; metrics "
                   f"{'same' if r['metrics_equal'] else 'DIFFER'}")
-            print(f"  {'':<7}{'wall':>26}{'CPU, all threads':>26}{'CPU, main thread':>26}"
+            print(f"  {'':<10}{'wall':>26}{'CPU, all threads':>26}{'CPU, main thread':>26}"
                   f"{'best vs best: wall, main':>28}")
             for k in args.configs:
                 best = "".join(f"{r[f'{k}_{m}_s'] / r[f'off_{m}_s'] - 1.0:+9.1%}"
                                for m in ("wall", "main"))
-                print(f"  {k:<7}" + "".join(f"{_spread(r, f'{k}_{m}'):>26}" for m in MEASURES)
+                print(f"  {k:<10}" + "".join(f"{_spread(r, f'{k}_{m}'):>26}" for m in MEASURES)
                       + f"{best:>28}")
             print("  " + describe_share(in_run_share(paths[name], duration[name], args.repeats)))
         for name in args.streams:
