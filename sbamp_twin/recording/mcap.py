@@ -41,10 +41,11 @@ from sbamp_twin.messages import (
 from sbamp_twin.params import F1TENTH
 from sbamp_twin.recording.base import MCAP_NAME, GridSource, StaticScene, grid_period
 from sbamp_twin.recording.mcap_encode import SIM_EPOCH_S, TOPICS, McapBatch
+from sbamp_twin.recording.mcap_writer import checked_compression
 from sbamp_twin.recording.run_name import recording_name
 from sbamp_twin.recording.writer_host import make_link
 
-# Rows of 4, 6 and 9 float64 as bytes (a row packed while its values are hot in the cache;
+# Rows of 2, 4, 6 and 9 float64 as bytes (a row packed while its values are hot in the cache;
 # the writer reads a batch's rows as one array).
 _PACK = {n: struct.Struct(f"={n}d").pack for n in (2, 4, 6, 9)}
 _DRIVE_KEY = ("/drive", "base_link", "")
@@ -85,8 +86,7 @@ class McapRecorder:
         first grid after an event does not wait, and grids offered with ``log_grid_from``
         are built only when written. ``writer`` is where the file is encoded and written:
         "inline" (in the calling thread) or "process" (the writer process, ``writer_host``)."""
-        if compression not in ("zstd", "lz4", ""):
-            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
+        checked_compression(compression)  # here: the writer process would say it late
         path = Path(path)
         if path.is_dir():
             path = path / MCAP_NAME

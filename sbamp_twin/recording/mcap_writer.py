@@ -60,6 +60,16 @@ _MSG_HEADER_SIZE = _MSG_HEADER.itemsize  # 31 (numpy packs structured dtypes by 
 _MSG_FIXED = _MSG_HEADER_SIZE - 9  # record content before the payload
 
 
+COMPRESSIONS = ("zstd", "lz4", "")  # chunk compressions this writer makes ("": none)
+
+
+def checked_compression(compression: str) -> str:
+    """``compression`` if it is one of ``COMPRESSIONS`` (else a ValueError naming them)."""
+    if compression not in COMPRESSIONS:
+        raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
+    return compression
+
+
 class McapBatchWriter:
     """Writes one MCAP file; messages arrive in time-ordered batches (``write_batch``).
 
@@ -79,9 +89,7 @@ class McapBatchWriter:
         chunk_size: int = 1 << 20,
         compression: str = "zstd",
     ) -> None:
-        if compression not in ("zstd", "lz4", ""):
-            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
-        self._compression = compression
+        self._compression = checked_compression(compression)
         self._stream = stream
         self._chunk_size = int(chunk_size)
         self._pos = 0
@@ -403,4 +411,4 @@ class McapBatchWriter:
         self._stream.write(MAGIC)
 
 
-__all__ = ["MAGIC", "McapBatchWriter"]
+__all__ = ["COMPRESSIONS", "MAGIC", "McapBatchWriter", "checked_compression"]

@@ -106,7 +106,9 @@ class TrailSender:
         self.points.frombytes(new_points)
         if not rows:
             return
-        points = np.frombuffer(self.points, dtype=np.float64).reshape(-1, 3).astype(np.float32)
+        # a view: ragged_strips makes float32 copies of the rows' points alone (converting
+        # the whole trail at every send grew with the run)
+        points = np.frombuffer(self.points, dtype=np.float64).reshape(-1, 3)
         by_piece: dict[int, list[TrailRow]] = defaultdict(list)
         for row in rows:
             by_piece[row[2]].append(row)

@@ -82,8 +82,8 @@ class ProcessLink:
     def call(self, method: str, *args: Any) -> None:
         self._raise_failure()
         if self.finishing:  # (after a failure: the recorder still hands its buffers over)
-            raise RecordingError(f"{self.name}: the recording writer failed: {self.error}"
-                                 if self.error else f"{self.name}: the writer is finishing")
+            raise (self._failed(self.error) if self.error
+                   else RecordingError(f"{self.name}: the writer is finishing"))
         self._send(("call", self.id, method, args))
 
     def finish(self) -> None:
@@ -107,7 +107,7 @@ class ProcessLink:
         self.closed = True
         error = self.host.wait_closed(self.id)
         if error is not None:
-            raise RecordingError(f"{self.name}: the recording writer failed: {error}")
+            raise self._failed(error)
 
     def _raise_failure(self) -> None:
         error = self.host.failure(self.id)
@@ -116,7 +116,10 @@ class ProcessLink:
             self.finish()  # ends the writer's thread there (its file is closed already)
             self.closed = True
             self.host.forget(self.id)
-            raise RecordingError(f"{self.name}: the recording writer failed: {error}")
+            raise self._failed(error)
+
+    def _failed(self, error: str) -> RecordingError:
+        return RecordingError(f"{self.name}: the recording writer failed: {error}")
 
 
 def make_link(writer: str, name: str, kind: str, kwargs: dict[str, Any]) -> WriterLink:
@@ -150,7 +153,6 @@ def make_writer(kind: str, kwargs: dict[str, Any]) -> Any:
 
         return McapWriter(**kwargs)
     raise ValueError(f"unknown writer kind {kind!r} (known: {', '.join(KINDS)})")
-
 
 
 class WriterHost:
