@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ from sbamp_twin.recording.mcap import McapRecorder
 from sbamp_twin.recording.writer_host import ProcessLink
 from sbamp_twin.runtime.sim_runner import run_scenario
 from sbamp_twin.scenario import load_scenario
+from tests.bridge.ros_procs import wait_until
 from tests.recording.test_rerun_equivalence import rrd_content
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,6 +43,21 @@ def _mcap_summary(path: Path):  # type: ignore[no-untyped-def]
         summary = reader.get_summary()
         topics = sorted({ch.topic for _, ch, _ in reader.iter_messages()})
     return summary, topics
+
+
+def _complete_mcap(path: Path):  # type: ignore[no-untyped-def]
+    """The summary and topics of ``path``, which must be a complete file (footer, stats)."""
+    summary, topics = _mcap_summary(path)
+    assert summary is not None and summary.statistics is not None
+    return summary, topics
+
+
+def _empty_recording(path: Path) -> None:
+    """A process-written MCAP opened, begun and closed: it must be complete."""
+    rec = McapRecorder(path, writer="process")
+    rec.begin(_scene())
+    rec.close()
+    _complete_mcap(path)
 
 
 def test_the_writer_process_writes_what_inline_writing_does(tmp_path: Path) -> None:
@@ -66,38 +81,23 @@ def test_the_writer_process_writes_what_inline_writing_does(tmp_path: Path) -> N
         assert a[key] == b[key], key
 
 
-def _wait(predicate, what: str, timeout: float = 60.0) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
-
-
 def test_relative_paths_are_this_process_s_working_directory(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     writer_host.writer_host()  # started elsewhere, as a test session's or a sweep's is
     monkeypatch.chdir(tmp_path)
-    rec = McapRecorder(Path("rel.mcap"), writer="process")
-    rec.begin(_scene())
-    rec.close()
-    summary, _ = _mcap_summary(tmp_path / "rel.mcap")
-    assert summary is not None and summary.statistics is not None
+    _empty_recording(Path("rel.mcap"))
+    _complete_mcap(tmp_path / "rel.mcap")
 
 
 def test_a_writer_that_fails_is_reported_with_its_file_at_the_next_hand_over(
         tmp_path: Path) -> None:
     link = ProcessLink("run.mcap", "mcap", {"path": str(tmp_path / "no such dir" / "x.mcap")})
-    _wait(lambda: link.host.failure(link.id) is not None, "the failure to come back")
+    wait_until(lambda: link.host.failure(link.id) is not None, 60.0, "the failure to come back")
     with pytest.raises(RecordingError, match=r"run\.mcap: .*FileNotFoundError"):
         link.call("write", None)
     link.close()  # already reported: closing says nothing more
     # the writer process itself is fine: the next writer works
-    good = McapRecorder(tmp_path / "good.mcap", writer="process")
-    good.begin(_scene())
-    good.close()
-    summary, _ = _mcap_summary(tmp_path / "good.mcap")
-    assert summary is not None and summary.statistics is not None
+    _empty_recording(tmp_path / "good.mcap")
 
 
 def test_a_file_the_writer_cannot_create_is_one_error_line_from_the_cli(
@@ -122,9 +122,7 @@ def test_commands_for_writers_that_are_not_open_do_not_end_the_writer_process(
     host = writer_host.writer_host()
     host.send(("call", 10**9, "write", (None,)))
     host.send(("close", 10**9))
-    rec = McapRecorder(tmp_path / "after.mcap", writer="process")
-    rec.begin(_scene())
-    rec.close()
+    _empty_recording(tmp_path / "after.mcap")
     assert writer_host.writer_host() is host and host.proc.poll() is None
 
 
@@ -155,8 +153,7 @@ def test_hand_overs_held_back_until_the_queue_drains_lose_nothing(
     _log_some(rec, 1200)
     rec.close()
     assert host._queued == 0
-    summary, _ = _mcap_summary(tmp_path / "slow.mcap")
-    assert summary is not None and summary.statistics is not None
+    summary, _ = _complete_mcap(tmp_path / "slow.mcap")
     counts = summary.statistics.channel_message_counts
     assert sum(counts.values()) == 2 * 1200 + 1200 // 7 + 1 + 1  # odom, tf, scans, tf_static
 
@@ -167,7 +164,7 @@ def test_a_killed_writer_process_is_a_clear_error_and_the_next_run_gets_a_new_on
     rec.begin(_scene())
     host = writer_host.writer_host()
     os.kill(host.proc.pid, signal.SIGKILL)
-    _wait(lambda: host._broken is not None, "the host to notice")
+    wait_until(lambda: host._broken is not None, 60.0, "the host to notice")
     with pytest.raises(RecordingError, match=r"writer process exited \(code -9\)"):
         _log_some(rec, 3000)  # a hand-over after the death
         rec.close()
@@ -212,13 +209,12 @@ def test_files_are_finished_when_the_run_process_is_killed(tmp_path: Path) -> No
         stat = Path(f"/proc/{writer_pid}/stat")
         return not stat.exists() or stat.read_text().rsplit(")", 1)[1].split()[0] == "Z"
 
-    _wait(gone, "the writer process to finish the files", timeout=120)
+    wait_until(gone, 120.0, "the writer process to finish the files")
     # A killed run never replaces an earlier one: its files stay under their staged names,
     # and they are complete, with what reached the writer process before the kill (what
     # was still queued in the killed process is lost, as unflushed buffers would be).
     assert not (out / "run.mcap").exists()
-    summary, topics = _mcap_summary(out / ".run.partial.mcap")
-    assert summary is not None and summary.statistics is not None
+    summary, topics = _complete_mcap(out / ".run.partial.mcap")
     assert summary.statistics.message_count > 1000 and "/scan" in topics
     from rerun.chunk import RrdReader
 
@@ -247,8 +243,7 @@ def test_a_forked_process_starts_its_own_writer_process(tmp_path: Path) -> None:
     _log_some(first, 300)  # the parent's host is untouched by the child's
     first.close()
     assert writer_host.writer_host() is parent_host
-    summary, _ = _mcap_summary(tmp_path / "parent.mcap")
-    assert summary is not None and summary.statistics is not None
+    _complete_mcap(tmp_path / "parent.mcap")
 
 
 def test_without_a_writer_process_the_files_are_written_inline(
@@ -259,5 +254,4 @@ def test_without_a_writer_process_the_files_are_written_inline(
         rec = open_recorders(tmp_path, rerun=False, mcap=True)
     rec.begin(_scene())
     rec.close()
-    summary, _ = _mcap_summary(tmp_path / "run.mcap")
-    assert summary is not None and summary.statistics is not None
+    _complete_mcap(tmp_path / "run.mcap")
