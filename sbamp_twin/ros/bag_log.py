@@ -16,7 +16,7 @@ through their receive times, so every topic of a log shares one clock.
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -114,6 +114,16 @@ def check_topic_types(path: Path, connections: Any, wanted: dict[str, str]) -> N
                                  f"not {wanted[c.topic]}")
 
 
+def choose_topic(named: str | None, candidates: Sequence[str], topics: Collection[str]
+                 ) -> tuple[str | None, list[str]]:
+    """The topic to read: ``named`` if given, else the first of ``candidates`` that the log
+    has (None: none of them); and the other candidates the log has, for a note saying which
+    was taken (none when one was named)."""
+    found = [t for t in dict.fromkeys(candidates) if t in topics]
+    chosen = named or (found[0] if found else None)
+    return chosen, [] if named is not None else [t for t in found if t != chosen]
+
+
 @dataclass(frozen=True)
 class Retimed:
     """What ``message_times`` changed on one topic."""
@@ -197,5 +207,5 @@ def retimed(rows: dict[str, list[Row]], notes: list[str] | None = None
             for topic, rs in rows.items()}
 
 
-__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "check_topic_types", "log_source", "message_times",
-           "read_log", "retimed", "unreadable_log"]
+__all__ = ["CLOCK_TOLERANCE_S", "Retimed", "check_topic_types", "choose_topic", "log_source",
+           "message_times", "read_log", "retimed", "unreadable_log"]

@@ -20,7 +20,13 @@ from rosbags.highlevel import AnyReader
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.outputs import atomic_path, check_out_dir, make_out_dir, write_json
 from sbamp_twin.recording.base import NullRecorder
-from sbamp_twin.ros.bag_log import check_topic_types, log_source, read_log, retimed
+from sbamp_twin.ros.bag_log import (
+    check_topic_types,
+    choose_topic,
+    log_source,
+    read_log,
+    retimed,
+)
 from sbamp_twin.ros.convert import (
     LASER_SCAN,
     ODOMETRY,
@@ -67,13 +73,12 @@ def read_sensor_log(log: Path, *, scan_topic: str | None = None,
                 if topic is not None and topic not in topics:
                     raise UserInputError(f"{log}: {name} {topic}: no such topic in the log "
                                          f"(it has: {has})")
-            scan = scan_topic or next((t for t in scan_topics if t in topics), None)
+            scan, _ = choose_topic(scan_topic, scan_topics, topics)
             if scan is None:
                 raise UserInputError(
                     f"{log}: no scan topic ({', '.join(dict.fromkeys(scan_topics))}); it has: "
                     f"{has} (name one with --scan-topic)")
-            found = [t for t in dict.fromkeys(odom_topics) if t in topics]
-            odom = odom_topic or (found[0] if found else None)
+            odom, others = choose_topic(odom_topic, odom_topics, topics)
             if odom is None:
                 raise UserInputError(
                     f"{log}: no odometry topic ({', '.join(dict.fromkeys(odom_topics))}); it "
@@ -86,7 +91,6 @@ def read_sensor_log(log: Path, *, scan_topic: str | None = None,
                     scans.append((_stamp(msg), log_ns * 1e-9, scan_from_ros(msg)))
                 else:
                     odoms.append((_stamp(msg), log_ns * 1e-9, odometry_from_ros(msg)))
-        others = [] if odom_topic is not None else [t for t in found if t != odom]
         return scan, odom, others, scans, odoms
 
     scan, odom, others, scans, odoms = read_log(log, read, notes)

@@ -29,7 +29,13 @@ from scipy.optimize import least_squares
 
 from sbamp_twin.errors import UserInputError
 from sbamp_twin.params import CarParams
-from sbamp_twin.ros.bag_log import check_topic_types, log_source, read_log, retimed
+from sbamp_twin.ros.bag_log import (
+    check_topic_types,
+    choose_topic,
+    log_source,
+    read_log,
+    retimed,
+)
 from sbamp_twin.ros.convert import ACKERMANN_DRIVE_STAMPED, ODOMETRY, ros2_typestore
 from sbamp_twin.sim import single_track as st
 from sbamp_twin.sim.car_profile import CarProfile
@@ -86,10 +92,9 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
         odom: list[tuple[float, ...]] = []
         with AnyReader([log], default_typestore=ros2_typestore()) as reader:
             topics = {c.topic for c in reader.connections}
-            otopic = odom_topic or next((t for t in ODOM_TOPICS if t in topics), None)
-            found = [t for t in DRIVE_TOPICS if t in topics]
-            dtopic = drive_topic or (found[0] if found else DRIVE_TOPIC)
-            if dtopic not in topics or otopic is None or otopic not in topics:
+            otopic, _ = choose_topic(odom_topic, ODOM_TOPICS, topics)
+            dtopic, others = choose_topic(drive_topic, DRIVE_TOPICS, topics)
+            if dtopic is None or dtopic not in topics or otopic is None or otopic not in topics:
                 drives = drive_topic or ", ".join(DRIVE_TOPICS)
                 raise UserInputError(
                     f"{path}: calibration needs drive commands ({drives}) and odometry "
@@ -113,7 +118,6 @@ def read_drive_log(path: Path, odom_topic: str | None = None,
                     odom.append((stamp, log_ns * 1e-9, msg.pose.pose.position.x,
                                  msg.pose.pose.position.y, yaw, tw.linear.x, tw.linear.y,
                                  tw.angular.z))
-        others = [] if drive_topic is not None else [t for t in found if t != dtopic]
         return dtopic, others, otopic, cmds, odom
 
     dtopic, others, otopic, stamped_cmds, stamped_odom = read_log(path, read, notes)
