@@ -153,7 +153,6 @@ class StackNode:
         self.recorder: Recorder = recorder or NullRecorder()
         # the first control tick's time: on use_sim_time the clock reads 0 until /clock
         self._started_t: float | None = None
-        self._last_scan_t: float | None = None
         self._last_watch_t = -math.inf
         self._reported: set[str] = set()
         self._pose: Any = None  # latest odometry pose, for the recorder's laser pose
@@ -203,7 +202,6 @@ class StackNode:
         self.stack.on_scan(scan)
         with self._record_lock:
             self.stats.scans += 1
-            self._last_scan_t = now
             self._arrived["scan"], self._lag["scan"] = now, lag
             if "no_scan" in self._reported:
                 self._reported.discard("no_scan")
@@ -239,11 +237,12 @@ class StackNode:
         self._last_watch_t = t
         if self._started_t is None:
             self._started_t = t
-        since = self._last_scan_t if self._last_scan_t is not None else self._started_t
+        last_scan_t = self._arrived.get("scan")
+        since = last_scan_t if last_scan_t is not None else self._started_t
         if t - since >= self.config.scan_timeout_s and "no_scan" not in self._reported:
             self._reported.add("no_scan")
             self.stats.input_warnings += 1
-            what = "since start" if self._last_scan_t is None else "since the last one"
+            what = "since start" if last_scan_t is None else "since the last one"
             self.ros.log(
                 "warn",
                 f"no {self.config.scan_topic} (sensor_msgs/msg/LaserScan) for "
@@ -404,7 +403,7 @@ class StackNode:
         self.stack.restart()
         with self._record_lock:
             self._epoch += 1
-            self._started_t, self._last_scan_t = t, None
+            self._started_t = t
             self._last_watch_t, self._last_error_log_t = -math.inf, -math.inf
             self._last_status_t = None
             self._arrived.clear()
