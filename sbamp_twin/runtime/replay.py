@@ -175,8 +175,8 @@ def replay_log(log: Path, scenario: Scenario, out_dir: Path, *,
     }
     write_json(out_dir / "metrics.json", metrics, sort_keys=True)
     if notes is not None:
-        notes.extend(refusal_notes(stack.safety.rejected, sum(e[1] == 1 for e in events),
-                                   n - sum(e[1] == 1 for e in events)))
+        n_scans = sum(e[1] == 1 for e in events)  # (order 1: a scan, 0: odometry)
+        notes.extend(refusal_notes(stack.safety.rejected, n_scans, n - n_scans))
     return metrics
 
 
